@@ -1,0 +1,100 @@
+"""Camera model: Human3.6M intrinsics with distortion, extrinsics, screen normalisation.
+
+Conventions (checked against the real frames in ``shared/data/h36m/real_frames``):
+world coordinates in metres with z up; ``R`` as stored in Human3.6M's ``cameras.pkl``
+holds the camera axes in world coordinates as its *columns*, so
+``X_cam = R.T @ (X_world - T)`` with ``T`` the camera centre. Camera frame: x right,
+y down, z forward (metres). Pixels: x right, y down, origin at the top-left corner.
+"""
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Camera:
+    """One calibrated camera. Lengths in metres, focal length and centre in pixels."""
+
+    R: np.ndarray  # (3, 3) camera-to-world rotation (columns are camera axes)
+    T: np.ndarray  # (3,) camera centre in world coordinates, metres
+    f: np.ndarray  # (2,) focal lengths fx, fy in pixels
+    c: np.ndarray  # (2,) principal point cx, cy in pixels
+    k: np.ndarray = field(default_factory=lambda: np.zeros(3))  # radial k1, k2, k3
+    p: np.ndarray = field(default_factory=lambda: np.zeros(2))  # tangential p1, p2
+    width: int = 1000
+    height: int = 1000
+    name: str = ""
+
+    def world_to_camera(self, x: np.ndarray) -> np.ndarray:
+        """(..., 3) world metres -> (..., 3) camera metres."""
+        return (np.asarray(x) - self.T) @ self.R
+
+    def camera_to_world(self, x: np.ndarray) -> np.ndarray:
+        """(..., 3) camera metres -> (..., 3) world metres."""
+        return np.asarray(x) @ self.R.T + self.T
+
+    def project(self, x_cam: np.ndarray, distort: bool = True) -> np.ndarray:
+        """(..., 3) camera metres -> (..., 2) pixels."""
+        return project(x_cam, self.f, self.c, self.k if distort else None, self.p if distort else None)
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """(3, 3) pinhole matrix K."""
+        return np.array([[self.f[0], 0, self.c[0]], [0, self.f[1], self.c[1]], [0, 0, 1.0]])
+
+
+def project(x_cam: np.ndarray, f: np.ndarray, c: np.ndarray,
+            k: np.ndarray | None = None, p: np.ndarray | None = None) -> np.ndarray:
+    """Project (..., 3) camera-frame points to (..., 2) pixels.
+
+    With ``k`` and ``p`` this is Human3.6M's own distortion model (its
+    ``ProjectPointRadial``): radial 1 + k1 r^2 + k2 r^4 + k3 r^6 and tangential
+    terms ``tan = p1 y + p2 x``, ``xy' = xy (radial + tan) + (p2, p1) r^2``.
+    Without them it is the plain pinhole.
+    """
+    x = np.asarray(x_cam, dtype=np.float64)
+    xy = x[..., :2] / x[..., 2:3]
+    if k is not None or p is not None:
+        k = np.zeros(3) if k is None else np.asarray(k, dtype=np.float64).ravel()
+        p = np.zeros(2) if p is None else np.asarray(p, dtype=np.float64).ravel()
+        r2 = (xy ** 2).sum(-1, keepdims=True)
+        radial = 1 + k[0] * r2 + k[1] * r2 ** 2 + k[2] * r2 ** 3
+        tan = p[0] * xy[..., 1:2] + p[1] * xy[..., 0:1]
+        xy = xy * (radial + tan) + p[::-1] * r2
+    return xy * np.asarray(f, dtype=np.float64).ravel() + np.asarray(c, dtype=np.float64).ravel()
+
+
+def normalize_screen(xy: np.ndarray, width: float, height: float) -> np.ndarray:
+    """Pixels -> [-1, 1] along x, keeping the aspect ratio: x / w * 2 - (1, h / w)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    return xy / width * 2 - np.array([1.0, height / width])
+
+
+def unnormalize_screen(xy: np.ndarray, width: float, height: float) -> np.ndarray:
+    """Inverse of :func:`normalize_screen`."""
+    xy = np.asarray(xy, dtype=np.float64)
+    return (xy + np.array([1.0, height / width])) * width / 2
+
+
+def load_h36m_cameras(path: str | Path) -> dict[tuple[str, str], Camera]:
+    """Load Human3.6M ``cameras.pkl``: {(subject, camera_id): Camera}."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"Human3.6M camera file not found: {path}")
+    with path.open("rb") as fh:
+        raw = pickle.load(fh)
+    cams = {}
+    for key, v in raw.items():
+        try:
+            cams[tuple(key)] = Camera(
+                R=np.asarray(v["R"], dtype=np.float64), T=np.asarray(v["T"], dtype=np.float64).ravel(),
+                f=np.asarray(v["f"], dtype=np.float64).ravel(), c=np.asarray(v["c"], dtype=np.float64).ravel(),
+                k=np.asarray(v["k"], dtype=np.float64).ravel(), p=np.asarray(v["p"], dtype=np.float64).ravel(),
+                width=int(v["w"]), height=int(v["h"]), name=str(v.get("id", key[1])))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: camera {key!r} lacks field {exc}") from exc
+    return cams
