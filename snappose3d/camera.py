@@ -69,15 +69,20 @@ def project(x_cam: np.ndarray, f: np.ndarray, c: np.ndarray,
 
 
 def normalize_screen(xy: np.ndarray, width: float, height: float) -> np.ndarray:
-    """Pixels -> [-1, 1] along x, keeping the aspect ratio: x / w * 2 - (1, h / w)."""
+    """Pixels (..., 2) -> [-1, 1] along x, keeping the aspect ratio: x / w * 2 - (1, h / w).
+
+    ``width`` and ``height`` are scalars or arrays broadcasting against ``xy[..., 0]``.
+    """
     xy = np.asarray(xy, dtype=np.float64)
-    return xy / width * 2 - np.array([1.0, height / width])
+    w, h = np.asarray(width, dtype=np.float64), np.asarray(height, dtype=np.float64)
+    return np.stack([xy[..., 0] / w * 2 - 1, xy[..., 1] / w * 2 - h / w], axis=-1)
 
 
 def unnormalize_screen(xy: np.ndarray, width: float, height: float) -> np.ndarray:
     """Inverse of :func:`normalize_screen`."""
     xy = np.asarray(xy, dtype=np.float64)
-    return (xy + np.array([1.0, height / width])) * width / 2
+    w, h = np.asarray(width, dtype=np.float64), np.asarray(height, dtype=np.float64)
+    return np.stack([(xy[..., 0] + 1) * w / 2, (xy[..., 1] + h / w) * w / 2], axis=-1)
 
 
 def load_h36m_cameras(path: str | Path) -> dict[tuple[str, str], Camera]:

@@ -343,4 +343,4 @@ class H36MMocap:
 def normalized_inputs(k2d: np.ndarray, wh: np.ndarray) -> np.ndarray:
     """(N, 17, 2) pixels and (N, 2) image sizes -> screen-normalised 2D (N, 17, 2)."""
     wh = np.asarray(wh, dtype=np.float64)
-    return normalize_screen(k2d, wh[:, None, 0:1], wh[:, None, 1:2])
+    return normalize_screen(k2d, wh[:, None, 0], wh[:, None, 1])

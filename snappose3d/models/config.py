@@ -1,0 +1,90 @@
+"""Model and training configuration, read from TOML files (``snappose3d/configs``)."""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The denoiser (or its deterministic twin). ``dim`` is the paper's d."""
+
+    objective: str = "diffusion"  # "diffusion" (predicts noise) or "regression" (the twin)
+    num_joints: int = 17
+    dim: int = 128
+    p2c_layers: int = 4
+    p2c_heads: int = 8
+    j2j_layers: int = 4
+    j2j_heads: int = 8
+    mlp_ratio: float = 2.0
+    dropout: float = 0.0
+    context_channels: int = 1  # the pose channel; the image branch adds L = 4
+    pose_scale: float = 3.0  # 3D poses (metres) are multiplied by this inside the model
+    # diffusion (ignored by the regression twin)
+    train_timesteps: int = 1000
+    beta_schedule: str = "squaredcos_cap_v2"
+
+    def __post_init__(self) -> None:
+        if self.objective not in ("diffusion", "regression"):
+            raise ValueError(f"model.objective must be 'diffusion' or 'regression', not {self.objective!r}")
+        if (self.dim * self.num_joints) % self.p2c_heads:
+            raise ValueError("dim * num_joints must be divisible by p2c_heads")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The paper's recipe by default: Adam 6e-4, x0.993 a epoch, batch 128, 50 epochs, flip."""
+
+    epochs: int = 50
+    batch_size: int = 128
+    lr: float = 6e-4
+    lr_decay: float = 0.993
+    flip: bool = True
+    frame_stride: int = 1  # an epoch visits every frame_stride-th frame (random phase per epoch)
+    val_every: int = 1  # epochs
+    val_frames: int = 2000
+    val_hypotheses: int = 5
+    val_steps: int = 5
+    seed: int = 0
+    threads: int = 0  # torch threads per process; 0 = torch's default
+
+
+@dataclass(frozen=True)
+class Config:
+    name: str
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Config":
+        try:
+            return cls(name=d.get("name", "unnamed"), model=ModelConfig(**d.get("model", {})),
+                       train=TrainConfig(**d.get("train", {})))
+        except TypeError as exc:
+            raise ValueError(f"bad config: {exc}") from exc
+
+
+def load_config(name_or_path: str | Path) -> Config:
+    """A shipped config by name (``paper``, ``cpu``, ``cpu_twin``) or a TOML file path."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_DIR / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = ", ".join(p.stem for p in sorted(CONFIG_DIR.glob("*.toml")))
+        raise FileNotFoundError(f"config not found: {name_or_path} (shipped: {known})")
+    with path.open("rb") as fh:
+        d = tomllib.load(fh)
+    d.setdefault("name", path.stem)
+    return Config.from_dict(d)

@@ -1,0 +1,167 @@
+"""``snappose3d train``: the paper's recipe on the placed Human3.6M mocap.
+
+Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process takes a
+disjoint share of every batch through torch DDP (gloo on CPU, nccl on GPU). Rank 0
+writes the run folder: ``config.json``, ``log.csv`` (one row a epoch),
+``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
+(model, optimiser, scheduler, epoch) for ``--resume``. Every epoch draws its frames,
+flips and noise from generators seeded by (seed, epoch, rank), so a resumed run repeats
+what an uninterrupted one would have done.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+from tqdm import tqdm
+
+from ..data.h36m import TRAIN_SUBJECTS, H36MMocap, normalized_inputs
+from ..metrics import mpjpe
+from ..models.checkpoint import load_training_state, save_training_state, save_weights
+from ..models.config import Config
+from ..models.lifter import Lifter
+from ..skeleton import flip_joints
+
+VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
+LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
+
+
+def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None) -> dict[str, np.ndarray]:
+    """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
+    v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
+    return {"x": normalized_inputs(v["k2d"], v["wh"]).astype(np.float32), "y": v["p3d"],
+            "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
+
+
+def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train rows, validation rows): S8's subaction-2 sequences (names not ending ' 1') are held out."""
+    held = (arrays["subject"] == VAL_SUBJECT) & ~np.char.endswith(arrays["seq"].astype(str), " 1")
+    val_idx = np.flatnonzero(held)
+    if len(val_idx) == 0:  # e.g. a run without S8: hold out a random slice instead
+        val_idx = np.random.default_rng(seed).choice(len(held), size=min(val_frames, len(held) // 10), replace=False)
+        held = np.zeros(len(held), bool)
+        held[val_idx] = True
+    val_idx = np.sort(np.random.default_rng(seed).choice(val_idx, size=min(val_frames, len(val_idx)), replace=False))
+    return np.flatnonzero(~held), val_idx
+
+
+def flip_batch(x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror the rows where ``mask`` holds: image x -> -x with left/right swapped, in 2D and 3D."""
+    x, y = x.copy(), y.copy()
+    x[mask] = flip_joints(x[mask])
+    y[mask] = flip_joints(y[mask])
+    return x, y
+
+
+def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, steps: int,
+             batch: int = 256) -> float:
+    """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0)."""
+    lifter.eval()
+    gen = torch.Generator().manual_seed(0)
+    preds = [lifter.sample(torch.from_numpy(x[i:i + batch]), hypotheses, steps, gen).mean(1).numpy()
+             for i in range(0, len(x), batch)]
+    lifter.train()
+    return float(np.mean(mpjpe(np.concatenate(preds) * 1000, y * 1000)))
+
+
+def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
+          cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
+          max_steps: int | None = None) -> Path:
+    """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the run folder.
+
+    ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
+    ``max_steps`` stops early (a smoke run) after that many optimiser steps.
+    """
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    rank = dist.get_rank() if world > 1 else 0
+    tc = config.train
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
+    out = Path(out)
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    if arrays is None:
+        arrays = prepare_arrays(data, cache_dir=cache_dir)
+    train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
+    x_all, y_all, frame = arrays["x"], arrays["y"], arrays["frame"]
+
+    torch.manual_seed(tc.seed)
+    lifter = Lifter(config)
+    opt = torch.optim.Adam(lifter.parameters(), lr=tc.lr)
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=tc.lr_decay)
+    start_epoch, best, step = 0, float("inf"), 0
+    state_path = out / "state.pt"
+    if resume and state_path.is_file():
+        st = load_training_state(state_path)
+        lifter.load_state_dict(st["model"])
+        opt.load_state_dict(st["optimizer"])
+        sched.load_state_dict(st["scheduler"])
+        start_epoch, best, step = st["epoch"] + 1, st["best"], st["step"]
+    elif rank == 0:
+        (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+        with (out / "log.csv").open("w", newline="") as fh:
+            csv.writer(fh).writerow(LOG_FIELDS)
+    model = DistributedDataParallel(lifter) if world > 1 else lifter
+    per_rank = max(1, tc.batch_size // world)
+
+    for epoch in range(start_epoch, tc.epochs):
+        rng = np.random.default_rng([tc.seed, epoch])
+        phase = rng.integers(tc.frame_stride)
+        rows = train_idx[frame[train_idx] % tc.frame_stride == phase]
+        rows = rng.permutation(rows)
+        n_batches = len(rows) // tc.batch_size
+        flips = rng.random(len(rows)) < 0.5 if tc.flip else np.zeros(len(rows), bool)
+        gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
+        lifter.train()
+        t0, losses = time.time(), []
+        bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
+        for b in bar:
+            sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
+            x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
+            loss = model(torch.from_numpy(x), torch.from_numpy(y), gen)  # forward() = loss, for DDP
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            losses.append(loss.item())
+            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
+                            samples_s=f"{(b + 1) * tc.batch_size / (time.time() - t0):.0f}")
+            if max_steps is not None and step >= max_steps:
+                break
+        sched.step()
+        seconds = time.time() - t0
+        val = float("nan")
+        last_epoch = epoch == tc.epochs - 1 or (max_steps is not None and step >= max_steps)
+        if rank == 0 and ((epoch + 1) % tc.val_every == 0 or last_epoch):
+            val = validate(lifter, x_all[val_idx], y_all[val_idx], tc.val_hypotheses, tc.val_steps)
+        if rank == 0:
+            row = [epoch + 1, step, np.mean(losses) if losses else float("nan"), val,
+                   opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]
+            with (out / "log.csv").open("a", newline="") as fh:
+                csv.writer(fh).writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
+            print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
+                  f"({row[5]:.0f} samples/s)", flush=True)
+            meta = {"epoch": epoch + 1, "step": step, "val_mpjpe_mm": val}
+            save_weights(lifter, out / "last.safetensors", meta)
+            if val < best:
+                best = val
+                save_weights(lifter, out / "best.safetensors", meta)
+            save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
+                                             "scheduler": sched.state_dict(), "epoch": epoch, "best": best,
+                                             "step": step})
+        if last_epoch:
+            break
+    if world > 1:
+        dist.barrier()
+        dist.destroy_process_group()
+    return out
+
