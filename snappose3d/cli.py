@@ -34,5 +34,84 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
         raise click.ClickException(str(exc)) from exc
 
 
+@main.command()
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Diffusion checkpoint (default: the shipped model).")
+@click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Deterministic twin checkpoint, scored as its own row (default: the shipped twin with the shipped model).")
+@click.option("--dataset", type=click.Choice(["h36m"]), default="h36m", show_default=True)
+@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="The Human3.6M folder.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for results.json and results.md.")
+@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--stride", type=click.IntRange(min=1), default=100, show_default=True, help="Every S-th test frame.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
+def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, out: Path, hypotheses: int,
+             steps: int, stride: int, seed: int, cache_dir: Path | None) -> None:
+    """Score a lifter on Human3.6M S9/S11 (Protocols 1 and 2, per action, every aggregation)."""
+    from .evaluation.h36m import evaluate_h36m, markdown_table, write_results
+    from .inference.api import DEFAULT_WEIGHTS, WEIGHTS_DIR
+    from .models.checkpoint import load_lifter
+
+    try:
+        if twin is None and checkpoint is None:
+            twin = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
+        lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
+        twin_lifter = load_lifter(twin) if twin is not None else None
+        res = evaluate_h36m(lifter, data, stride, hypotheses, steps, seed, twin_lifter, cache_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    write_results(res, out)
+    click.echo(markdown_table(res))
+    click.echo(f"wrote {out / 'results.json'} and {out / 'results.md'} ({res['protocol']['frames']} frames, "
+               f"{res['seconds_sampling']:.0f} s sampling)")
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("snappose3d_demo"),
+              show_default=True, help="Folder for demo.json and demo.png.")
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Checkpoint to use (default: the shipped model).")
+@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int) -> None:
+    """Lift the bundled sample (2D of four Human3.6M test frames) and write a JSON and a PNG."""
+    import json
+
+    import numpy as np
+
+    from .inference.api import SnapPose3D
+    from .inference.figures import save_panels
+    from .metrics import mpjpe
+
+    sample = np.load(Path(__file__).resolve().parent / "assets" / "demo_h36m.npz")
+    try:
+        model = SnapPose3D.load(checkpoint)
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
+    results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed) for i in range(len(k2d))]
+    pose = np.concatenate([r.pose_3d for r in results])
+    hyps = np.concatenate([r.hypotheses for r in results])
+    err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)
+    out.mkdir(parents=True, exist_ok=True)
+    frames = [{"label": labels[i], "image_size": sizes[i].tolist(), "keypoints_2d": k2d[i].tolist(),
+               "pose_3d": pose[i].round(5).tolist(), "hypotheses": hyps[i].round(5).tolist(),
+               "joint_std": results[i].joint_std[0].round(5).tolist(),
+               "confidence": float(results[i].confidence[0]), "mpjpe_mm_vs_ground_truth": float(err[i])}
+              for i in range(len(k2d))]
+    doc = {"joint_names": list(results[0].joint_names), "units": {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
+           "confidence": "m^2, mean per-coordinate variance over hypotheses"},
+           "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
+    (out / "demo.json").write_text(json.dumps(doc, indent=1))
+    save_panels(out / "demo.png", k2d, sizes, pose, hyps, sample["pose_3d"], labels)
+    for f in frames:
+        click.echo(f"{f['label']}: MPJPE {f['mpjpe_mm_vs_ground_truth']:.1f} mm, confidence {f['confidence']:.2e} m^2")
+    click.echo(f"wrote {out / 'demo.json'} and {out / 'demo.png'}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

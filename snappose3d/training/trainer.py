@@ -73,8 +73,8 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
 
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
-          max_steps: int | None = None) -> Path:
-    """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the run folder.
+          max_steps: int | None = None) -> Lifter:
+    """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the trained lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps.
@@ -163,5 +163,5 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     if world > 1:
         dist.barrier()
         dist.destroy_process_group()
-    return out
+    return lifter
 

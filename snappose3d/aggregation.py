@@ -1,0 +1,102 @@
+"""From H hypotheses to one pose, and how much the hypotheses agree.
+
+All functions take hypotheses (N, H, J, 3) (any unit; the outputs share it) and
+never modify their inputs. ``best_pose`` and ``best_joint`` are oracles: they need
+the ground truth and exist for analysis, as in the paper's tables.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+AGGREGATIONS = ("average", "median", "random", "best_pose", "best_joint", "reprojection")
+SHORT_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
+               "reprojection": "Reproj"}
+
+
+def average(h: np.ndarray) -> np.ndarray:
+    return np.mean(h, axis=1)
+
+
+def median(h: np.ndarray) -> np.ndarray:
+    """Per-coordinate median over the hypotheses."""
+    return np.median(h, axis=1)
+
+
+def random_choice(h: np.ndarray, seed: int = 0) -> np.ndarray:
+    """One hypothesis per frame, drawn uniformly with a seeded generator."""
+    pick = np.random.default_rng(seed).integers(h.shape[1], size=h.shape[0])
+    return h[np.arange(h.shape[0]), pick]
+
+
+def best_pose(h: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Oracle: the hypothesis with the lowest MPJPE to ``gt`` (N, J, 3)."""
+    err = np.nanmean(np.linalg.norm(h - gt[:, None], axis=-1), axis=-1)  # (N, H)
+    return h[np.arange(h.shape[0]), np.argmin(err, axis=1)]
+
+
+def best_joint(h: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Oracle: for every joint, the hypothesis whose joint is closest to ``gt``."""
+    err = np.linalg.norm(h - gt[:, None], axis=-1)  # (N, H, J)
+    pick = np.argmin(np.nan_to_num(err, nan=np.inf), axis=1)  # (N, J)
+    return np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
+
+
+def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Camera-frame translation (N, 3) placing root-relative ``pose`` (N, J, 3) so that its
+    pinhole projection best matches pixels ``uv`` (N, J, 2), by linear least squares
+    (the constraint x + tx = a (z + tz), a = (u - cx) / fx, per joint and axis)."""
+    a = (uv - c) / f  # (N, J, 2)
+    n, j = pose.shape[:2]
+    rows = np.zeros((n, j, 2, 3))
+    rows[..., 0, 0] = 1.0
+    rows[..., 1, 1] = 1.0
+    rows[..., :, 2] = -a
+    rhs = a * pose[..., 2:3] - pose[..., :2]
+    A = rows.reshape(n, 2 * j, 3)
+    b = rhs.reshape(n, 2 * j)
+    return np.linalg.solve(np.swapaxes(A, 1, 2) @ A, (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
+
+
+def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Joint-wise choice by reprojection: place the mean hypothesis in the camera by
+    :func:`estimate_translation`, then for each joint keep the hypothesis whose joint
+    projects closest to the 2D input ``uv`` (N, J, 2) pixels; ``f``, ``c`` pixels, (2,) or (N, 2)."""
+    f = np.broadcast_to(np.asarray(f, dtype=np.float64), (h.shape[0], 2))[:, None]
+    c = np.broadcast_to(np.asarray(c, dtype=np.float64), (h.shape[0], 2))[:, None]
+    t = estimate_translation(h.mean(1), uv, f, c)  # (N, 3)
+    placed = h + t[:, None, None, :]
+    proj = placed[..., :2] / placed[..., 2:3] * f[:, None] + c[:, None]  # (N, H, J, 2)
+    err = np.linalg.norm(proj - uv[:, None], axis=-1)  # (N, H, J)
+    pick = np.argmin(err, axis=1)
+    return np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
+
+
+def aggregate(h: np.ndarray, method: str, gt: np.ndarray | None = None, seed: int = 0,
+              uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
+    """Dispatch by name (one of ``AGGREGATIONS``)."""
+    if method == "average":
+        return average(h)
+    if method == "median":
+        return median(h)
+    if method == "random":
+        return random_choice(h, seed)
+    if method in ("best_pose", "best_joint"):
+        if gt is None:
+            raise ValueError(f"aggregation {method!r} is an oracle and needs the ground truth")
+        return best_pose(h, gt) if method == "best_pose" else best_joint(h, gt)
+    if method == "reprojection":
+        if uv is None or f is None or c is None:
+            raise ValueError("aggregation 'reprojection' needs the 2D input and intrinsics (f, c)")
+        return reprojection(h, uv, f, c)
+    raise ValueError(f"unknown aggregation {method!r}; known: {', '.join(AGGREGATIONS)}")
+
+
+def confidence(h: np.ndarray) -> np.ndarray:
+    """The paper's uncertainty: mean per-coordinate variance over the H hypotheses, (N,),
+    in the input unit squared. Lower means the hypotheses agree more."""
+    return np.var(h, axis=1).mean(axis=(-1, -2))
+
+
+def joint_spread(h: np.ndarray) -> np.ndarray:
+    """Per-joint spread (N, J): root of the mean per-coordinate variance, in the input unit."""
+    return np.sqrt(np.var(h, axis=1).mean(axis=-1))
