@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+
+from snappose3d import aggregation as agg
+
+
+def test_average_median_hand_case():
+    h = np.zeros((1, 3, 2, 3))
+    h[0, :, 0, 0] = [0.0, 1.0, 10.0]  # joint 0, x over three hypotheses
+    assert agg.average(h)[0, 0, 0] == pytest.approx(11 / 3)
+    assert agg.median(h)[0, 0, 0] == pytest.approx(1.0)
+
+
+def test_oracles_pick_the_closest():
+    gt = np.zeros((1, 2, 3))
+    h = np.zeros((1, 2, 2, 3))
+    h[0, 0] = [[1.0, 0, 0], [9.0, 0, 0]]  # errors 1, 9: mean 5
+    h[0, 1] = [[4.0, 0, 0], [4.0, 0, 0]]  # errors 4, 4: mean 4 -> best pose
+    np.testing.assert_allclose(agg.best_pose(h, gt), h[:, 1])
+    np.testing.assert_allclose(agg.best_joint(h, gt)[0], [[1.0, 0, 0], [4.0, 0, 0]])
+
+
+def test_random_is_one_of_them_and_seeded():
+    h = np.random.default_rng(0).normal(size=(5, 4, 17, 3))
+    r = agg.random_choice(h, seed=3)
+    for i in range(5):
+        assert any(np.array_equal(r[i], h[i, k]) for k in range(4))
+    np.testing.assert_array_equal(r, agg.random_choice(h, seed=3))
+
+
+def test_reprojection_picks_joints_that_match_the_image():
+    rng = np.random.default_rng(1)
+    gt = rng.normal(scale=0.3, size=(2, 17, 3))
+    gt -= gt[:, :1]
+    f, c = np.array([1000.0, 1000.0]), np.array([500.0, 500.0])
+    placed = gt + np.array([0.2, -0.1, 4.0])
+    uv = placed[..., :2] / placed[..., 2:] * f + c
+    h = gt[:, None] + rng.normal(scale=0.05, size=(2, 6, 17, 3))
+    h[:, 2] = gt  # one hypothesis is exact; the others err joint by joint
+    out = agg.reprojection(h, uv, f, c)
+    err = np.linalg.norm(out - gt, axis=-1)
+    assert np.mean(err < 1e-9) > 0.8  # most joints come from the exact hypothesis
+    assert err.mean() < np.linalg.norm(agg.average(h) - gt, axis=-1).mean()
+    t = agg.estimate_translation(gt, uv, f, c)
+    np.testing.assert_allclose(t, [[0.2, -0.1, 4.0]] * 2, atol=1e-9)
+
+
+def test_confidence_and_spread():
+    h = np.zeros((1, 2, 17, 3))
+    h[0, 1, 5, 0] = 2.0  # one coordinate differs by 2 between the two hypotheses: variance 1
+    assert agg.confidence(h)[0] == pytest.approx(1 / (17 * 3))
+    spread = agg.joint_spread(h)
+    assert spread[0, 5] == pytest.approx(np.sqrt(1 / 3))
+    assert spread[0, 4] == 0
+
+
+def test_unknown_and_oracle_errors():
+    h = np.zeros((1, 2, 17, 3))
+    with pytest.raises(ValueError, match="unknown aggregation"):
+        agg.aggregate(h, "mode")
+    with pytest.raises(ValueError, match="ground truth"):
+        agg.aggregate(h, "best_pose")

@@ -1,0 +1,141 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from safetensors.torch import load_file, save_file
+
+from snappose3d import SnapPose3D
+from snappose3d.cli import main
+from snappose3d.inference.api import DEFAULT_WEIGHTS
+from snappose3d.models.checkpoint import load_lifter, save_weights
+from snappose3d.models.config import Config, ModelConfig
+from snappose3d.models.lifter import Lifter
+
+from synthetic import ASSET
+
+TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt(tmp_path_factory):
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.safetensors"
+    save_weights(Lifter(Config("tiny", TINY)), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def sample():
+    with np.load(ASSET) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_lift_shapes_and_units(tiny_ckpt, sample):
+    model = SnapPose3D.load(tiny_ckpt)
+    out = model.lift(sample["keypoints_2d"], image_size=(1000, 1000), hypotheses=6, steps=3, seed=0)
+    assert out.pose_3d.shape == (4, 17, 3)
+    assert out.hypotheses.shape == (4, 6, 17, 3)
+    assert out.joint_std.shape == (4, 17)
+    assert out.confidence.shape == (4,)
+    np.testing.assert_allclose(out.pose_3d, np.median(out.hypotheses, axis=1))
+    np.testing.assert_allclose(out.confidence, out.hypotheses.var(axis=1).mean(axis=(1, 2)))
+    one = model.lift(sample["keypoints_2d"][:1], image_size=(1000, 1000), hypotheses=6, steps=3, seed=0)
+    assert one.pose_3d.shape == (1, 17, 3)
+
+
+def test_same_seed_same_hypotheses(tiny_ckpt, sample):
+    model = SnapPose3D.load(tiny_ckpt)
+    a = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=4)
+    b = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=4)
+    c = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=5)
+    np.testing.assert_array_equal(a.hypotheses, b.hypotheses)
+    assert not np.allclose(a.hypotheses, c.hypotheses)
+
+
+def test_coco_layout_converted(tiny_ckpt):
+    model = SnapPose3D.load(tiny_ckpt)
+    coco = np.random.default_rng(0).uniform(200, 800, size=(2, 17, 2))
+    out = model.lift(coco, (1000, 1000), 3, 2, layout="coco")
+    assert out.pose_3d.shape == (2, 17, 3)
+
+
+@pytest.mark.parametrize("kp, size, kwargs, message", [
+    (np.full((1, 17, 2), np.nan), (1000, 1000), {}, "NaN or infinite"),
+    (np.full((1, 17, 2), np.inf), (1000, 1000), {}, "NaN or infinite"),
+    (np.zeros((1, 16, 2)), (1000, 1000), {}, r"shape \(N, 17, 2\)"),
+    (np.zeros((17, 2)), (1000, 1000), {}, r"shape \(N, 17, 2\)"),
+    (np.zeros((1, 17, 2)), (1000, 1000), {"layout": "openpose"}, "unknown layout"),
+    (np.zeros((1, 15, 2)), (1000, 1000), {"layout": "humaneva"}, "lacks joints.*neck_nose"),
+    (np.zeros((1, 17, 2)), (0, 1000), {}, "positive"),
+    (np.zeros((1, 17, 2)), (1000,), {}, "width, height"),
+    (np.zeros((1, 17, 2)), (1000, 1000), {"aggregation": "best_pose"}, "aggregation"),
+    (np.zeros((1, 17, 2)), (1000, 1000), {"aggregation": "reprojection"}, "intrinsics"),
+    (np.zeros((1, 17, 2)), (1000, 1000), {"hypotheses": 0}, ">= 1"),
+])
+def test_bad_input_raises_value_error(tiny_ckpt, kp, size, kwargs, message):
+    model = SnapPose3D.load(tiny_ckpt)
+    with pytest.raises(ValueError, match=message):
+        model.lift(kp, image_size=size, **kwargs)
+
+
+def test_reprojection_aggregation_runs(tiny_ckpt, sample):
+    model = SnapPose3D.load(tiny_ckpt)
+    f, c = sample["intrinsics"][0, :2], sample["intrinsics"][0, 2:]
+    out = model.lift(sample["keypoints_2d"][:1], (1000, 1002), 4, 2, aggregation="reprojection", intrinsics=(f, c))
+    # Every joint of the result comes from one of the hypotheses.
+    diff = np.abs(out.hypotheses[0] - out.pose_3d[0][None]).max(-1)  # (H, J)
+    assert (diff.min(0) == 0).all()
+
+
+def test_checkpoint_round_trip_and_errors(tiny_ckpt, tmp_path, sample):
+    lifter = load_lifter(tiny_ckpt)
+    x = torch.zeros(1, 17, 2)
+    again = load_lifter(tiny_ckpt)
+    assert torch.equal(lifter.sample(x, 2, 2, torch.Generator().manual_seed(0)),
+                       again.sample(x, 2, 2, torch.Generator().manual_seed(0)))
+    corrupt = tmp_path / "corrupt.safetensors"
+    corrupt.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="not a readable safetensors"):
+        load_lifter(corrupt)
+    state = load_file(str(tiny_ckpt))
+    from safetensors import safe_open
+    with safe_open(str(tiny_ckpt), "pt") as fh:
+        meta = fh.metadata()
+    state["denoiser.head.weight"] = torch.zeros(3, 99)
+    mismatched = tmp_path / "mismatched.safetensors"
+    save_file(state, str(mismatched), metadata=meta)
+    with pytest.raises(ValueError, match="denoiser.head.weight"):
+        load_lifter(mismatched)
+    foreign = tmp_path / "foreign.safetensors"
+    save_file({"w": torch.zeros(2)}, str(foreign))
+    with pytest.raises(ValueError, match="not a snappose3d checkpoint"):
+        load_lifter(foreign)
+    with pytest.raises(FileNotFoundError):
+        load_lifter(tmp_path / "absent.safetensors")
+
+
+def test_cli_demo_writes_json_and_png(tiny_ckpt, tmp_path):
+    res = CliRunner().invoke(main, ["demo", "--out", str(tmp_path), "--checkpoint", str(tiny_ckpt), "-H", "3", "-K", "2"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "demo.json").read_text())
+    assert len(doc["joint_names"]) == 17 and len(doc["frames"]) == 4
+    assert np.asarray(doc["frames"][0]["hypotheses"]).shape == (3, 17, 3)
+    assert (tmp_path / "demo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_bad_checkpoint_is_one_line_error(tmp_path):
+    bad = tmp_path / "bad.safetensors"
+    bad.write_text("junk")
+    res = CliRunner().invoke(main, ["demo", "--out", str(tmp_path), "--checkpoint", str(bad)])
+    assert res.exit_code != 0
+    assert "Error:" in res.output and "Traceback" not in res.output
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="no shipped model in this checkout")
+def test_shipped_model_lifts_the_bundled_sample(sample):
+    model = SnapPose3D.load()
+    out = model.lift(sample["keypoints_2d"][:1], tuple(sample["image_size"][0]), 20, 20, seed=0)
+    err = np.linalg.norm(out.pose_3d - sample["pose_3d"][:1], axis=-1).mean() * 1000
+    assert err < 100.0  # a trained model: an untrained one is off by hundreds of mm

@@ -1,0 +1,70 @@
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+from click.testing import CliRunner
+from safetensors.torch import load_file
+
+from snappose3d.cli import main
+from snappose3d.models.checkpoint import load_lifter
+from snappose3d.models.config import Config, ModelConfig, TrainConfig
+from snappose3d.training.trainer import train
+
+from synthetic import synthetic_arrays
+
+TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
+
+
+def _cfg(epochs: int) -> Config:
+    return Config("t", TINY, TrainConfig(epochs=epochs, batch_size=32, val_frames=16, val_hypotheses=2,
+                                         val_steps=2, threads=1))
+
+
+def test_run_folder_checkpoints_and_log(tmp_path):
+    arrays = synthetic_arrays(200)
+    train(_cfg(2), None, tmp_path, arrays=arrays)
+    for name in ("config.json", "log.csv", "last.safetensors", "best.safetensors", "state.pt"):
+        assert (tmp_path / name).is_file(), name
+    rows = list(csv.DictReader((tmp_path / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert float(rows[-1]["val_mpjpe_mm"]) > 0
+    assert load_lifter(tmp_path / "best.safetensors").config.model == TINY
+
+
+def test_resume_continues_to_the_same_weights(tmp_path):
+    arrays = synthetic_arrays(200)
+    train(_cfg(3), None, tmp_path / "straight", arrays=arrays)
+    train(_cfg(1), None, tmp_path / "split", arrays=arrays)  # stops after epoch 1 ...
+    train(_cfg(3), None, tmp_path / "split", arrays=arrays, resume=True)  # ... and goes on
+    a = load_file(str(tmp_path / "straight" / "last.safetensors"))
+    b = load_file(str(tmp_path / "split" / "last.safetensors"))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)
+    rows = list(csv.DictReader((tmp_path / "split" / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2", "3"]
+
+
+def test_ddp_two_cpu_processes_gloo(tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    worker = Path(__file__).resolve().parent / "ddp_worker.py"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29531",
+           str(worker), str(tmp_path)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    r0 = load_file(str(tmp_path / "rank0.safetensors"))
+    r1 = load_file(str(tmp_path / "rank1.safetensors"))
+    saved = load_lifter(tmp_path / "last.safetensors").state_dict()
+    for k in r0:
+        torch.testing.assert_close(r0[k], r1[k])  # gradients were averaged across ranks
+        assert torch.equal(r0[k], saved[k])  # rank 0 wrote the checkpoint
+    assert len(list(csv.DictReader((tmp_path / "log.csv").open()))) == 1  # one writer
+
+
+def test_cli_train_errors_are_one_line(tmp_path):
+    res = CliRunner().invoke(main, ["train", "--config", "nonexistent", "--data", str(tmp_path), "--out", str(tmp_path / "r")])
+    assert res.exit_code != 0 and "config not found" in res.output
+    res = CliRunner().invoke(main, ["train", "--config", "cpu", "--data", str(tmp_path), "--out", str(tmp_path / "r")])
+    assert res.exit_code != 0 and "mocap folder not found" in res.output
