@@ -14,6 +14,8 @@ from snappose3d.training.trainer import flip_batch
 from synthetic import synthetic_arrays
 
 TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
+TINY_X0 = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
+                      prediction_type="sample")
 
 
 def test_shipped_configs_parameter_counts():
@@ -71,6 +73,19 @@ def test_ddim_recovers_the_pose_with_an_exact_noise_oracle():
     assert (out - x0[:, None]).abs().max() < 1e-4
 
 
+def test_ddim_with_an_exact_clean_pose_oracle():
+    diff = PoseDiffusion(TINY_X0)
+    x0 = torch.randn(2, 17, 3) * 0.3
+
+    class Oracle(torch.nn.Module):
+        def forward(self, ctx, x, t):
+            return x0.repeat_interleave(ctx.shape[0] // 2, 0) * TINY_X0.pose_scale
+
+    for steps in (1, 4):
+        out = diff.sample(Oracle(), torch.zeros(2, 1, 17, 8), 3, steps, torch.Generator().manual_seed(0))
+        assert (out - x0[:, None]).abs().max() < 1e-5
+
+
 def test_flip_is_consistent_with_projection():
     # Mirroring the 3D pose (x -> -x, left <-> right) and the normalised 2D (x -> -x,
     # swap) describe the same mirrored scene when the principal point is centred.
@@ -85,10 +100,11 @@ def test_flip_is_consistent_with_projection():
     np.testing.assert_array_equal(x_same, x)
 
 
-def test_tiny_diffusion_overfits_one_pose():
+@pytest.mark.parametrize("cfg", [TINY, TINY_X0], ids=["epsilon", "sample"])
+def test_tiny_diffusion_overfits_one_pose(cfg):
     torch.manual_seed(0)
     a = synthetic_arrays(1, seed=0)
-    lifter = Lifter(Config("t", TINY))
+    lifter = Lifter(Config("t", cfg))
     opt = torch.optim.Adam(lifter.parameters(), 1e-2)
     x = torch.from_numpy(a["x"]).repeat(64, 1, 1)
     y = torch.from_numpy(a["y"]).repeat(64, 1, 1)

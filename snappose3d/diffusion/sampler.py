@@ -23,7 +23,8 @@ class PoseDiffusion:
     def __init__(self, cfg: ModelConfig):
         self.cfg = cfg
         self.train_scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps,
-                                             beta_schedule=cfg.beta_schedule, clip_sample=False)
+                                             beta_schedule=cfg.beta_schedule, clip_sample=False,
+                                             prediction_type=cfg.prediction_type)
 
     def _sampling_scheduler(self, steps: int) -> DDIMScheduler:
         # A fresh scheduler per call: set_timesteps mutates it, and callers may interleave.
@@ -31,18 +32,21 @@ class PoseDiffusion:
         # pelvis): at the noisiest steps alpha_bar is tiny and an unclipped estimate can explode.
         sched = DDIMScheduler(num_train_timesteps=self.cfg.train_timesteps, beta_schedule=self.cfg.beta_schedule,
                               clip_sample=True, clip_sample_range=CLIP_M * self.cfg.pose_scale,
-                              set_alpha_to_one=True, timestep_spacing="trailing")
+                              set_alpha_to_one=True, timestep_spacing="trailing",
+                              prediction_type=self.cfg.prediction_type)
         sched.set_timesteps(steps)
         return sched
 
     def loss(self, model: Denoiser, context: torch.Tensor, pose_3d: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:
-        """MSE on the noise at a random timestep per sample. pose_3d (B, J, 3) metres."""
+        """MSE on the noise (or, with prediction_type "sample", on the clean pose) at a random
+        timestep per sample. pose_3d (B, J, 3) metres."""
         x0 = pose_3d * self.cfg.pose_scale
         noise = torch.randn(x0.shape, generator=generator, dtype=x0.dtype, device=x0.device)
         t = torch.randint(0, self.cfg.train_timesteps, (x0.shape[0],), generator=generator, device=x0.device)
         x_t = self.train_scheduler.add_noise(x0, noise, t)
-        return torch.mean((model(context, x_t, t) - noise) ** 2)
+        target = noise if self.cfg.prediction_type == "epsilon" else x0
+        return torch.mean((model(context, x_t, t) - target) ** 2)
 
     @torch.no_grad()
     def sample(self, model: Denoiser, context: torch.Tensor, hypotheses: int, steps: int,
@@ -60,8 +64,8 @@ class PoseDiffusion:
         sched = self._sampling_scheduler(steps)
         trajectory = []
         for t in sched.timesteps:
-            eps = model(ctx, x, t.expand(b * hypotheses).to(context.device))
-            out = sched.step(eps, t, x, eta=0.0)
+            pred = model(ctx, x, t.expand(b * hypotheses).to(context.device))
+            out = sched.step(pred, t, x, eta=0.0)
             x = out.prev_sample
             if return_trajectory:
                 trajectory.append(out.pred_original_sample.reshape(b, hypotheses, j, 3) / self.cfg.pose_scale)

@@ -32,8 +32,13 @@ class ModelConfig:
     # diffusion (ignored by the regression twin)
     train_timesteps: int = 1000
     beta_schedule: str = "squaredcos_cap_v2"
+    # What the denoiser predicts: "epsilon" (the noise, as in the paper) or "sample"
+    # (the clean pose); the loss is the MSE on that target.
+    prediction_type: str = "epsilon"
 
     def __post_init__(self) -> None:
+        if self.prediction_type not in ("epsilon", "sample"):
+            raise ValueError(f"model.prediction_type must be 'epsilon' or 'sample', not {self.prediction_type!r}")
         if self.objective not in ("diffusion", "regression"):
             raise ValueError(f"model.objective must be 'diffusion' or 'regression', not {self.objective!r}")
         if (self.dim * self.num_joints) % self.p2c_heads:
