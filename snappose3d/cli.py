@@ -38,34 +38,39 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Diffusion checkpoint (default: the shipped model).")
 @click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Deterministic twin checkpoint, scored as its own row (default: the shipped twin with the shipped model).")
-@click.option("--dataset", type=click.Choice(["h36m"]), default="h36m", show_default=True)
-@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True, help="The Human3.6M folder.")
+              help="Deterministic twin checkpoint, scored as a row (default: the shipped twin, with the shipped model).")
+@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz"]), default="h36m", show_default=True)
+@click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
+              help="h36m/h36ma: the Human3.6M folder; 3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for results.json and results.md.")
+              help="Folder for results.json, results.md and the figures.")
 @click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
 @click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
-@click.option("--stride", type=click.IntRange(min=1), default=100, show_default=True, help="Every S-th test frame.")
+@click.option("--stride", type=click.IntRange(min=1), default=1, show_default=True, help="Every S-th frame.")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--sweeps/--no-sweeps", default=False, show_default=True,
+              help="Also sweep H (1..200) and K (1..50) on a random subset of frames.")
+@click.option("--sweep-frames", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
 def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, out: Path, hypotheses: int,
-             steps: int, stride: int, seed: int, cache_dir: Path | None) -> None:
-    """Score a lifter on Human3.6M S9/S11 (Protocols 1 and 2, per action, every aggregation)."""
-    from .evaluation.h36m import evaluate_h36m, markdown_table, write_results
+             steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, cache_dir: Path | None) -> None:
+    """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
+    from .evaluation.runner import evaluate as run, load_rows, markdown, write
     from .inference.api import DEFAULT_WEIGHTS, WEIGHTS_DIR
     from .models.checkpoint import load_lifter
 
     try:
-        if twin is None and checkpoint is None:
+        if twin is None and checkpoint is None and (WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors").is_file():
             twin = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
         lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
         twin_lifter = load_lifter(twin) if twin is not None else None
-        res = evaluate_h36m(lifter, data, stride, hypotheses, steps, seed, twin_lifter, cache_dir)
+        rows, report = load_rows(dataset, data, stride, cache_dir)
+        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
-    write_results(res, out)
-    click.echo(markdown_table(res))
-    click.echo(f"wrote {out / 'results.json'} and {out / 'results.md'} ({res['protocol']['frames']} frames, "
+    write(res, report, out)
+    click.echo(markdown(res, report))
+    click.echo(f"wrote {out}/results.json, results.md and figures ({res['frames']} frames, "
                f"{res['seconds_sampling']:.0f} s sampling)")
 
 

@@ -1,0 +1,39 @@
+"""Generic npz for scoring your own data: ``k2d`` (N, 17, 2) px, ``p3d`` (N, 17, 3) mm in the
+camera frame, ``wh`` (2,) or (N, 2) image width and height, optional ``seq`` (N,) labels and
+``layout`` (a name of :data:`snappose3d.skeleton.LAYOUTS`, default h36m). NaN marks joints
+a dataset lacks in ``p3d``; they are left out of every score."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..skeleton import convert
+
+
+def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"npz not found: {path}")
+    try:
+        z = dict(np.load(path, allow_pickle=False))
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{path}: not a readable npz ({exc})") from exc
+    for key in ("k2d", "p3d", "wh"):
+        if key not in z:
+            raise ValueError(f"{path}: lacks the array {key!r} (needs k2d, p3d, wh)")
+    layout = str(z["layout"]) if "layout" in z else "h36m"
+    k2d = convert(z["k2d"], layout)
+    p3d = convert(z["p3d"], layout) / 1000.0
+    n = len(k2d)
+    if len(p3d) != n:
+        raise ValueError(f"{path}: k2d has {n} frames, p3d {len(p3d)}")
+    if not np.isfinite(k2d).all():
+        raise ValueError(f"{path}: k2d holds NaN or infinite values (the lifter needs every 2D joint)")
+    wh = np.broadcast_to(np.asarray(z["wh"], dtype=np.float32), (n, 2)).copy()
+    root = p3d[:, :1]
+    if np.isnan(root).any():
+        raise ValueError(f"{path}: p3d lacks the pelvis (joint 0) in some frames; poses are scored root-relative")
+    seq = z["seq"].astype(str) if "seq" in z else np.full(n, "all")
+    return {"k2d": k2d.astype(np.float32), "p3d": (p3d - root).astype(np.float32), "wh": wh, "seq": seq,
+            "frame": np.arange(n)}

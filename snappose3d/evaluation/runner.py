@@ -1,0 +1,158 @@
+"""``snappose3d evaluate``: load a dataset's rows, sample, score, write results and figures.
+
+Writes into the output folder: ``results.json`` (everything), ``results.md`` (the tables),
+and, with sweeps, ``sweep_hypotheses.png``, ``sweep_steps.png``; always
+``confidence.png``, ``qualitative.png`` and ``ddim_steps.png``.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs
+from ..inference.figures import save_panels
+from ..models.lifter import Lifter
+from . import figures
+from .core import confidence_curve, sample_all, score
+from .sweeps import sweep_hypotheses, sweep_steps
+
+DATASETS = ("h36m", "h36ma", "3dhp", "npz")
+METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"),
+           "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc")}
+TITLES = {"mpjpe": "MPJPE (mm), Protocol 1", "p_mpjpe": "P-MPJPE (mm), Protocol 2",
+          "pck": "PCK at 150 mm (%)", "auc": "AUC 0-150 mm (%)"}
+ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
+             "reprojection": "Reprojection", "twin": "Deterministic twin"}
+
+
+def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -> tuple[dict, dict]:
+    """Rows (``k2d`` px, ``p3d`` metres root-relative, ``wh``, ``group``; ``f``, ``c`` where
+    intrinsics are known) and a report of what was loaded."""
+    data = Path(data)
+    if dataset in ("h36m", "h36ma"):
+        mocap = H36MMocap(data, subjects=TEST_SUBJECTS, cache_dir=cache_dir, progress=True)
+        if dataset == "h36m":
+            rows, report = mocap.views(TEST_SUBJECTS, stride=stride), {"stride": stride}
+        else:
+            from ..data.h36ma import read_framelist, select
+            rows, report = select(mocap, read_framelist(data / "h36ma_framelist.txt"))
+            rows = {k: v[::stride] for k, v in rows.items()}
+            report["stride"] = stride
+        cams = [mocap.camera(s, c) for s, c in zip(rows["subject"], rows["camera"])]
+        rows["f"] = np.stack([c.f for c in cams])
+        rows["c"] = np.stack([c.c for c in cams])
+        rows["group"] = rows["action"]
+        report["input_2d"] = "ground truth: the placed mocap through the real cameras, with distortion"
+    elif dataset == "3dhp":
+        from ..data.mpi3dhp import load_3dhp_npz, load_3dhp_test
+        rows = load_3dhp_npz(data) if data.suffix == ".npz" else load_3dhp_test(data)
+        total = len(rows["valid"])
+        rows = {k: v[rows["valid"]][::stride] for k, v in rows.items()}
+        rows["group"] = rows["seq"]
+        report = {"frames_total": int(total), "valid_frames": int(len(rows["k2d"]) * stride), "stride": stride,
+                  "input_2d": "ground truth annot2", "target": "univ_annot3"}
+    elif dataset == "npz":
+        from ..data.generic import load_generic_npz
+        rows = {k: v[::stride] for k, v in load_generic_npz(data).items()}
+        rows["group"] = rows["seq"]
+        report = {"stride": stride}
+    else:
+        raise ValueError(f"unknown dataset {dataset!r}; known: {', '.join(DATASETS)}")
+    if len(rows["k2d"]) == 0:
+        raise ValueError(f"{data}: no frames to evaluate")
+    report["frames"] = int(len(rows["k2d"]))
+    return rows, report
+
+
+def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, steps: int = 20, seed: int = 0,
+             twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
+             out: Path | None = None) -> dict:
+    """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures."""
+    x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
+    gt = rows["p3d"].astype(np.float64) * 1000
+    metrics = METRICS[dataset]
+    t0 = time.perf_counter()
+    hyps = sample_all(lifter, x, hypotheses, steps, seed) * 1000
+    seconds = time.perf_counter() - t0
+    res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
+                f=rows.get("f"), c=rows.get("c"))
+    if twin is not None:
+        pose = sample_all(twin, x, 1, 1, seed, batch_size=1024, desc="twin")[:, 0] * 1000
+        twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
+        for m in metrics:
+            res[m]["twin"] = twin_res[m]["average"]
+    results = {"dataset": dataset, "hypotheses": hypotheses, "steps": steps, "seed": seed,
+               "frames": int(len(x)), "seconds_sampling": seconds,
+               "seconds_per_frame": seconds / len(x), "scores": res, "confidence": confidence_curve(hyps, gt)}
+    sub = np.random.default_rng(seed).choice(len(x), size=min(sweep_frames, len(x)), replace=False)
+    if sweeps:
+        results["sweep_hypotheses"] = sweep_hypotheses(lifter, x[sub], gt[sub], steps=steps, seed=seed)
+        results["sweep_steps"] = sweep_steps(lifter, x[sub], gt[sub], hypotheses=hypotheses, seed=seed)
+    if out is not None:
+        _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out))
+    return results
+
+
+def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    figures.plot_confidence(results["confidence"], out / "confidence.png")
+    if "sweep_hypotheses" in results:
+        figures.plot_h_sweep(results["sweep_hypotheses"], out / "sweep_hypotheses.png")
+        figures.plot_k_sweep(results["sweep_steps"], out / "sweep_steps.png")
+    conf = hyps.var(axis=1).mean(axis=(1, 2))
+    order = np.argsort(conf)
+    picks = [order[0], order[len(order) // 2], order[-1]]  # most, median and least confident
+    labels = [f"{lab} confident: {rows['group'][i]} frame {rows['frame'][i]}"
+              for lab, i in zip(("most", "median", "least"), picks)]
+    save_panels(out / "qualitative.png", rows["k2d"][picks], rows["wh"][picks], np.median(hyps[picks], axis=1),
+                hyps[picks], gt[picks], labels)
+    _, traj = lifter.sample(torch.from_numpy(x[picks[1]:picks[1] + 1]), hypotheses, steps,
+                            torch.Generator().manual_seed(seed), return_trajectory=True)
+    figures.plot_ddim_steps(traj[:, 0].numpy(), gt[picks[1]], out / "ddim_steps.png")
+
+
+def markdown(results: dict, report: dict) -> str:
+    """Tables laid out like the paper's: one row per aggregation, groups as columns."""
+    lines = [f"Dataset `{results['dataset']}`: {results['frames']} frames, H = {results['hypotheses']}, "
+             f"K = {results['steps']}, seed {results['seed']}; "
+             f"{results['seconds_per_frame'] * 1000:.1f} ms per frame.", ""]
+    for metric, table in results["scores"].items():
+        groups = [g for g in ACTIONS if g in next(iter(table.values()))] or \
+            [g for g in next(iter(table.values())) if g != "average"]
+        if results["dataset"] not in ("h36m", "h36ma"):
+            groups = [g for g in next(iter(table.values())) if g != "average"]
+        scale = 100.0 if metric in ("pck", "auc") else 1.0
+        lines += [f"**{TITLES[metric]}**", "", "| | " + " | ".join(groups) + " | **Avg** |",
+                  "|---|" + "---:|" * (len(groups) + 1)]
+        for row, vals in table.items():
+            cells = [f"{vals.get(g, float('nan')) * scale:.1f}" for g in groups]
+            lines.append(f"| {ROW_NAMES.get(row, row)} | " + " | ".join(cells) + f" | **{vals['average'] * scale:.1f}** |")
+        lines.append("")
+    c = results["confidence"]
+    lines += [f"Confidence: Spearman rank correlation with the error {c['spearman']:.2f}; MPJPE (M) of the "
+              f"90 % most confident frames {c['mpjpe_at_90']:.1f} mm against {c['mpjpe_at_100']:.1f} mm for all.", ""]
+    if "sweep_hypotheses" in results:
+        s = results["sweep_hypotheses"]
+        lines += ["**MPJPE (mm) against H** (K = %d)" % s["steps"], "", "| H | " + " | ".join(map(str, s["H"])) + " |",
+                  "|---|" + "---:|" * len(s["H"])]
+        for key, name in (("average", "A"), ("median", "M"), ("best_pose", "B")):
+            lines.append(f"| {name} | " + " | ".join(f"{v:.1f}" for v in s[key]) + " |")
+        k = results["sweep_steps"]
+        lines += ["", "**MPJPE (mm, M) and time against K** (H = %d)" % k["hypotheses"], "",
+                  "| K | " + " | ".join(map(str, k["K"])) + " |", "|---|" + "---:|" * len(k["K"]),
+                  "| MPJPE | " + " | ".join(f"{v:.1f}" for v in k["median"]) + " |",
+                  "| ms/frame | " + " | ".join(f"{v * 1000:.1f}" for v in k["seconds_per_frame"]) + " |", ""]
+    if report:
+        lines += ["Data: " + "; ".join(f"{k} {v}" for k, v in report.items()), ""]
+    return "\n".join(lines)
+
+
+def write(results: dict, report: dict, out: str | Path) -> None:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps({"report": report, **results}, indent=2, default=str))
+    (out / "results.md").write_text(markdown(results, report))

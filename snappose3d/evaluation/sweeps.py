@@ -1,0 +1,40 @@
+"""MPJPE against the number of hypotheses H and the number of DDIM steps K."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import aggregation as agg
+from ..metrics import mpjpe
+from ..models.lifter import Lifter
+from .core import sample_all
+
+H_VALUES = (1, 2, 5, 10, 20, 50, 100, 200)
+K_VALUES = (1, 2, 5, 10, 20, 50)
+
+
+def sweep_hypotheses(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, hs=H_VALUES, steps: int = 20,
+                     seed: int = 0) -> dict:
+    """MPJPE of A, M and B (pose oracle) for the first h of max(hs) hypotheses of each frame
+    (one run: the first h of a seeded draw are a draw of h)."""
+    hyps = sample_all(lifter, x, max(hs), steps, seed, batch_size=max(1, 2048 // max(hs)), desc="H sweep") * 1000
+    out = {"H": list(hs), "steps": steps, "average": [], "median": [], "best_pose": []}
+    for h in hs:
+        sub = hyps[:, :h]
+        out["average"].append(float(np.nanmean(mpjpe(agg.average(sub), gt_mm))))
+        out["median"].append(float(np.nanmean(mpjpe(agg.median(sub), gt_mm))))
+        out["best_pose"].append(float(np.nanmean(mpjpe(agg.best_pose(sub, gt_mm), gt_mm))))
+    return out
+
+
+def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, hypotheses: int = 20,
+                seed: int = 0) -> dict:
+    """MPJPE (median aggregation) and sampling seconds per frame for each K."""
+    out = {"K": list(ks), "hypotheses": hypotheses, "median": [], "seconds_per_frame": []}
+    for k in ks:
+        t0 = time.perf_counter()
+        hyps = sample_all(lifter, x, hypotheses, k, seed, desc=f"K = {k}") * 1000
+        out["seconds_per_frame"].append((time.perf_counter() - t0) / max(len(x), 1))
+        out["median"].append(float(np.nanmean(mpjpe(agg.median(hyps), gt_mm))))
+    return out

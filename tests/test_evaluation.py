@@ -1,0 +1,161 @@
+import json
+import pickle
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from snappose3d.camera import project
+from snappose3d.cli import main
+from snappose3d.data.generic import load_generic_npz
+from snappose3d.data.h36ma import FrameRef, read_framelist, resolve_subactions, select
+from snappose3d.data.mpi3dhp import load_3dhp_npz, read_annot_mat
+from snappose3d.evaluation.core import confidence_curve, score
+from snappose3d.evaluation.sweeps import sweep_hypotheses
+from snappose3d.models.checkpoint import save_weights
+from snappose3d.models.config import Config, ModelConfig
+from snappose3d.models.lifter import Lifter
+
+from conftest import SHARED
+
+TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
+                   prediction_type="sample")
+THREE_DHP = SHARED / "3dhp"
+
+
+def test_score_hand_case():
+    gt = np.zeros((2, 17, 3))
+    hyps = np.zeros((2, 3, 17, 3))
+    hyps[0, :, :, 0] = np.array([10.0, 20.0, 60.0])[:, None]  # frame 0: x errors 10, 20, 60 at every joint
+    hyps[1, :, :, 0] = np.array([5.0, 5.0, 5.0])[:, None]
+    res = score(hyps, gt, np.array(["a", "b"]), metrics=("mpjpe", "pck"))
+    assert res["mpjpe"]["average"]["a"] == pytest.approx(30.0)
+    assert res["mpjpe"]["median"]["a"] == pytest.approx(20.0)
+    assert res["mpjpe"]["best_pose"]["a"] == pytest.approx(10.0)
+    assert res["mpjpe"]["median"]["average"] == pytest.approx((20.0 + 5.0) / 2)
+    assert res["pck"]["median"]["a"] == pytest.approx(1.0)
+
+
+def test_confidence_curve_known_order():
+    gt = np.zeros((4, 17, 3))
+    hyps = np.zeros((4, 2, 17, 3))
+    for i, (spread, err) in enumerate([(1, 10), (2, 20), (3, 30), (4, 40)]):
+        hyps[i, 0, :, 0] = err - spread  # median err, spread grows with the error
+        hyps[i, 1, :, 0] = err + spread
+    c = confidence_curve(hyps, gt, fractions=np.array([0.25, 0.5, 1.0]))
+    assert c["spearman"] == pytest.approx(1.0)
+    np.testing.assert_allclose(c["mpjpe_mm"], [10.0, 15.0, 25.0])
+    assert c["mpjpe_at_90"] == pytest.approx(np.mean([10, 20, 30, 40][:4]))  # round(0.9 * 4) = 4
+
+
+def test_h_sweep_oracle_never_worsens():
+    torch.manual_seed(0)
+    lifter = Lifter(Config("t", TINY)).eval()
+    x = np.random.default_rng(0).normal(scale=0.3, size=(6, 17, 2)).astype(np.float32)
+    gt = np.random.default_rng(1).normal(scale=200, size=(6, 17, 3))
+    s = sweep_hypotheses(lifter, x, gt, hs=(1, 2, 5, 10), steps=2)
+    assert np.all(np.diff(s["best_pose"]) <= 1e-9)
+    assert s["average"][0] == pytest.approx(s["median"][0]) == pytest.approx(s["best_pose"][0])
+
+
+def test_framelist_subaction_rule():
+    names = {("S11", "phoning", 1): "Phoning 2", ("S11", "phoning", 2): "Phoning 3",
+             ("S11", "greeting", 1): "Greeting 2", ("S11", "greeting", 2): "Greeting"}
+    refs = [FrameRef("S11", n, a, "54138969", 0) for n, a in
+            [("Phoning", "phoning"), ("Phoning 1", "phoning"), ("Greeting", "greeting"), ("Greeting 1", "greeting")]]
+    sub = resolve_subactions(refs, names)
+    assert sub[("S11", "Greeting")] == 2  # official name
+    assert sub[("S11", "Greeting 1")] == 1  # the subaction no official name claims
+    assert sub[("S11", "Phoning")] == 1 and sub[("S11", "Phoning 1")] == 2  # by number order
+
+
+def test_h36ma_coverage(h36m_dir, test_mocap):
+    refs = read_framelist(h36m_dir / "h36ma_framelist.txt")
+    assert len(refs) == 8740
+    rows, report = select(test_mocap, refs)
+    assert report["covered"] == len(rows["k2d"]) and report["covered"] + report["missing_frames"] == 8740
+    lengths = {(s.subject, s.name): len(s.world) for s in test_mocap.sequences}
+    assert all(f < lengths[(sub, seq)] for f, sub, seq in zip(rows["frame"], rows["subject"], rows["seq"]))
+    # Missing exactly where shared/data/README.md says a file is absent (S9 discussion_1/2,
+    # smoking_1/2; S11 sittingdown_1, whose official name is "SittingDown").
+    assert set(report["missing_sequences"]) == {"S9 Discussion", "S9 Discussion 1", "S9 Smoking", "S9 Smoking 1",
+                                                 "S11 SittingDown"}
+
+
+def test_3dhp_format_example():
+    import h5py
+    path = THREE_DHP / "annot_data_format_example.mat"
+    if not path.is_file():
+        pytest.skip(f"3DHP format example not found: {path}")
+    rows = read_annot_mat(path, "TS5")
+    with h5py.File(path, "r") as f:
+        valid = np.asarray(f["valid_frame"]).ravel().astype(bool)
+        a2 = np.asarray(f["annot2"])[:, 0]
+        u3 = np.asarray(f["univ_annot3"])[:, 0]
+    np.testing.assert_array_equal(rows["valid"], valid)
+    np.testing.assert_allclose(rows["k2d"][:, 0], a2[:, 14], rtol=1e-6)  # 3DHP pelvis -> H36M joint 0
+    np.testing.assert_allclose(rows["k2d"][:, 10], a2[:, 0], rtol=1e-6)  # head_top -> head
+    np.testing.assert_allclose(rows["p3d"][:, 16], (u3[:, 4] - u3[:, 14]) / 1000, rtol=1e-5, atol=1e-7)
+    assert (rows["wh"] == [1920, 1080]).all()
+
+
+def test_3dhp_real_frames_joint_order():
+    npz = THREE_DHP / "real_frames" / "test_3dhp_test.npz"
+    if not npz.is_file():
+        pytest.skip(f"3DHP real frames not found: {npz}")
+    z = np.load(npz)
+    cams = pickle.load(open(THREE_DHP / "real_frames" / "cameras_test.pkl", "rb"))
+    for i, name in enumerate(z["imgname"]):
+        cam = cams[str(name).split("_")[0]]
+        err = np.linalg.norm(project(z["S"][i, :, :3], cam["f"].ravel(), cam["c"].ravel()) - z["part"][i, :, :2], axis=-1)
+        # The npz's hips (8, 11) and spine (15) are recomputed (unrounded values), not the
+        # annotated ones: they land within 3 px; every other joint within 0.5 px.
+        assert np.delete(err, [8, 11, 15]).max() < 0.5
+        assert err[[8, 11, 15]].max() < 3.0
+
+
+def test_3dhp_npz_layouts(tmp_path):
+    rng = np.random.default_rng(0)
+    test = {"TS1": {"data_2d": rng.uniform(0, 2048, (5, 17, 2)), "data_3d": rng.normal(size=(5, 17, 3)) * 300,
+                    "valid": np.array([1, 0, 1, 1, 0])}}
+    np.savez(tmp_path / "data_test_3dhp.npz", data=test)
+    rows = load_3dhp_npz(tmp_path / "data_test_3dhp.npz")
+    assert rows["valid"].sum() == 3 and rows["k2d"].shape == (5, 17, 2)
+    np.testing.assert_allclose(rows["p3d"][:, 1], (test["TS1"]["data_3d"][:, 8] - test["TS1"]["data_3d"][:, 14]) / 1000,
+                               rtol=1e-5, atol=1e-7)
+    train = {("S1", "Seq1"): [{0: {"data_2d": rng.uniform(0, 2048, (4, 17, 2)), "data_3d": rng.normal(size=(4, 17, 3))}}]}
+    np.savez(tmp_path / "data_train_3dhp.npz", data=train)
+    rows = load_3dhp_npz(tmp_path / "data_train_3dhp.npz")
+    assert list(set(rows["seq"])) == ["S1 Seq1 cam0"] and rows["valid"].all()
+
+
+def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
+    torch.manual_seed(0)
+    ckpt = tmp_path / "tiny.safetensors"
+    save_weights(Lifter(Config("tiny", TINY)), ckpt)
+    rng = np.random.default_rng(0)
+    p3d = rng.normal(scale=200, size=(6, 17, 3)) + [0, 0, 4000]
+    p3d[:, 9] = np.nan  # a dataset without this joint
+    k2d = rng.uniform(300, 700, size=(6, 17, 2))
+    np.savez(tmp_path / "mine.npz", k2d=k2d, p3d=p3d, wh=np.array([1000, 1000]), seq=np.array(["a"] * 3 + ["b"] * 3))
+    rows = load_generic_npz(tmp_path / "mine.npz")
+    assert np.isnan(rows["p3d"][:, 9]).all() and (rows["p3d"][:, 0] == 0).all()
+    out = tmp_path / "ev"
+    res = CliRunner().invoke(main, ["evaluate", "--checkpoint", str(ckpt), "--dataset", "npz", "--data",
+                                    str(tmp_path / "mine.npz"), "--out", str(out), "-H", "3", "-K", "2", "--sweeps",
+                                    "--sweep-frames", "3"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "results.json").read_text())
+    for metric in ("mpjpe", "p_mpjpe", "pck", "auc"):
+        assert np.isfinite(doc["scores"][metric]["median"]["average"])
+        assert set(doc["scores"][metric]["median"]) == {"a", "b", "average"}
+    for fig in ("confidence.png", "qualitative.png", "ddim_steps.png", "sweep_hypotheses.png", "sweep_steps.png"):
+        assert (out / fig).is_file(), fig
+    assert "| M |" in (out / "results.md").read_text()
+
+
+def test_generic_npz_errors(tmp_path):
+    np.savez(tmp_path / "bad.npz", k2d=np.zeros((2, 17, 2)), wh=np.array([10, 10]))
+    with pytest.raises(ValueError, match="lacks the array 'p3d'"):
+        load_generic_npz(tmp_path / "bad.npz")
