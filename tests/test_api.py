@@ -69,6 +69,7 @@ def test_coco_layout_converted(tiny_ckpt):
     (np.zeros((1, 17, 2)), (1000, 1000), {"layout": "openpose"}, "unknown layout"),
     (np.zeros((1, 15, 2)), (1000, 1000), {"layout": "humaneva"}, "lacks joints.*neck_nose"),
     (np.zeros((1, 17, 2)), (0, 1000), {}, "positive"),
+    (np.full((1, 17, 2), 5000.0), (1000, 1000), {}, "far outside"),
     (np.zeros((1, 17, 2)), (1000,), {}, "width, height"),
     (np.zeros((1, 17, 2)), (1000, 1000), {"aggregation": "best_pose"}, "aggregation"),
     (np.zeros((1, 17, 2)), (1000, 1000), {"aggregation": "reprojection"}, "intrinsics"),
@@ -139,3 +140,37 @@ def test_shipped_model_lifts_the_bundled_sample(sample):
     out = model.lift(sample["keypoints_2d"][:1], tuple(sample["image_size"][0]), 20, 20, seed=0)
     err = np.linalg.norm(out.pose_3d - sample["pose_3d"][:1], axis=-1).mean() * 1000
     assert err < 100.0  # a trained model: an untrained one is off by hundreds of mm
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(0, 3), k=st.integers(1, 34), c=st.integers(1, 3),
+       value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-100, 1100)),
+       w=st.floats(-10, 3000), layout=st.sampled_from(["h36m", "coco", "mediapipe", "humaneva", "3dhp", "bogus"]))
+def test_lift_rejects_or_returns_never_crashes(tiny_ckpt_path, n, k, c, value, w, layout):
+    """Any shape or value either lifts with the documented shapes or raises ValueError."""
+    model = _cached_model(tiny_ckpt_path)
+    kp = np.full((n, k, c), value)
+    try:
+        out = model.lift(kp, image_size=(w, 1000), hypotheses=2, steps=1, layout=layout)
+    except ValueError as exc:
+        assert str(exc)
+        return
+    assert out.pose_3d.shape == (n, 17, 3) and out.hypotheses.shape == (n, 2, 17, 3)
+    assert np.isfinite(out.pose_3d).all()
+
+
+_MODELS: dict = {}
+
+
+def _cached_model(path):
+    if path not in _MODELS:
+        _MODELS[path] = SnapPose3D.load(path)
+    return _MODELS[path]
+
+
+@pytest.fixture(scope="module")
+def tiny_ckpt_path(tiny_ckpt):
+    return str(tiny_ckpt)

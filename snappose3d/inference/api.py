@@ -15,6 +15,9 @@ from ..skeleton import JOINT_NAMES, LAYOUTS, NUM_JOINTS, convert
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
+# Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
+# size: beyond it the input is almost surely in another unit (normalised, or another image).
+FAR_OUTSIDE = 0.5
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,12 @@ class SnapPose3D:
         """
         k2d = self._check_keypoints(keypoints_2d, layout)
         w, h = self._check_size(image_size)
+        far = (k2d[..., 0] < -w * FAR_OUTSIDE) | (k2d[..., 0] > w * (1 + FAR_OUTSIDE)) | \
+              (k2d[..., 1] < -h * FAR_OUTSIDE) | (k2d[..., 1] > h * (1 + FAR_OUTSIDE))
+        if far.any():
+            i, j = np.argwhere(far)[0]
+            raise ValueError(f"keypoint far outside the {w:g} x {h:g} image (frame {i}, joint {JOINT_NAMES[j]}: "
+                             f"{k2d[i, j].round(1).tolist()} px); are the coordinates in pixels?")
         if aggregation not in agg.AGGREGATIONS or aggregation in ("best_pose", "best_joint"):
             raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
         if aggregation == "reprojection" and intrinsics is None:
