@@ -108,8 +108,9 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
                "joint_std": results[i].joint_std[0].round(5).tolist(),
                "confidence": float(results[i].confidence[0]), "mpjpe_mm_vs_ground_truth": float(err[i])}
               for i in range(len(k2d))]
-    doc = {"joint_names": list(results[0].joint_names), "units": {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
-           "confidence": "m^2, mean per-coordinate variance over hypotheses"},
+    units = {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
+             "confidence": "m^2, mean per-coordinate variance over hypotheses"}
+    doc = {"joint_names": list(results[0].joint_names), "units": units,
            "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
     (out / "demo.json").write_text(json.dumps(doc, indent=1))
     save_panels(out / "demo.png", k2d, sizes, pose, hyps, sample["pose_3d"], labels)

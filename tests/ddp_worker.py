@@ -4,7 +4,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import torch  # noqa: E402
 from safetensors.torch import save_file  # noqa: E402
 
 from snappose3d.models.config import Config, ModelConfig, TrainConfig  # noqa: E402

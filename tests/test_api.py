@@ -174,3 +174,19 @@ def _cached_model(path):
 @pytest.fixture(scope="module")
 def tiny_ckpt_path(tiny_ckpt):
     return str(tiny_ckpt)
+
+
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="no shipped model in this checkout")
+def test_shipped_model_is_flip_equivariant(sample):
+    """Trained with mirrored copies, the model lifts a mirrored 2D pose to the mirrored 3D pose."""
+    from snappose3d.skeleton import flip_joints
+
+    model = SnapPose3D.load()
+    w, h = 1000, 1000
+    k2d = sample["keypoints_2d"].astype(np.float64)
+    mirrored = flip_joints(k2d - [w / 2, 0]) + [w / 2, 0]  # x -> w - x, left <-> right
+    a = model.lift(k2d, (w, h), 20, 20, seed=0).pose_3d
+    b = model.lift(mirrored, (w, h), 20, 20, seed=0).pose_3d
+    gap = np.linalg.norm(flip_joints(b) - a, axis=-1).mean() * 1000
+    scale = np.linalg.norm(a, axis=-1).mean() * 1000
+    assert gap < 40.0 and gap < 0.15 * scale

@@ -96,7 +96,7 @@ def read_expmap(path: str | Path) -> np.ndarray:
     except ValueError as exc:
         raise ValueError(f"{path}: non-numeric value ({exc})") from exc
     if values.size != len(lines) * VALUES_PER_FRAME:
-        bad = next(i for i, l in enumerate(lines) if l.count(",") != VALUES_PER_FRAME - 1)
+        bad = next(i for i, line in enumerate(lines) if line.count(",") != VALUES_PER_FRAME - 1)
         raise ValueError(f"{path}: line {bad + 1} does not hold {VALUES_PER_FRAME} values")
     return values.reshape(len(lines), VALUES_PER_FRAME)
 
@@ -169,7 +169,8 @@ def capture_centre(cams: Sequence[Camera]) -> np.ndarray:
         proj = np.eye(3) - np.outer(d, d)
         a += proj
         b += proj @ c.T
-    xy = np.linalg.lstsq(a[:2, :2], b[:2] - a[:2, 2] * 0.0, rcond=None)[0]
+    # Normal equations of sum |P_i (p - T_i)|^2 with p = (x, y, 0): the z column drops out.
+    xy = np.linalg.solve(a[:2, :2], b[:2])
     return np.array([xy[0], xy[1], 0.0])
 
 
@@ -205,9 +206,9 @@ def place_sequence(body_mm: np.ndarray, root_mm: np.ndarray, cams: Sequence[Came
             b = body @ rz.T
             r = root @ rz.T
             mid = (r[:, :2].min(0) + r[:, :2].max(0)) / 2
-            traj = (r[:, :2] - mid) * shrink - (r[:, :2] - mid)  # horizontal correction per frame
-            shift = np.concatenate([traj + centre[:2] - mid, np.zeros((len(b), 1))], 1)
-            placed = b + shift[:, None, :]
+            # Root path moved to centre + shrink * (path - mid): a per-frame horizontal shift.
+            shift = centre[:2] + (r[:, :2] - mid) * shrink - r[:, :2]
+            placed = b + np.concatenate([shift, np.zeros((len(b), 1))], 1)[:, None, :]
             placed[..., 2] -= placed[..., 2].min(-1, keepdims=True)
             margin = _min_margin(placed[sub], cams)
             if margin > best_margin:

@@ -40,7 +40,10 @@ def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("
     return out
 
 
-def confidence_curve(hyps_mm: np.ndarray, gt_mm: np.ndarray, fractions=np.linspace(0.1, 1.0, 10)) -> dict:
+RECALLS = tuple(np.round(np.linspace(0.1, 1.0, 10), 2))
+
+
+def confidence_curve(hyps_mm: np.ndarray, gt_mm: np.ndarray, fractions=RECALLS) -> dict:
     """MPJPE (median aggregation) of the most confident fraction of frames, against recall;
     Spearman rank correlation between confidence and error; MPJPE at 90 % against 100 %."""
     conf = agg.confidence(hyps_mm)

@@ -121,10 +121,9 @@ def markdown(results: dict, report: dict) -> str:
              f"K = {results['steps']}, seed {results['seed']}; "
              f"{results['seconds_per_frame'] * 1000:.1f} ms per frame.", ""]
     for metric, table in results["scores"].items():
-        groups = [g for g in ACTIONS if g in next(iter(table.values()))] or \
-            [g for g in next(iter(table.values())) if g != "average"]
-        if results["dataset"] not in ("h36m", "h36ma"):
-            groups = [g for g in next(iter(table.values())) if g != "average"]
+        present = [g for g in next(iter(table.values())) if g != "average"]
+        # Human3.6M tables keep the literature's action order; other datasets their own.
+        groups = [g for g in ACTIONS if g in present] if results["dataset"] in ("h36m", "h36ma") else present
         scale = 100.0 if metric in ("pck", "auc") else 1.0
         lines += [f"**{TITLES[metric]}**", "", "| | " + " | ".join(groups) + " | **Avg** |",
                   "|---|" + "---:|" * (len(groups) + 1)]
