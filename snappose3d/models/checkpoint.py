@@ -20,6 +20,7 @@ def _atomic(path: Path, write) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     write(tmp)
+    os.chmod(tmp, 0o644)  # writers may create 0600 files; checkpoints are meant to be shared
     os.replace(tmp, path)  # a kill during the write leaves the old file intact
 
 
