@@ -7,6 +7,15 @@ SHARED = Path(os.environ.get("SNAPPOSE3D_DATA", Path(__file__).resolve().parents
 H36M = SHARED / "h36m"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def one_torch_thread():
+    # The test models are tiny: one thread is faster than two, and it keeps the DDP and
+    # subprocess tests from oversubscribing a 2-core machine.
+    import torch
+
+    torch.set_num_threads(1)
+
+
 @pytest.fixture(scope="session")
 def h36m_dir() -> Path:
     if not (H36M / "mocap_expmap").is_dir():
