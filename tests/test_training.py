@@ -71,38 +71,43 @@ def test_cli_train_errors_are_one_line(tmp_path):
 
 
 KILL_WORKER = """
-import sys
+import os, signal, sys
 sys.path.insert(0, {tests!r})
+import torch
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.training.trainer import train
 from synthetic import synthetic_arrays
 cfg = Config("t", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100),
              TrainConfig(epochs=6, batch_size=32, val_frames=16, val_hypotheses=2, val_steps=2, threads=1))
-train(cfg, None, sys.argv[1], arrays=synthetic_arrays(1500), resume=len(sys.argv) > 2)
+if len(sys.argv) > 2 and sys.argv[2] == "--kill-at-step":
+    # SIGKILL itself in the middle of epoch 3 (46 steps an epoch), wherever that falls.
+    kill_at, original, count = int(sys.argv[3]), torch.optim.Adam.step, [0]
+    def step(self, *a, **k):
+        count[0] += 1
+        if count[0] == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return original(self, *a, **k)
+    torch.optim.Adam.step = step
+train(cfg, None, sys.argv[1], arrays=synthetic_arrays(1500), resume=sys.argv[2:] == ["--resume"])
 """
 
 
 def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
     import signal
-    import time
 
     script = tmp_path / "worker.py"
     script.write_text(KILL_WORKER.format(tests=str(Path(__file__).resolve().parent)))
     env = dict(os.environ, OMP_NUM_THREADS="1")
     subprocess.run([sys.executable, str(script), str(tmp_path / "straight")], env=env, check=True, timeout=600)
     run = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, str(script), str(run)], env=env)
+    killed = subprocess.run([sys.executable, str(script), str(run), "--kill-at-step", "115"], env=env, timeout=600)
+    assert killed.returncode == -signal.SIGKILL
     log = run / "log.csv"
-    deadline = time.time() + 300
-    while time.time() < deadline and not (log.is_file() and len(log.read_text().splitlines()) >= 3):
-        time.sleep(0.01)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    epochs_done = len(log.read_text().splitlines()) - 1
-    assert 2 <= epochs_done < 6, "the kill must land mid-run"
+    assert len(log.read_text().splitlines()) - 1 == 2  # epochs 1 and 2 finished, 3 was cut
     subprocess.run([sys.executable, str(script), str(run), "--resume"], env=env, check=True, timeout=600)
     a = load_file(str(tmp_path / "straight" / "last.safetensors"))
     b = load_file(str(run / "last.safetensors"))
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)
+    assert [r["epoch"] for r in csv.DictReader(log.open())] == [str(e) for e in range(1, 7)]
     assert not list(run.glob(".*.tmp*"))  # no half-written checkpoint left behind

@@ -106,6 +106,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
         start_epoch, best, step = st["epoch"] + 1, st["best"], st["step"]
+        if rank == 0:
+            _truncate_log(out / "log.csv", start_epoch)
     elif rank == 0:
         (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
         with (out / "log.csv").open("w", newline="") as fh:
@@ -146,10 +148,6 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         if rank == 0:
             row = [epoch + 1, step, np.mean(losses) if losses else float("nan"), val,
                    opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]
-            with (out / "log.csv").open("a", newline="") as fh:
-                csv.writer(fh).writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
-            print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
-                  f"({row[5]:.0f} samples/s)", flush=True)
             meta = {"epoch": epoch + 1, "step": step, "val_mpjpe_mm": val}
             save_weights(lifter, out / "last.safetensors", meta)
             if val < best:
@@ -158,6 +156,12 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
             save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
                                              "scheduler": sched.state_dict(), "epoch": epoch, "best": best,
                                              "step": step})
+            # The log row comes last: a kill before it redoes this epoch on resume, and the
+            # resume drops rows past the saved state, so the log never holds an epoch twice.
+            with (out / "log.csv").open("a", newline="") as fh:
+                csv.writer(fh).writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
+            print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
+                  f"({row[5]:.0f} samples/s)", flush=True)
         if last_epoch:
             break
     if world > 1:
@@ -165,3 +169,11 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         dist.destroy_process_group()
     return lifter
 
+
+def _truncate_log(path: Path, epochs_kept: int) -> None:
+    """Keep the header and the rows of the first ``epochs_kept`` epochs."""
+    if not path.is_file():
+        return
+    lines = path.read_text().splitlines()
+    kept = lines[:1] + [line for line in lines[1:] if line and int(line.split(",")[0]) <= epochs_kept]
+    path.write_text("\n".join(kept) + "\n")
