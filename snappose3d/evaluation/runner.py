@@ -50,11 +50,12 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -
     elif dataset == "3dhp":
         from ..data.mpi3dhp import load_3dhp_npz, load_3dhp_test
         rows = load_3dhp_npz(data) if data.suffix == ".npz" else load_3dhp_test(data)
-        total = len(rows["valid"])
+        total, n_valid = len(rows["valid"]), int(rows["valid"].sum())
         rows = {k: v[rows["valid"]][::stride] for k, v in rows.items()}
         rows["group"] = rows["seq"]
-        report = {"frames_total": int(total), "valid_frames": int(len(rows["k2d"]) * stride), "stride": stride,
-                  "input_2d": "ground truth annot2", "target": "univ_annot3"}
+        report = {"frames_total": int(total), "valid_frames": n_valid,
+                  "stride": stride, "input_2d": "ground truth 2D (annot2 / data_2d)",
+                  "target": "data_3d of the npz" if data.suffix == ".npz" else "univ_annot3"}
     elif dataset == "npz":
         from ..data.generic import load_generic_npz
         rows = {k: v[::stride] for k, v in load_generic_npz(data).items()}
