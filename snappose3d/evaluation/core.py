@@ -6,8 +6,6 @@ frame-weighted within a group, unweighted mean over groups under ``"average"``.
 from __future__ import annotations
 
 import numpy as np
-import torch
-from tqdm import tqdm
 
 from .. import aggregation as agg
 from ..metrics import auc, mpjpe, p_mpjpe, pck, per_action
@@ -20,10 +18,7 @@ ORACLE_ROWS = ("best_pose", "best_joint")
 def sample_all(lifter: Lifter, x: np.ndarray, hypotheses: int, steps: int, seed: int,
                batch_size: int = 64, desc: str = "sampling") -> np.ndarray:
     """(N, 17, 2) normalised 2D -> (N, H, 17, 3) metres, batched with a progress bar."""
-    gen = torch.Generator().manual_seed(seed)
-    out = [lifter.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen).numpy()
-           for i in tqdm(range(0, len(x), batch_size), desc=desc, unit="batch", leave=False)]
-    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, 17, 3))
+    return lifter.sample_numpy(x, hypotheses, steps, seed, batch_size, progress=desc)
 
 
 def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("mpjpe", "p_mpjpe"),

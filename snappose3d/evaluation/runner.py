@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import aggregation as agg
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs
 from ..inference.figures import save_panels
 from ..models.lifter import Lifter
@@ -104,8 +105,7 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
     if "sweep_hypotheses" in results:
         figures.plot_h_sweep(results["sweep_hypotheses"], out / "sweep_hypotheses.png")
         figures.plot_k_sweep(results["sweep_steps"], out / "sweep_steps.png")
-    conf = hyps.var(axis=1).mean(axis=(1, 2))
-    order = np.argsort(conf)
+    order = np.argsort(agg.confidence(hyps))
     picks = [order[0], order[len(order) // 2], order[-1]]  # most, median and least confident
     labels = [f"{lab} confident: {rows['group'][i]} frame {rows['frame'][i]}"
               for lab, i in zip(("most", "median", "least"), picks)]

@@ -5,13 +5,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from .. import aggregation as agg
 from ..camera import normalize_screen
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
-from ..skeleton import JOINT_NAMES, LAYOUTS, NUM_JOINTS, convert
+from ..skeleton import JOINT_NAMES, LAYOUTS, convert
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
@@ -70,11 +69,8 @@ class SnapPose3D:
             raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         if int(hypotheses) < 1 or int(steps) < 1:
             raise ValueError(f"hypotheses and steps must be >= 1, got {hypotheses} and {steps}")
-        x = normalize_screen(k2d, w, h).astype(np.float32)
-        gen = torch.Generator().manual_seed(int(seed))
-        hyps = np.concatenate([
-            self.lifter.sample(torch.from_numpy(x[i:i + batch_size]), int(hypotheses), int(steps), gen).numpy()
-            for i in range(0, len(x), batch_size)]).astype(np.float64) if len(x) else np.zeros((0, hypotheses, NUM_JOINTS, 3))
+        x = normalize_screen(k2d, w, h)
+        hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size)
         f = c = None
         if intrinsics is not None:
             f, c = (np.asarray(v, dtype=np.float64) for v in intrinsics)

@@ -1,6 +1,7 @@
 """A lifter: the denoiser, its diffusion, and the one call that goes from 2D to 3D hypotheses."""
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -44,6 +45,22 @@ class Lifter(nn.Module):
         if return_trajectory:
             return _root_relative(out[0]), _root_relative(out[1])
         return _root_relative(out)
+
+    def sample_numpy(self, pose_2d: np.ndarray, hypotheses: int, steps: int, seed: int = 0,
+                     batch_size: int = 64, progress: str | None = None) -> np.ndarray:
+        """:meth:`sample` over a (N, J, 2) array in batches of ``batch_size`` frames, one
+        generator seeded with ``seed`` for the whole pass: (N, H, J, 3) float64 metres.
+        ``progress`` is the label of a progress bar (None: no bar)."""
+        from tqdm import tqdm
+
+        gen = torch.Generator().manual_seed(int(seed))
+        starts = range(0, len(pose_2d), batch_size)
+        if progress is not None:
+            starts = tqdm(starts, desc=progress, unit="batch", leave=False)
+        x = np.asarray(pose_2d, dtype=np.float32)
+        out = [self.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen).numpy() for i in starts]
+        j = self.config.model.num_joints
+        return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
 
 
 def _root_relative(poses: torch.Tensor) -> torch.Tensor:

@@ -64,11 +64,9 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
              batch: int = 256) -> float:
     """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0)."""
     lifter.eval()
-    gen = torch.Generator().manual_seed(0)
-    preds = [lifter.sample(torch.from_numpy(x[i:i + batch]), hypotheses, steps, gen).mean(1).numpy()
-             for i in range(0, len(x), batch)]
+    pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)
     lifter.train()
-    return float(np.mean(mpjpe(np.concatenate(preds) * 1000, y * 1000)))
+    return float(np.mean(mpjpe(pred * 1000, y * 1000)))
 
 
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
