@@ -56,12 +56,12 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
              steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
-    from .inference.api import DEFAULT_WEIGHTS, WEIGHTS_DIR
+    from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
     from .models.checkpoint import load_lifter
 
     try:
-        if twin is None and checkpoint is None and (WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors").is_file():
-            twin = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
+        if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
+            twin = DEFAULT_TWIN_WEIGHTS
         lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
         twin_lifter = load_lifter(twin) if twin is not None else None
         rows, report = load_rows(dataset, data, stride, cache_dir)

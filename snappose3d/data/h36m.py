@@ -320,25 +320,23 @@ class H36MMocap:
         ``subject``, ``action``, ``camera`` (str) and ``frame`` (0-based) per row.
         """
         subjects = set(subjects)
-        parts: dict[str, list] = {k: [] for k in ("k2d", "p3d", "root", "wh", "subject", "action", "camera", "frame", "seq")}
-        for s in self.sequences:
-            if s.subject not in subjects:
-                continue
-            idx = np.arange(offset, len(s.world), stride)
-            w = s.world[idx].astype(np.float64)
-            for cid in cameras:
-                cam = self.cameras[(s.subject, cid)]
-                xc = cam.world_to_camera(w)
-                parts["k2d"].append(cam.project(xc).astype(np.float32))
-                parts["p3d"].append((xc - xc[:, :1]).astype(np.float32))
-                parts["root"].append(xc[:, 0].astype(np.float32))
-                parts["wh"].append(np.tile(np.array([cam.width, cam.height], np.float32), (len(idx), 1)))
-                for k, v in (("subject", s.subject), ("action", s.action), ("camera", cid), ("seq", s.name)):
-                    parts[k].append(np.full(len(idx), v))
-                parts["frame"].append(idx)
-        if not parts["k2d"]:
+        parts = [self.camera_rows(s, cid, np.arange(offset, len(s.world), stride))
+                 for s in self.sequences if s.subject in subjects for cid in cameras]
+        if not parts:
             raise ValueError(f"no sequences for subjects {sorted(subjects)}")
-        return {k: np.concatenate(v) for k, v in parts.items()}
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def camera_rows(self, seq: Sequence3D, camera_id: str, frames: np.ndarray) -> dict[str, np.ndarray]:
+        """The given 0-based ``frames`` of ``seq`` seen by one camera, keyed as :meth:`views`."""
+        frames = np.asarray(frames)
+        cam = self.cameras[(seq.subject, camera_id)]
+        xc = cam.world_to_camera(seq.world[frames].astype(np.float64))
+        n = len(frames)
+        return {"k2d": cam.project(xc).astype(np.float32), "p3d": (xc - xc[:, :1]).astype(np.float32),
+                "root": xc[:, 0].astype(np.float32),
+                "wh": np.tile(np.array([cam.width, cam.height], np.float32), (n, 1)),
+                "subject": np.full(n, seq.subject), "action": np.full(n, seq.action),
+                "camera": np.full(n, camera_id), "frame": frames, "seq": np.full(n, seq.name)}
 
 
 def normalized_inputs(k2d: np.ndarray, wh: np.ndarray) -> np.ndarray:

@@ -84,19 +84,9 @@ def select(mocap: H36MMocap, refs: list[FrameRef]) -> tuple[dict[str, np.ndarray
             missing[label] = missing.get(label, 0) + 1
             continue
         wanted.setdefault((r.subject, r.action, seq.subaction, r.camera), []).append(r.frame)
-    parts: dict[str, list] = {}
-    for (subject, action, sub, camera), frames in sorted(wanted.items()):
-        seq = by_key[(subject, action, sub)]
-        cam = mocap.camera(subject, camera)
-        xc = cam.world_to_camera(seq.world[frames].astype(np.float64))
-        row = {"k2d": cam.project(xc).astype(np.float32), "p3d": (xc - xc[:, :1]).astype(np.float32),
-               "wh": np.tile(np.array([cam.width, cam.height], np.float32), (len(frames), 1)),
-               "subject": np.full(len(frames), subject), "action": np.full(len(frames), action),
-               "camera": np.full(len(frames), camera), "seq": np.full(len(frames), seq.name),
-               "frame": np.asarray(frames)}
-        for k, v in row.items():
-            parts.setdefault(k, []).append(v)
-    rows = {k: np.concatenate(v) for k, v in parts.items()}
+    parts = [mocap.camera_rows(by_key[(subject, action, sub)], camera, frames)
+             for (subject, action, sub, camera), frames in sorted(wanted.items())]
+    rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else {}
     covered = int(sum(len(v) for v in wanted.values()))
     report = {"listed": len(refs), "covered": covered, "missing_frames": len(refs) - covered,
               "missing_sequences": dict(sorted(missing.items()))}

@@ -14,6 +14,7 @@ from ..skeleton import JOINT_NAMES, LAYOUTS, convert
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
+DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
 # size: beyond it the input is almost surely in another unit (normalised, or another image).
 FAR_OUTSIDE = 0.5
