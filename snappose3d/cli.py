@@ -22,14 +22,17 @@ def main() -> None:
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Where the placed mocap is cached (default $SNAPPOSE3D_CACHE or ~/.cache/snappose3d).")
 @click.option("--max-steps", type=int, default=None, help="Stop after this many optimiser steps (smoke runs).")
-def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path | None, max_steps: int | None) -> None:
+@click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Fine-tune: start from this checkpoint's weights (new tensors keep their initialisation).")
+def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path | None, max_steps: int | None,
+          init: Path | None) -> None:
     """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8)."""
     from .models.config import load_config
     from .training.trainer import train as run
 
     try:
         cfg = load_config(config_name)
-        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps)
+        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
 
@@ -51,21 +54,30 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
 @click.option("--sweeps/--no-sweeps", default=False, show_default=True,
               help="Also sweep H (1..200) and K (1..50) on a random subset of frames.")
 @click.option("--sweep-frames", type=click.IntRange(min=1), default=200, show_default=True)
+@click.option("--hidden-joints", default="", help="Also score with k random joints hidden, e.g. 1,2,3 (visibility models).")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
 def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, out: Path, hypotheses: int,
-             steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, cache_dir: Path | None) -> None:
+             steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
+             cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
     from .models.checkpoint import load_lifter
 
     try:
+        hidden = tuple(int(v) for v in hidden_joints.replace(" ", "").split(",") if v)
+    except ValueError as exc:
+        raise click.BadParameter(f"a comma-separated list of integers, got {hidden_joints!r}",
+                                 param_hint="--hidden-joints") from exc
+    if any(not 1 <= k <= 16 for k in hidden):
+        raise click.BadParameter("each count must be between 1 and 16", param_hint="--hidden-joints")
+    try:
         if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
             twin = DEFAULT_TWIN_WEIGHTS
         lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
         twin_lifter = load_lifter(twin) if twin is not None else None
         rows, report = load_rows(dataset, data, stride, cache_dir)
-        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out)
+        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     write(res, report, out)
@@ -117,6 +129,74 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
     for f in frames:
         click.echo(f"{f['label']}: MPJPE {f['mpjpe_mm_vs_ground_truth']:.1f} mm, confidence {f['confidence']:.2e} m^2")
     click.echo(f"wrote {out / 'demo.json'} and {out / 'demo.png'}")
+
+
+@main.command()
+@click.option("--onnx", "onnx_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Where to write the ONNX model (one denoising step; see the README).")
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Diffusion checkpoint to export (default: the shipped model).")
+def export(onnx_path: Path, checkpoint: Path | None) -> None:
+    """Export a diffusion lifter to ONNX; `SnapPose3D.load(PATH)` and `--checkpoint PATH` run it."""
+    from .inference.api import DEFAULT_WEIGHTS
+    from .inference.onnx import export_onnx
+    from .models.checkpoint import load_lifter
+
+    try:
+        path = export_onnx(load_lifter(checkpoint or DEFAULT_WEIGHTS), onnx_path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"wrote {path}")
+
+
+@main.command()
+@click.argument("source", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for <name>.json and the pictures (<name>.png per image, <name>.mp4 for a video).")
+@click.option("--keypoints", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="2D keypoints to use instead of the detector: COCO-style .json or .npz (see the README).")
+@click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Lifter checkpoint (default: the shipped model).")
+@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
+@click.option("--max-people", type=click.IntRange(min=1), default=4, show_default=True, help="Per frame.")
+@click.option("--batch-frames", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Video frames lifted together (throughput).")
+@click.option("--min-visibility", type=click.FloatRange(0, 1), default=0.5, show_default=True,
+              help="Joints the detector scores below this are hidden from the lifter (0: use every position).")
+@click.option("--pictures/--no-pictures", default=True, show_default=True)
+def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None, checkpoint: Path | None,
+            hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int, batch_frames: int,
+            min_visibility: float, pictures: bool) -> None:
+    """3D poses of the people in SOURCE: an image, a folder of images or a video."""
+    from .inference.api import SnapPose3D
+    from .inference.detect import KeypointFile, MediaPipeDetector
+    from .inference.media import Media
+    from .inference.predict import predict as run
+
+    try:
+        media = Media(source)
+        model = SnapPose3D.load(checkpoint)
+        detector = KeypointFile(keypoints, layout) if keypoints else MediaPipeDetector(max_people)
+        try:
+            summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
+                          min_visibility=min_visibility)
+        finally:
+            detector.close()
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"{summary.frames} frame(s), {summary.people} people found, {summary.lifted} lifted")
+    for path in summary.written[:10]:
+        click.echo(f"wrote {path}")
+    if len(summary.written) > 10:
+        click.echo(f"... and {len(summary.written) - 10} more files in {out}")
+    if summary.skipped:
+        for name, why in summary.skipped:
+            click.echo(f"skipped {name}: {why}", err=True)
+        raise click.ClickException(f"{len(summary.skipped)} input file(s) could not be read")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,7 +26,7 @@ class PoseDiffusion:
                                              beta_schedule=cfg.beta_schedule, clip_sample=False,
                                              prediction_type=cfg.prediction_type)
 
-    def _sampling_scheduler(self, steps: int) -> DDIMScheduler:
+    def sampling_scheduler(self, steps: int) -> DDIMScheduler:
         # A fresh scheduler per call: set_timesteps mutates it, and callers may interleave.
         # The clean-pose estimate is clipped to +-CLIP_M metres (no joint lies farther from the
         # pelvis): at the noisiest steps alpha_bar is tiny and an unclipped estimate can explode.
@@ -61,7 +61,7 @@ class PoseDiffusion:
         b, _, j, _ = context.shape
         ctx = context.repeat_interleave(hypotheses, dim=0)
         x = torch.randn((b * hypotheses, j, 3), generator=generator, dtype=context.dtype).to(context.device)
-        sched = self._sampling_scheduler(steps)
+        sched = self.sampling_scheduler(steps)
         trajectory = []
         for t in sched.timesteps:
             pred = model(ctx, x, t.expand(b * hypotheses).to(context.device))

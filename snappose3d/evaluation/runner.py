@@ -19,7 +19,7 @@ from ..inference.figures import save_panels
 from ..models.lifter import Lifter
 from . import figures
 from .core import confidence_curve, sample_all, score
-from .sweeps import sweep_hypotheses, sweep_steps
+from .sweeps import sweep_hidden, sweep_hypotheses, sweep_steps
 
 DATASETS = ("h36m", "h36ma", "3dhp", "npz")
 METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"),
@@ -72,8 +72,9 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -
 
 def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
-             out: Path | None = None) -> dict:
-    """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures."""
+             out: Path | None = None, hidden: tuple[int, ...] = ()) -> dict:
+    """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures.
+    ``hidden``: also score with that many random joints hidden (needs a visibility model)."""
     x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
@@ -94,6 +95,10 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     if sweeps:
         results["sweep_hypotheses"] = sweep_hypotheses(lifter, x[sub], gt[sub], steps=steps, seed=seed)
         results["sweep_steps"] = sweep_steps(lifter, x[sub], gt[sub], hypotheses=hypotheses, seed=seed)
+    if hidden:
+        if not lifter.config.model.visibility:
+            raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
+        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed)
     if out is not None:
         _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out))
     return results
@@ -146,6 +151,16 @@ def markdown(results: dict, report: dict) -> str:
                   "| K | " + " | ".join(map(str, k["K"])) + " |", "|---|" + "---:|" * len(k["K"]),
                   "| MPJPE | " + " | ".join(f"{v:.1f}" for v in k["median"]) + " |",
                   "| ms/frame | " + " | ".join(f"{v * 1000:.1f}" for v in k["seconds_per_frame"]) + " |", ""]
+    if "sweep_hidden" in results:
+        s = results["sweep_hidden"]
+        lines += [f"**Hidden joints** (k random joints of every frame hidden; M, H = {s['hypotheses']}, "
+                  f"K = {s['steps']}; mm)", "", "| hidden joints | " + " | ".join(map(str, s["hidden"])) + " |",
+                  "|---|" + "---:|" * len(s["hidden"])]
+        for key, name in (("mpjpe", "MPJPE, all joints"), ("p_mpjpe", "P-MPJPE"),
+                          ("mpjpe_hidden_joints", "MPJPE of the hidden joints"),
+                          ("mpjpe_visible_joints", "MPJPE of the visible joints")):
+            lines.append(f"| {name} | " + " | ".join("-" if v != v else f"{v:.1f}" for v in s[key]) + " |")
+        lines.append("")
     if report:
         lines += ["Data: " + "; ".join(f"{k} {v}" for k, v in report.items()), ""]
     return "\n".join(lines)

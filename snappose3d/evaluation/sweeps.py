@@ -1,4 +1,4 @@
-"""MPJPE against the number of hypotheses H and the number of DDIM steps K."""
+"""MPJPE against the number of hypotheses H, the number of DDIM steps K and the number of hidden joints."""
 from __future__ import annotations
 
 import time
@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from .. import aggregation as agg
-from ..metrics import mpjpe
+from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter
 from .core import sample_all
 
@@ -37,4 +37,25 @@ def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, h
         hyps = sample_all(lifter, x, hypotheses, k, seed, desc=f"K = {k}") * 1000
         out["seconds_per_frame"].append((time.perf_counter() - t0) / max(len(x), 1))
         out["median"].append(float(np.nanmean(mpjpe(agg.median(hyps), gt_mm))))
+    return out
+
+
+def sweep_hidden(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,
+                 steps: int, seed: int = 0) -> dict:
+    """MPJPE (M) with exactly k random joints of every frame hidden, k in ``counts``: over
+    all joints, over the hidden ones and over the visible ones. The same joints are drawn
+    for every model (a generator seeded with (seed, k))."""
+    out = {"hidden": list(counts), "hypotheses": hypotheses, "steps": steps, "mpjpe": [], "p_mpjpe": [],
+           "mpjpe_hidden_joints": [], "mpjpe_visible_joints": []}
+    n, j = x.shape[:2]
+    for k in counts:
+        rng = np.random.default_rng([seed, k])
+        visible = np.argsort(rng.random((n, j)), axis=1).argsort(axis=1) >= k  # k distinct joints a frame
+        pose = agg.median(lifter.sample_numpy(x, hypotheses, steps, seed, progress=f"{k} hidden",
+                                              visible=None if k == 0 else visible) * 1000)
+        err = np.linalg.norm(pose - gt_mm, axis=-1)  # (N, J)
+        out["mpjpe"].append(float(err.mean()))
+        out["p_mpjpe"].append(float(np.mean(p_mpjpe(pose, gt_mm))))
+        out["mpjpe_hidden_joints"].append(float(err[~visible].mean()) if k else float("nan"))
+        out["mpjpe_visible_joints"].append(float(err[visible].mean()))
     return out

@@ -10,7 +10,7 @@ from .. import aggregation as agg
 from ..camera import normalize_screen
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
-from ..skeleton import JOINT_NAMES, LAYOUTS, convert
+from ..skeleton import JOINT_NAMES, LAYOUTS, convert, convert_scores
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
@@ -18,6 +18,8 @@ DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
 # size: beyond it the input is almost surely in another unit (normalised, or another image).
 FAR_OUTSIDE = 0.5
+# A joint whose visibility score is below this is hidden from the lifter.
+VISIBLE_THRESHOLD = 0.5
 
 
 @dataclass(frozen=True)
@@ -28,38 +30,55 @@ class LiftResult:
     hypotheses: np.ndarray  # (N, H, 17, 3)
     joint_std: np.ndarray  # (N, 17) metres
     confidence: np.ndarray  # (N,) mean per-coordinate variance, m^2 (lower = surer)
+    visible: np.ndarray  # (N, 17) bool: the joints the lifter saw
     joint_names: tuple[str, ...] = JOINT_NAMES
 
 
 class SnapPose3D:
     """A loaded lifter with input checking, batching, aggregation and confidence."""
 
-    def __init__(self, lifter: Lifter):
+    def __init__(self, lifter: Lifter):  # or an onnx.OnnxLifter: the same sample_numpy and config
         self.lifter = lifter.eval()
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "SnapPose3D":
-        """The shipped model, or a checkpoint written by ``snappose3d train``."""
+    def load(cls, path: str | Path | None = None, threads: int = 0) -> "SnapPose3D":
+        """The shipped model, a checkpoint written by ``snappose3d train``, or an ONNX export
+        (``.onnx``, run by ONNX Runtime with ``threads`` threads, 0 = its default)."""
+        if path is not None and Path(path).suffix.lower() == ".onnx":
+            from .onnx import OnnxLifter
+
+            return cls(OnnxLifter(path, threads))
         return cls(load_lifter(DEFAULT_WEIGHTS if path is None else path))
 
     @property
     def is_diffusion(self) -> bool:
         return self.lifter.diffusion is not None
 
+    @property
+    def max_hidden_joints(self) -> int:
+        """How many of the 17 joints may be hidden in one frame (0: the model needs them all)."""
+        cfg = self.lifter.config
+        return cfg.train.hide_max_joints if cfg.model.visibility else 0
+
     def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = 20,
              steps: int = 20, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
-             batch_size: int = 256) -> LiftResult:
+             batch_size: int = 256, visible: np.ndarray | None = None) -> LiftResult:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).
 
         ``image_size`` is (width, height) in pixels. ``aggregation`` is average, median,
-        random or (with ``intrinsics=((fx, fy), (cx, cy))``) reprojection. The same seed
-        gives the same hypotheses on the same machine.
+        random or (with ``intrinsics=((fx, fy), (cx, cy))``) reprojection. ``visible`` is
+        an (N, K) mask, booleans or scores (a joint scoring below VISIBLE_THRESHOLD is
+        hidden); a hidden joint's coordinates are ignored and may be NaN, and a derived
+        joint is hidden when one of its sources is. The same seed gives the same
+        hypotheses on the same machine.
         """
-        k2d = self._check_keypoints(keypoints_2d, layout)
+        vis = self._check_visible(visible, keypoints_2d, layout)
+        k2d = self._check_keypoints(keypoints_2d, layout, vis)
         w, h = self._check_size(image_size)
         far = (k2d[..., 0] < -w * FAR_OUTSIDE) | (k2d[..., 0] > w * (1 + FAR_OUTSIDE)) | \
               (k2d[..., 1] < -h * FAR_OUTSIDE) | (k2d[..., 1] > h * (1 + FAR_OUTSIDE))
+        far &= vis
         if far.any():
             i, j = np.argwhere(far)[0]
             raise ValueError(f"keypoint far outside the {w:g} x {h:g} image (frame {i}, joint {JOINT_NAMES[j]}: "
@@ -70,17 +89,27 @@ class SnapPose3D:
             raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         if int(hypotheses) < 1 or int(steps) < 1:
             raise ValueError(f"hypotheses and steps must be >= 1, got {hypotheses} and {steps}")
-        x = normalize_screen(k2d, w, h)
-        hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size)
+        hidden_count = (~vis).sum(1)
+        if hidden_count.max(initial=0) > self.max_hidden_joints:
+            i = int(np.argmax(hidden_count))
+            names = ", ".join(JOINT_NAMES[j] for j in np.flatnonzero(~vis[i]))
+            if self.max_hidden_joints == 0:
+                raise ValueError(f"frame {i} hides {names}, but this model was trained without a visibility mask "
+                                 "and needs all 17 joints")
+            raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
+                             f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
+        x = normalize_screen(np.where(vis[..., None], k2d, 0.0), w, h)  # hidden coordinates are never read
+        hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
+                                        visible=None if vis.all() else vis)
         f = c = None
         if intrinsics is not None:
             f, c = (np.asarray(v, dtype=np.float64) for v in intrinsics)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
-                          confidence=agg.confidence(hyps))
+                          confidence=agg.confidence(hyps), visible=vis)
 
     @staticmethod
-    def _check_keypoints(keypoints_2d: np.ndarray, layout: str) -> np.ndarray:
+    def _as_keypoints(keypoints_2d: np.ndarray, layout: str) -> np.ndarray:
         if layout not in LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
         try:
@@ -90,14 +119,36 @@ class SnapPose3D:
         n_src = LAYOUTS[layout].num_joints
         if k.ndim != 3 or k.shape[1:] != (n_src, 2):
             raise ValueError(f"keypoints_2d must have shape (N, {n_src}, 2) for layout {layout!r}, got {k.shape}")
-        if not np.isfinite(k).all():
-            bad = np.argwhere(~np.isfinite(k).all(-1))[0]
-            raise ValueError(f"keypoints_2d holds NaN or infinite values (first at frame {bad[0]}, joint {bad[1]})")
-        k = convert(k, layout)
-        if np.isnan(k).any():
-            missing = [JOINT_NAMES[j] for j in np.flatnonzero(np.isnan(k[0]).any(-1))]
-            raise ValueError(f"layout {layout!r} lacks joints the lifter needs: {', '.join(missing)}")
         return k
+
+    def _check_visible(self, visible, keypoints_2d, layout: str) -> np.ndarray:
+        """(N, 17) bool in the H36M order: all True when ``visible`` is None."""
+        k = self._as_keypoints(keypoints_2d, layout)
+        if visible is None:
+            return np.ones((len(k), len(JOINT_NAMES)), bool)
+        try:
+            v = np.asarray(visible, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"visible is not a numeric or boolean array: {exc}") from exc
+        if v.shape != k.shape[:2]:
+            raise ValueError(f"visible must have shape {k.shape[:2]} (frames, joints of layout {layout!r}), got {v.shape}")
+        if not np.isfinite(v).all():
+            raise ValueError("visible holds NaN or infinite values")
+        return convert_scores(v, layout) >= VISIBLE_THRESHOLD
+
+    @classmethod
+    def _check_keypoints(cls, keypoints_2d: np.ndarray, layout: str, visible: np.ndarray) -> np.ndarray:
+        k = cls._as_keypoints(keypoints_2d, layout)
+        spec = LAYOUTS[layout]
+        if spec.missing:
+            raise ValueError(f"layout {layout!r} lacks joints the lifter needs: {', '.join(spec.missing)}")
+        k17 = convert(k, layout)
+        bad = ~np.isfinite(k17).all(-1) & visible
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise ValueError(f"keypoints_2d holds NaN or infinite values at a visible joint (first at frame {i}, "
+                             f"joint {JOINT_NAMES[j]}); hide it with visible= or give its position")
+        return k17
 
     @staticmethod
     def _check_size(image_size) -> tuple[float, float]:

@@ -74,3 +74,57 @@ def save_panels(path: str | Path, k2d: np.ndarray, image_size, pose: np.ndarray,
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _segments(poses: np.ndarray) -> np.ndarray:
+    """(..., 17, D) -> (n, 2, D) bone segments, for line collections."""
+    p = np.asarray(poses).reshape(-1, *poses.shape[-2:])
+    return np.concatenate([p[:, [a, b]] for a, b in BONES])
+
+
+def render_people(image: np.ndarray, people: list[dict], size_in: tuple[float, float] = (12.0, 6.0),
+                  dpi: int = 100) -> np.ndarray:
+    """The frame with each person's 2D pose and number, beside one 3D view in which the
+    lifted people stand 1 m apart in their left-to-right image order, each with the cloud
+    of their hypotheses. ``people`` holds the per-person dicts of ``snappose3d predict``
+    (``keypoints_2d``, ``visible``, ``pose_3d``, ``hypotheses``; ``pose_3d`` None when not
+    lifted). Returns an RGB uint8 image of ``size_in`` x ``dpi`` pixels."""
+    from matplotlib.collections import LineCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    colours = [_bone_colour(c) for _, c in BONES]
+    fig = plt.figure(figsize=size_in, dpi=dpi)
+    ax = fig.add_axes((0.0, 0.0, 0.5, 1.0))
+    ax.imshow(image)
+    ax.set_axis_off()
+    lifted = [p for p in people if p["pose_3d"] is not None]
+    for n, p in enumerate(people, start=1):
+        k = np.array([[np.nan, np.nan] if v is None else v for v in p["keypoints_2d"]], dtype=float)
+        k[~np.asarray(p["visible"], bool)] = np.nan  # hidden joints are not drawn
+        ax.add_collection(LineCollection(_segments(k), colors=colours, linewidths=2))
+        x0, y0 = p["box"][:2]
+        ax.text(x0, y0, str(n), color="w", fontsize=12, weight="bold", va="bottom",
+                bbox={"facecolor": "k", "alpha": 0.6, "pad": 1})
+    ax3 = fig.add_axes((0.5, 0.0, 0.5, 1.0), projection="3d")
+    half = max(1.0, 0.5 * len(lifted) + 0.25)
+    for i, p in enumerate(lifted):
+        shift = np.array([(i - (len(lifted) - 1) / 2) * 1.0, 0.0, 0.0])
+        hyps = _to_plot(np.asarray(p["hypotheses"]) + shift)
+        ax3.add_collection3d(Line3DCollection(_segments(hyps), colors="0.6", linewidths=0.5, alpha=0.35))
+        pose = _to_plot(np.asarray(p["pose_3d"]) + shift)
+        ax3.add_collection3d(Line3DCollection(_segments(pose), colors=colours, linewidths=2.5))
+        ax3.text(*pose[10], str(people.index(p) + 1), fontsize=12, weight="bold")
+    ax3.set_xlim(-half, half)
+    ax3.set_ylim(-half, half)
+    ax3.set_zlim(-1.0, 1.0)
+    ax3.set_box_aspect((2 * half, 2 * half, 2.0))
+    ax3.view_init(elev=15, azim=-80)
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("depth (m)")
+    ax3.set_zlabel("up (m)")
+    n_lifted = f"{len(lifted)} of {len(people)} lifted" if len(lifted) != len(people) else f"{len(people)} lifted"
+    ax3.set_title(f"3D, root-relative; grey: hypotheses ({n_lifted})" if people else "no person found")
+    fig.canvas.draw()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    plt.close(fig)
+    return rgb

@@ -28,6 +28,9 @@ class ModelConfig:
     mlp_ratio: float = 2.0
     dropout: float = 0.0
     context_channels: int = 1  # the pose channel; the image branch adds L = 4
+    # Hidden joints (a visibility mask) replace their projected 2D by a learned mask token in
+    # the pose channel; without it the model needs every joint.
+    visibility: bool = False
     pose_scale: float = 3.0  # 3D poses (metres) are multiplied by this inside the model
     # diffusion (ignored by the regression twin)
     train_timesteps: int = 1000
@@ -53,14 +56,27 @@ class TrainConfig:
     batch_size: int = 128
     lr: float = 6e-4
     lr_decay: float = 0.993
+    # Linear warm-up of the learning rate over this many steps: Adam's first steps are full
+    # size whatever the gradient, which knocks a trained model about when fine-tuning.
+    warmup_steps: int = 0
     flip: bool = True
     frame_stride: int = 1  # an epoch visits every frame_stride-th frame (random phase per epoch)
     val_every: int = 1  # epochs
     val_frames: int = 2000
     val_hypotheses: int = 5
     val_steps: int = 5
+    # Joint dropout (models with visibility): this fraction of the training rows hides
+    # 1..hide_max_joints random joints; inference accepts up to hide_max_joints hidden.
+    hide_fraction: float = 0.0
+    hide_max_joints: int = 0
     seed: int = 0
     threads: int = 0  # torch threads per process; 0 = torch's default
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.hide_fraction <= 1.0:
+            raise ValueError(f"train.hide_fraction must be in [0, 1], got {self.hide_fraction}")
+        if self.hide_max_joints < 0 or (self.hide_fraction > 0) != (self.hide_max_joints > 0):
+            raise ValueError("train.hide_fraction and train.hide_max_joints must both be set (> 0) or both be 0")
 
 
 @dataclass(frozen=True)
@@ -68,6 +84,12 @@ class Config:
     name: str
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        if self.train.hide_max_joints and not self.model.visibility:
+            raise ValueError("joint dropout (train.hide_*) needs model.visibility = true")
+        if self.train.hide_max_joints >= self.model.num_joints:
+            raise ValueError("train.hide_max_joints must leave at least one joint visible")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

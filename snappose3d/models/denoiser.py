@@ -41,6 +41,8 @@ class Denoiser(nn.Module):
         self.diffusion = cfg.objective == "diffusion"
         self.channels = cfg.context_channels + (1 if self.diffusion else 0)
         self.pose2d_proj = nn.Linear(2, d)
+        if cfg.visibility:
+            self.mask_token = nn.Parameter(torch.zeros(d))
         self.joint_embed = nn.Parameter(torch.zeros(1, 1, j, d))
         self.channel_embed = nn.Parameter(torch.zeros(1, self.channels, 1, d))
         if self.diffusion:
@@ -55,9 +57,19 @@ class Denoiser(nn.Module):
         nn.init.normal_(self.joint_embed, std=0.02)
         nn.init.normal_(self.channel_embed, std=0.02)
 
-    def encode_context(self, pose_2d: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, J, 2) screen-normalised 2D [+ (B, L, J, d) visual channels] -> (B, C, J, d)."""
-        ctx = self.pose2d_proj(pose_2d)[:, None]
+    def encode_context(self, pose_2d: torch.Tensor, visible: torch.Tensor | None = None,
+                       extra: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] [+ (B, L, J, d) visual
+        channels] -> (B, C, J, d). A hidden joint's coordinates are ignored (they may be NaN):
+        its pose-channel entry is the learned mask token."""
+        if visible is not None and not bool(visible.all()):
+            if not self.cfg.visibility:
+                raise ValueError("this model was trained without a visibility mask and needs every joint visible")
+            hidden = ~visible.bool()[..., None]
+            proj = self.pose2d_proj(pose_2d.masked_fill(hidden, 0.0))
+            ctx = torch.where(hidden, self.mask_token.to(proj.dtype), proj)[:, None]
+        else:
+            ctx = self.pose2d_proj(pose_2d)[:, None]
         if extra is not None:
             ctx = torch.cat([ctx, extra], dim=1)
         if ctx.shape[1] != self.cfg.context_channels:

@@ -19,15 +19,16 @@ class Lifter(nn.Module):
         self.denoiser = Denoiser(config.model)
         self.diffusion = PoseDiffusion(config.model) if self.denoiser.diffusion else None
 
-    def forward(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor,
-                generator: torch.Generator | None = None) -> torch.Tensor:
+    def forward(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
+                visible: torch.Tensor | None = None) -> torch.Tensor:
         """The training loss (forward is the loss so that DDP can wrap the lifter)."""
-        return self.loss(pose_2d, pose_3d, generator)
+        return self.loss(pose_2d, pose_3d, generator, visible)
 
-    def loss(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor,
-             generator: torch.Generator | None = None) -> torch.Tensor:
-        """Training loss: MSE on the noise (diffusion) or MPJPE in metres (twin)."""
-        ctx = self.denoiser.encode_context(pose_2d)
+    def loss(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
+             visible: torch.Tensor | None = None) -> torch.Tensor:
+        """Training loss: MSE on the noise (diffusion) or MPJPE in metres (twin). ``visible``
+        (B, J) bool hides joints of the 2D input; the 3D target keeps them all."""
+        ctx = self.denoiser.encode_context(pose_2d, visible)
         if self.diffusion is not None:
             return self.diffusion.loss(self.denoiser, ctx, pose_3d, generator)
         pred = self.denoiser(ctx) / self.config.model.pose_scale
@@ -35,9 +36,11 @@ class Lifter(nn.Module):
 
     @torch.no_grad()
     def sample(self, pose_2d: torch.Tensor, hypotheses: int = 20, steps: int = 20,
-               generator: torch.Generator | None = None, return_trajectory: bool = False):
-        """(B, J, 2) screen-normalised 2D -> (B, H, J, 3) root-relative camera-frame metres."""
-        ctx = self.denoiser.encode_context(pose_2d)
+               generator: torch.Generator | None = None, return_trajectory: bool = False,
+               visible: torch.Tensor | None = None):
+        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] -> (B, H, J, 3)
+        root-relative camera-frame metres."""
+        ctx = self.denoiser.encode_context(pose_2d, visible)
         if self.diffusion is None:
             pose = _root_relative((self.denoiser(ctx) / self.config.model.pose_scale)[:, None])
             return (pose, pose[None]) if return_trajectory else pose
@@ -47,10 +50,11 @@ class Lifter(nn.Module):
         return _root_relative(out)
 
     def sample_numpy(self, pose_2d: np.ndarray, hypotheses: int, steps: int, seed: int = 0,
-                     batch_size: int = 64, progress: str | None = None) -> np.ndarray:
-        """:meth:`sample` over a (N, J, 2) array in batches of ``batch_size`` frames, one
-        generator seeded with ``seed`` for the whole pass: (N, H, J, 3) float64 metres.
-        ``progress`` is the label of a progress bar (None: no bar)."""
+                     batch_size: int = 64, progress: str | None = None,
+                     visible: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`sample` over a (N, J, 2) array [and (N, J) bool visibility] in batches of
+        ``batch_size`` frames, one generator seeded with ``seed`` for the whole pass:
+        (N, H, J, 3) float64 metres. ``progress`` labels a progress bar (None: no bar)."""
         from tqdm import tqdm
 
         gen = torch.Generator().manual_seed(int(seed))
@@ -58,7 +62,9 @@ class Lifter(nn.Module):
         if progress is not None:
             starts = tqdm(starts, desc=progress, unit="batch", leave=False)
         x = np.asarray(pose_2d, dtype=np.float32)
-        out = [self.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen).numpy() for i in starts]
+        vis = None if visible is None else torch.from_numpy(np.asarray(visible, dtype=bool))
+        out = [self.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen,
+                           visible=None if vis is None else vis[i:i + batch_size]).float().numpy() for i in starts]
         j = self.config.model.num_joints
         return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
 

@@ -60,6 +60,43 @@ def flip_batch(x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarr
     return x, y
 
 
+def learning_rate(tc, epoch: int, step: int) -> float:
+    """The paper's schedule, lr x decay^epoch, after a linear warm-up over ``warmup_steps``."""
+    warm = min(1.0, (step + 1) / tc.warmup_steps) if tc.warmup_steps > 0 else 1.0
+    return tc.lr * tc.lr_decay ** epoch * warm
+
+
+def hide_joints(rng: np.random.Generator, n: int, num_joints: int, fraction: float, max_joints: int) -> np.ndarray:
+    """Joint dropout: (n, num_joints) visibility with ``fraction`` of the rows hiding
+    1..``max_joints`` (uniform) distinct random joints."""
+    visible = np.ones((n, num_joints), bool)
+    if fraction <= 0 or max_joints <= 0:
+        return visible
+    rows = rng.random(n) < fraction
+    k = rng.integers(1, max_joints + 1, size=n)
+    rank = np.argsort(np.argsort(rng.random((n, num_joints)), axis=1), axis=1)  # a random permutation per row
+    visible[rows] = rank[rows] >= k[rows, None]
+    return visible
+
+
+def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
+    """Start from another checkpoint's weights (fine-tuning); tensors it lacks (e.g. a new
+    mask token) keep their initialisation and are returned. Shape mismatches are errors."""
+    from safetensors.torch import load_file
+
+    from ..models.checkpoint import read_metadata
+
+    read_metadata(path)  # a clear error for a file that is not a snappose3d checkpoint
+    state, own = load_file(str(path)), lifter.state_dict()
+    unexpected = sorted(set(state) - set(own))
+    if unexpected:
+        raise ValueError(f"{path}: tensors not in this model: {unexpected[:5]}")
+    for k, v in state.items():
+        if v.shape != own[k].shape:
+            raise ValueError(f"{path}: tensor {k!r} has shape {tuple(v.shape)}, this model needs {tuple(own[k].shape)}")
+    return sorted(lifter.load_state_dict(state, strict=False).missing_keys)
+
+
 def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, steps: int,
              batch: int = 256) -> float:
     """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0)."""
@@ -71,11 +108,12 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
 
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
-          max_steps: int | None = None) -> Lifter:
+          max_steps: int | None = None, init: str | Path | None = None) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the trained lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
-    ``max_steps`` stops early (a smoke run) after that many optimiser steps.
+    ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
+    checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights).
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -94,15 +132,17 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
 
     torch.manual_seed(tc.seed)
     lifter = Lifter(config)
+    if init is not None and not (resume and (out / "state.pt").is_file()):
+        fresh = load_initial_weights(lifter, init)
+        if rank == 0:
+            print(f"initialised from {init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
     opt = torch.optim.Adam(lifter.parameters(), lr=tc.lr)
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=tc.lr_decay)
     start_epoch, best, step = 0, float("inf"), 0
     state_path = out / "state.pt"
     if resume and state_path.is_file():
         st = load_training_state(state_path)
         lifter.load_state_dict(st["model"])
         opt.load_state_dict(st["optimizer"])
-        sched.load_state_dict(st["scheduler"])
         start_epoch, best, step = st["epoch"] + 1, st["best"], st["step"]
         if rank == 0:
             _truncate_log(out / "log.csv", start_epoch)
@@ -120,6 +160,7 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         rows = rng.permutation(rows)
         n_batches = len(rows) // tc.batch_size
         flips = rng.random(len(rows)) < 0.5 if tc.flip else np.zeros(len(rows), bool)
+        visible = hide_joints(rng, len(rows), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
         gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
         lifter.train()
         t0, losses = time.time(), []
@@ -127,7 +168,10 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         for b in bar:
             sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
             x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
-            loss = model(torch.from_numpy(x), torch.from_numpy(y), gen)  # forward() = loss, for DDP
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(tc, epoch, step)
+            vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
+            loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)  # forward() = loss, for DDP
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -137,7 +181,6 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
                             samples_s=f"{(b + 1) * tc.batch_size / (time.time() - t0):.0f}")
             if max_steps is not None and step >= max_steps:
                 break
-        sched.step()
         seconds = time.time() - t0
         val = float("nan")
         last_epoch = epoch == tc.epochs - 1 or (max_steps is not None and step >= max_steps)
@@ -152,7 +195,7 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
                 best = val
                 save_weights(lifter, out / "best.safetensors", meta)
             save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
-                                             "scheduler": sched.state_dict(), "epoch": epoch, "best": best,
+                                             "epoch": epoch, "best": best,
                                              "step": step})
             # The log row comes last: a kill before it redoes this epoch on resume, and the
             # resume drops rows past the saved state, so the log never holds an epoch twice.

@@ -1,0 +1,180 @@
+"""``snappose3d predict``: an image, a folder of images or a video -> 3D poses, a JSON, pictures.
+
+Frames are lifted independently (single-frame, no temporal window, no tracking) and
+streamed: memory stays constant whatever the video's length. For each input,
+``<out>/<name>.json`` follows ``predict.schema.json`` (beside this file): per frame, per
+person, the 2D keypoints (px), their visibility, the aggregated 3D pose and the H
+hypotheses (metres, camera frame, root-relative), the per-joint spread and the
+confidence. Pictures: ``<name>.png`` per image, ``<name>.mp4`` for a video.
+"""
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..skeleton import JOINT_NAMES
+from .api import VISIBLE_THRESHOLD, SnapPose3D
+from .detect import Detector, Person
+from .media import Frame, Media, VideoWriter
+
+FORMAT = "snappose3d.predict/1"
+SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
+UNITS = {"keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
+         "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
+         "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)"}
+
+
+@dataclass
+class Summary:
+    written: list[Path] = field(default_factory=list)
+    frames: int = 0
+    people: int = 0
+    lifted: int = 0
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+
+
+def _round(a, decimals: int):
+    """Nested lists for JSON, NaN as null."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 0:
+        return None if not np.isfinite(a) else round(float(a), decimals)
+    return [_round(v, decimals) for v in a]
+
+
+def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
+                seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD) -> list[dict]:
+    """The JSON records of ``people`` (one frame or several of one size), lifted in one batch.
+    Joints scoring below ``min_visibility`` are hidden from the lifter; a person hiding more
+    joints than the model takes is recorded with ``pose_3d`` null and a note."""
+    records, liftable = [], []
+    for p in people:
+        visible = (p.scores >= min_visibility) & np.isfinite(p.keypoints).all(-1)
+        rec = {"box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
+               "visible": visible.tolist(), "pose_3d": None, "hypotheses": None, "joint_std": None,
+               "confidence": None, "note": None}
+        hidden = int((~visible).sum())
+        if hidden > model.max_hidden_joints:
+            rec["note"] = (f"not lifted: {hidden} of 17 joints hidden (visibility < {min_visibility}); "
+                           f"this model takes at most {model.max_hidden_joints}")
+        else:
+            liftable.append(len(records))
+        records.append(rec)
+    if liftable:
+        k2d = np.stack([people[i].keypoints for i in liftable])
+        vis = np.stack([records[i]["visible"] for i in liftable])
+        res = model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis)
+        for n, i in enumerate(liftable):
+            records[i].update(pose_3d=_round(res.pose_3d[n], 4), hypotheses=_round(res.hypotheses[n], 4),
+                              joint_std=_round(res.joint_std[n], 4), confidence=float(res.confidence[n]))
+    return records
+
+
+class _JsonStream:
+    """One JSON document written frame by frame (constant memory); it lands under its
+    name only when complete, a ``.partial`` file holding what an interrupted run wrote."""
+
+    def __init__(self, path: Path, header: dict):
+        self.path, self.tmp, self.n = path, path.with_name(path.name + ".partial"), 0
+        self.fh = self.tmp.open("w")
+        self.fh.write(json.dumps(header)[:-1] + ', "frames": [\n')
+
+    def add(self, frame: dict) -> None:
+        self.fh.write((",\n" if self.n else "") + json.dumps(frame))
+        self.n += 1
+
+    def close(self) -> None:
+        self.fh.write("\n]}\n")
+        self.fh.close()
+        os.replace(self.tmp, self.path)
+
+
+def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
+    batch: list[Frame] = []
+    for f in frames:
+        batch.append(f)
+        if len(batch) == size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = 20,
+            steps: int = 20, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
+            pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD) -> Summary:
+    """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
+    frames are lifted together (throughput; the hypotheses then depend on the batching, so
+    the same seed and batch size give the same output). A frame without a person is
+    recorded with an empty ``people`` list."""
+    from tqdm import tqdm
+
+    from .figures import render_people
+
+    if batch_frames < 1:
+        raise ValueError(f"batch_frames must be >= 1, got {batch_frames}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = Summary()
+    header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
+              "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": hypotheses,
+              "steps": steps, "seed": seed, "aggregation": aggregation, "visibility_threshold": min_visibility}
+    video = media.kind == "video"
+    stream = writer = None
+    if video:
+        stream = _JsonStream(out / f"{media.name}.json", header)
+        writer = VideoWriter(out / f"{media.name}.mp4", media.fps or 25.0) if pictures else None
+    bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
+    try:
+        for batch in _batches(media, batch_frames if video else 1):
+            found = [detector(f.image, f.index, f.name) for f in batch]
+            sizes = [(f.image.shape[1], f.image.shape[0]) for f in batch]
+            if len(set(sizes)) == 1:  # the usual video batch: one lift for all its people
+                records = lift_people(model, [p for ps in found for p in ps], sizes[0], hypotheses, steps, seed,
+                                      aggregation, min_visibility)
+            else:
+                records = [r for ps, wh in zip(found, sizes)
+                           for r in lift_people(model, ps, wh, hypotheses, steps, seed, aggregation, min_visibility)]
+            for f, ps in zip(batch, found):
+                people, records = records[:len(ps)], records[len(ps):]
+                frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
+                         "image_size": [f.image.shape[1], f.image.shape[0]], "people": people}
+                summary.frames += 1
+                summary.people += len(people)
+                summary.lifted += sum(p["pose_3d"] is not None for p in people)
+                if video:
+                    stream.add(frame)
+                    if writer is not None:
+                        writer.write(render_people(f.image, people))
+                else:
+                    stem = Path(f.name).stem
+                    doc = dict(header, frames=[frame])
+                    path = out / f"{stem}.json"
+                    path.write_text(json.dumps(doc))
+                    summary.written.append(path)
+                    if pictures:
+                        import matplotlib.pyplot as plt
+
+                        png = out / f"{stem}.png"
+                        plt.imsave(png, render_people(f.image, people))
+                        summary.written.append(png)
+                bar.update(1)
+    except BaseException:
+        if stream is not None:
+            stream.fh.close()  # keep the .partial JSON: what was lifted is not lost
+        raise
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    if stream is not None:
+        stream.close()
+        summary.written.insert(0, stream.path)
+        if writer is not None:
+            summary.written.append(writer.path)
+    summary.skipped = list(media.skipped)
+    return summary

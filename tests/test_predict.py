@@ -1,0 +1,183 @@
+"""``snappose3d predict``: MediaPipe detection of several people, lifting, JSON, pictures, errors."""
+import json
+from pathlib import Path
+
+import cv2
+import jsonschema
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from snappose3d.cli import main
+from snappose3d.inference.detect import KeypointFile, MediaPipeDetector
+from snappose3d.inference.predict import SCHEMA_PATH
+from snappose3d.skeleton import JOINT_NAMES
+
+SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
+# Boxes drawn by hand around the two people of SAMPLE (x0, y0, x1, y1 px), read off a grid
+# over the image, not from any detector: the woman on the left, the man on the right.
+WOMAN, MAN = (85, 245, 190, 515), (235, 200, 405, 665)
+J = {n: i for i, n in enumerate(JOINT_NAMES)}
+# Anthropometric ranges (m) of adult segment lengths, wide enough for heights 1.45..2.0 m.
+BONE_RANGE = {("hip", "knee"): (0.30, 0.60), ("knee", "ankle"): (0.30, 0.60), ("shoulder", "elbow"): (0.20, 0.45),
+              ("elbow", "wrist"): (0.17, 0.40)}
+
+
+def _rgb(path: Path) -> np.ndarray:
+    return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+
+
+@pytest.fixture(scope="module")
+def detector():
+    with MediaPipeDetector(max_people=4) as d:
+        yield d
+
+
+@pytest.fixture(scope="module")
+def predicted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pred")
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    return out, json.loads((out / f"{SAMPLE.stem}.json").read_text())
+
+
+def _inside(points: np.ndarray, box, margin: float = 10.0) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    return ((points[:, 0] >= x0 - margin) & (points[:, 0] <= x1 + margin) &
+            (points[:, 1] >= y0 - margin) & (points[:, 1] <= y1 + margin))
+
+
+def test_both_people_found_with_joints_in_their_boxes(detector):
+    people = detector(_rgb(SAMPLE))
+    assert len(people) == 2
+    for person, box in zip(people, (WOMAN, MAN)):  # sorted left to right
+        seen = person.scores >= 0.5
+        assert seen.sum() >= 12
+        assert _inside(person.keypoints[seen], box).all()
+
+
+def test_detector_does_not_modify_the_frame(detector):
+    img = _rgb(SAMPLE)
+    before = img.copy()
+    detector(img)
+    assert np.array_equal(img, before)
+
+
+def test_predict_image_gives_plausible_3d_and_a_valid_json(predicted):
+    out, doc = predicted
+    jsonschema.validate(doc, json.loads(SCHEMA_PATH.read_text()))
+    assert (out / f"{SAMPLE.stem}.png").is_file()
+    people = doc["frames"][0]["people"]
+    assert len(people) == 2 and all(p["pose_3d"] is not None for p in people)
+    for p in people:
+        pose = np.array(p["pose_3d"])
+        assert np.allclose(pose[0], 0)  # root-relative
+        # Upright: camera y points down and the camera looks slightly down at the room.
+        assert pose[J["head"], 1] < pose[J["thorax"], 1] < pose[0, 1] < pose[J["r_ankle"], 1]
+        assert pose[0, 1] < pose[J["l_ankle"], 1]
+        for (a, b), (lo, hi) in BONE_RANGE.items():
+            for side in "lr":
+                length = np.linalg.norm(pose[J[f"{side}_{b}"]] - pose[J[f"{side}_{a}"]])
+                assert lo <= length <= hi, (side, a, b, length)
+        assert len(p["hypotheses"]) == doc["hypotheses"] == 20
+        assert p["confidence"] >= 0 and len(p["joint_std"]) == 17
+
+
+def test_predict_video_one_record_per_frame_and_empty_frames(tmp_path):
+    frame = cv2.imread(str(SAMPLE))
+    h, w = frame.shape[:2]
+    video = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (w, h))
+    blank = np.full_like(frame, 90)
+    for f in (frame, np.roll(frame, 8, axis=1), blank):  # two frames with people, one without
+        writer.write(f)
+    writer.release()
+    res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / "out"), "--batch-frames", "2",
+                                    "-H", "4", "-K", "4"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "out" / "clip.json").read_text())
+    jsonschema.validate(doc, json.loads(SCHEMA_PATH.read_text()))
+    assert [f["index"] for f in doc["frames"]] == [0, 1, 2]
+    assert [len(f["people"]) for f in doc["frames"]] == [2, 2, 0]
+    assert doc["frames"][1]["time_s"] == pytest.approx(0.1)
+    cap = cv2.VideoCapture(str(tmp_path / "out" / "clip.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    assert not list((tmp_path / "out").glob("*.partial"))
+
+
+def test_image_without_a_person_gives_an_empty_result(tmp_path):
+    img = tmp_path / "empty.png"
+    cv2.imwrite(str(img), np.full((240, 320, 3), 200, np.uint8))
+    res = CliRunner().invoke(main, ["predict", str(img), "--out", str(tmp_path / "out"), "--no-pictures"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "out" / "empty.json").read_text())
+    assert doc["frames"][0]["people"] == []
+
+
+@pytest.mark.parametrize("kind", ["corrupt", "unsupported", "empty_folder", "missing"])
+def test_bad_inputs_fail_in_one_line(tmp_path, kind):
+    if kind == "corrupt":
+        src = tmp_path / "broken.jpg"
+        src.write_bytes(b"\xff\xd8 not really a jpeg")
+    elif kind == "unsupported":
+        src = tmp_path / "notes.txt"
+        src.write_text("hello")
+    elif kind == "empty_folder":
+        src = tmp_path / "nothing"
+        src.mkdir()
+    else:
+        src = tmp_path / "absent.mp4"
+    res = CliRunner().invoke(main, ["predict", str(src), "--out", str(tmp_path / "out")])
+    assert res.exit_code != 0
+    assert res.exception is None or isinstance(res.exception, SystemExit)  # no traceback
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("Error:") and str(src.name) in lines[0]
+
+
+def test_folder_with_a_corrupt_image_keeps_the_others(tmp_path):
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), np.full((120, 160, 3), 50, np.uint8))
+    (folder / "b.jpg").write_bytes(b"garbage")
+    res = CliRunner().invoke(main, ["predict", str(folder), "--out", str(tmp_path / "out"), "--no-pictures"])
+    assert res.exit_code != 0 and "b.jpg" in res.output
+    assert (tmp_path / "out" / "a.json").is_file()  # what could be read was written
+
+
+def _coco_keypoints(person_box) -> np.ndarray:
+    """A standing COCO-17 figure (x, y, v) filling ``person_box``, built by hand."""
+    x0, y0, x1, y1 = person_box
+    u = np.array([[.5, .05], [.55, .03], [.45, .03], [.6, .05], [.4, .05], [.7, .2], [.3, .2], [.75, .35], [.25, .35],
+                  [.75, .5], [.25, .5], [.6, .5], [.4, .5], [.6, .75], [.4, .75], [.6, .98], [.4, .98]])
+    xy = np.stack([x0 + u[:, 0] * (x1 - x0), y0 + u[:, 1] * (y1 - y0)], axis=1)
+    return np.concatenate([xy, np.full((17, 1), 2.0)], axis=1)
+
+
+def test_keypoints_file_instead_of_the_detector(tmp_path):
+    kp = _coco_keypoints(MAN)
+    kp[9, 2] = 0  # COCO's "not labelled": the left wrist is hidden
+    coco = {"images": [{"id": 7, "file_name": SAMPLE.name}],
+            "annotations": [{"image_id": 7, "keypoints": kp.ravel().tolist()}]}
+    path = tmp_path / "kp.json"
+    path.write_text(json.dumps(coco))
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path / "out"), "--keypoints", str(path),
+                                    "--no-pictures", "-H", "3", "-K", "3"])
+    assert res.exit_code == 0, res.output
+    (person,) = json.loads((tmp_path / "out" / f"{SAMPLE.stem}.json").read_text())["frames"][0]["people"]
+    hidden = [JOINT_NAMES[j] for j, v in enumerate(person["visible"]) if not v]
+    assert hidden == ["l_wrist"]
+    assert np.allclose(person["keypoints_2d"][J["r_wrist"]], kp[10, :2], atol=0.05)  # COCO 10 = right wrist
+    assert np.allclose(person["keypoints_2d"][0], kp[[11, 12], :2].mean(0), atol=0.05)  # pelvis = mid hips
+
+
+def test_npz_keypoints_by_frame_index_with_padding(tmp_path):
+    kp = np.full((2, 2, 17, 3), np.nan)
+    kp[0, 0] = _coco_keypoints(WOMAN)
+    kp[1, 0], kp[1, 1] = _coco_keypoints(WOMAN), _coco_keypoints(MAN)
+    np.savez(tmp_path / "kp.npz", keypoints=kp)
+    det = KeypointFile(tmp_path / "kp.npz")
+    assert [len(det(None, i, f"v:{i}")) for i in range(3)] == [1, 2, 0]
+    with pytest.raises(ValueError, match="layout"):
+        np.savez(tmp_path / "bad.npz", keypoints=np.zeros((1, 12, 2)))
+        KeypointFile(tmp_path / "bad.npz")
+
