@@ -190,3 +190,14 @@ def test_shipped_model_is_flip_equivariant(sample):
     gap = np.linalg.norm(flip_joints(b) - a, axis=-1).mean() * 1000
     scale = np.linalg.norm(a, axis=-1).mean() * 1000
     assert gap < 40.0 and gap < 0.15 * scale
+
+
+def test_cli_demo_same_seed_same_json(tiny_ckpt, tmp_path):
+    """Determinism through the CLI: two runs with one seed write identical JSON."""
+    docs = []
+    for run in ("a", "b"):
+        res = CliRunner().invoke(main, ["demo", "--out", str(tmp_path / run), "--checkpoint", str(tiny_ckpt),
+                                        "-H", "3", "-K", "2", "--seed", "5"])
+        assert res.exit_code == 0, res.output
+        docs.append(json.loads((tmp_path / run / "demo.json").read_text()))
+    assert docs[0] == docs[1]

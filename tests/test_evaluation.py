@@ -159,3 +159,26 @@ def test_generic_npz_errors(tmp_path):
     np.savez(tmp_path / "bad.npz", k2d=np.zeros((2, 17, 2)), wh=np.array([10, 10]))
     with pytest.raises(ValueError, match="lacks the array 'p3d'"):
         load_generic_npz(tmp_path / "bad.npz")
+
+
+def test_hidden_joint_sweep_scores_hidden_and_visible_joints():
+    """With an oracle lifter that returns the ground truth for visible joints and a pose
+    10 mm off for hidden ones, the sweep's numbers follow by hand."""
+    from snappose3d.evaluation.sweeps import sweep_hidden
+
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(50, 17, 3)) * 100
+
+    class Oracle:
+        def sample_numpy(self, x, hypotheses, steps, seed, progress=None, visible=None):
+            out = np.repeat(gt[:, None] / 1000, hypotheses, axis=1)
+            if visible is not None:
+                out[~np.repeat(visible[:, None], hypotheses, axis=1)] += [0.010, 0, 0]
+            return out
+
+    res = sweep_hidden(Oracle(), np.zeros((50, 17, 2)), gt, (0, 1, 3), hypotheses=2, steps=1)
+    np.testing.assert_allclose(res["mpjpe"], [0.0, 10 / 17, 30 / 17], atol=1e-9)
+    np.testing.assert_allclose(res["mpjpe_hidden_joints"][1:], [10.0, 10.0], atol=1e-9)
+    np.testing.assert_allclose(res["mpjpe_visible_joints"], [0.0, 0.0, 0.0], atol=1e-9)
+    assert np.isnan(res["mpjpe_hidden_joints"][0])
+    np.testing.assert_allclose(res["spread_visible_joints"], 0.0, atol=1e-9)  # identical hypotheses

@@ -181,3 +181,11 @@ def test_npz_keypoints_by_frame_index_with_padding(tmp_path):
         np.savez(tmp_path / "bad.npz", keypoints=np.zeros((1, 12, 2)))
         KeypointFile(tmp_path / "bad.npz")
 
+
+
+def test_same_seed_same_output(predicted, tmp_path):
+    """Determinism: the CLI run again with the same seed writes the same JSON."""
+    _, doc = predicted
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path), "--no-pictures"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / f"{SAMPLE.stem}.json").read_text()) == doc

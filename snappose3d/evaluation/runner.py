@@ -98,7 +98,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     if hidden:
         if not lifter.config.model.visibility:
             raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
-        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed)
+        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed, hyps)
     if out is not None:
         _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out))
     return results
@@ -158,7 +158,9 @@ def markdown(results: dict, report: dict) -> str:
                   "|---|" + "---:|" * len(s["hidden"])]
         for key, name in (("mpjpe", "MPJPE, all joints"), ("p_mpjpe", "P-MPJPE"),
                           ("mpjpe_hidden_joints", "MPJPE of the hidden joints"),
-                          ("mpjpe_visible_joints", "MPJPE of the visible joints")):
+                          ("mpjpe_visible_joints", "MPJPE of the visible joints"),
+                          ("spread_hidden_joints", "spread of the hypotheses, hidden joints"),
+                          ("spread_visible_joints", "spread of the hypotheses, visible joints")):
             lines.append(f"| {name} | " + " | ".join("-" if v != v else f"{v:.1f}" for v in s[key]) + " |")
         lines.append("")
     if report:

@@ -41,21 +41,30 @@ def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, h
 
 
 def sweep_hidden(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,
-                 steps: int, seed: int = 0) -> dict:
+                 steps: int, seed: int = 0, hyps_visible_mm: np.ndarray | None = None) -> dict:
     """MPJPE (M) with exactly k random joints of every frame hidden, k in ``counts``: over
-    all joints, over the hidden ones and over the visible ones. The same joints are drawn
-    for every model (a generator seeded with (seed, k))."""
+    all joints, over the hidden ones and over the visible ones; and the hypotheses' mean
+    per-joint spread (``aggregation.joint_spread``) at hidden and at visible joints. The same joints are drawn
+    for every model (a generator seeded with (seed, k)). ``hyps_visible_mm``: hypotheses
+    already sampled with every joint visible (same seed), reused for k = 0."""
     out = {"hidden": list(counts), "hypotheses": hypotheses, "steps": steps, "mpjpe": [], "p_mpjpe": [],
-           "mpjpe_hidden_joints": [], "mpjpe_visible_joints": []}
+           "mpjpe_hidden_joints": [], "mpjpe_visible_joints": [], "spread_hidden_joints": [],
+           "spread_visible_joints": []}
     n, j = x.shape[:2]
     for k in counts:
         rng = np.random.default_rng([seed, k])
         visible = np.argsort(rng.random((n, j)), axis=1).argsort(axis=1) >= k  # k distinct joints a frame
-        pose = agg.median(lifter.sample_numpy(x, hypotheses, steps, seed, progress=f"{k} hidden",
-                                              visible=None if k == 0 else visible) * 1000)
+        if k == 0 and hyps_visible_mm is not None:
+            hyps = hyps_visible_mm
+        else:
+            hyps = lifter.sample_numpy(x, hypotheses, steps, seed, progress=f"{k} hidden",
+                                       visible=None if k == 0 else visible) * 1000
+        pose, spread = agg.median(hyps), agg.joint_spread(hyps)  # spread: (N, J) mm
         err = np.linalg.norm(pose - gt_mm, axis=-1)  # (N, J)
         out["mpjpe"].append(float(err.mean()))
         out["p_mpjpe"].append(float(np.mean(p_mpjpe(pose, gt_mm))))
         out["mpjpe_hidden_joints"].append(float(err[~visible].mean()) if k else float("nan"))
         out["mpjpe_visible_joints"].append(float(err[visible].mean()))
+        out["spread_hidden_joints"].append(float(spread[~visible].mean()) if k else float("nan"))
+        out["spread_visible_joints"].append(float(spread[visible].mean()))
     return out
