@@ -85,7 +85,11 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
     ap.add_argument("--skip-paper", action="store_true", help="leave out the d = 128 paper config (slow)")
     opts = ap.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        run_all(opts, Path(folder))
 
+
+def run_all(opts: argparse.Namespace, tmp: Path) -> None:
     import numpy as np
 
     from snappose3d.camera import normalize_screen
@@ -93,7 +97,6 @@ def main() -> None:
     from snappose3d.inference.onnx import export_onnx
     from snappose3d.models.checkpoint import load_lifter
 
-    tmp = Path(tempfile.mkdtemp())
     demo = np.load(Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "demo_h36m.npz")
     np.savez(tmp / "x.npz", x=normalize_screen(demo["keypoints_2d"], *demo["image_size"][0]).astype(np.float32))
     onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), tmp / "m.onnx")

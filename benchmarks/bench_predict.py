@@ -61,7 +61,8 @@ def main() -> None:
     from snappose3d.models.checkpoint import load_lifter
 
     frames = frames_640x480(opts.frames, opts.video)
-    onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), Path(tempfile.mkdtemp()) / "m.onnx")
+    folder = tempfile.TemporaryDirectory()
+    onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), Path(folder.name) / "m.onnx")
     models = {"torch": SnapPose3D.load(), "onnx": SnapPose3D.load(onnx, threads=opts.threads)}
     with MediaPipeDetector() as det:
         det(frames[0])  # warm-up
@@ -69,18 +70,20 @@ def main() -> None:
         found = [det(f) for f in frames]
         t_det = (time.perf_counter() - t0) / len(frames)
     people = sum(len(p) for p in found)
+    if people == 0:
+        raise SystemExit("no person found in these frames: nothing to lift")
     print(f"{len(frames)} frames of 640 x 480, threads {opts.threads}, {people / len(frames):.1f} people a frame")
     print(f"detection (MediaPipe, blank-and-search for several people): {t_det * 1000:7.1f} ms/frame")
     lift = {}
     for name, model in models.items():
         for k in (20, 5, 2):
-            lift_people(model, found[0], (640, 480), 20, k, 0)  # warm-up
+            lift_people(model, next(ps for ps in found if ps), (640, 480), 20, k, 0)  # warm-up
             t0 = time.perf_counter()
             for ps in found:
                 lift_people(model, ps, (640, 480), 20, k, 0)
             lift[(name, k)] = (time.perf_counter() - t0) / len(frames)
             print(f"lifting, {name:5s} H = 20, K = {k:2d}: {lift[(name, k)] * 1000:7.1f} ms/frame")
-    recs = lift_people(models["torch"], found[0], (640, 480), 20, 20, 0)
+    recs = lift_people(models["torch"], next(ps for ps in found if ps), (640, 480), 20, 20, 0)
     t0 = time.perf_counter()
     for f in frames[:5]:
         render_people(f, recs)
@@ -94,6 +97,7 @@ def main() -> None:
     print(f"\nspeed-up, {best[0][0]} K = {best[0][1]} over torch K = 20: x{base / (t_det + best[1]):.2f}; "
           f"target 10 FPS {'reached' if 1 / (t_det + best[1]) >= 10 else 'NOT reached'} "
           f"(at K = 20: {1 / base:.1f} FPS)")
+    folder.cleanup()
 
 
 if __name__ == "__main__":

@@ -41,39 +41,49 @@ def best_joint(h: np.ndarray, gt: np.ndarray) -> np.ndarray:
     return np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
 
 
-def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
+def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
+                         visible: np.ndarray | None = None) -> np.ndarray:
     """Camera-frame translation (N, 3) placing root-relative ``pose`` (N, J, 3) so that its
     pinhole projection best matches pixels ``uv`` (N, J, 2), by linear least squares
-    (the constraint x + tx = a (z + tz), a = (u - cx) / fx, per joint and axis)."""
-    a = (uv - c) / f  # (N, J, 2)
+    (the constraint x + tx = a (z + tz), a = (u - cx) / fx, per joint and axis). Joints
+    that ``visible`` (N, J) hides take no part (their ``uv`` may be NaN)."""
+    vis = np.ones(uv.shape[:2], bool) if visible is None else np.asarray(visible, bool)
+    a = np.where(vis[..., None], (np.where(vis[..., None], uv, 0.0) - c) / f, 0.0)  # (N, J, 2)
     n, j = pose.shape[:2]
     rows = np.zeros((n, j, 2, 3))
     rows[..., 0, 0] = 1.0
     rows[..., 1, 1] = 1.0
     rows[..., :, 2] = -a
-    rhs = a * pose[..., 2:3] - pose[..., :2]
+    rows *= vis[..., None, None]
+    rhs = (a * pose[..., 2:3] - pose[..., :2]) * vis[..., None]
     A = rows.reshape(n, 2 * j, 3)
     b = rhs.reshape(n, 2 * j)
     return np.linalg.solve(np.swapaxes(A, 1, 2) @ A, (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
 
 
-def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
+def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
+                 visible: np.ndarray | None = None) -> np.ndarray:
     """Joint-wise choice by reprojection: place the mean hypothesis in the camera by
     :func:`estimate_translation`, then for each joint keep the hypothesis whose joint
-    projects closest to the 2D input ``uv`` (N, J, 2) pixels; ``f``, ``c`` pixels, (2,) or (N, 2)."""
+    projects closest to the 2D input ``uv`` (N, J, 2) pixels; ``f``, ``c`` pixels, (2,) or (N, 2).
+    A joint hidden by ``visible`` (N, J) has no 2D to match: it takes the median."""
     f = np.broadcast_to(np.asarray(f, dtype=np.float64), (h.shape[0], 2))[:, None]
     c = np.broadcast_to(np.asarray(c, dtype=np.float64), (h.shape[0], 2))[:, None]
-    t = estimate_translation(h.mean(1), uv, f, c)  # (N, 3)
+    t = estimate_translation(h.mean(1), uv, f, c, visible)  # (N, 3)
     placed = h + t[:, None, None, :]
     proj = placed[..., :2] / placed[..., 2:3] * f[:, None] + c[:, None]  # (N, H, J, 2)
     err = np.linalg.norm(proj - uv[:, None], axis=-1)  # (N, H, J)
-    pick = np.argmin(err, axis=1)
-    return np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
+    pick = np.argmin(np.nan_to_num(err, nan=np.inf), axis=1)
+    chosen = np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
+    if visible is None:
+        return chosen
+    return np.where(np.asarray(visible, bool)[..., None], chosen, median(h))
 
 
 def aggregate(h: np.ndarray, method: str, gt: np.ndarray | None = None, seed: int = 0,
-              uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
-    """Dispatch by name (one of ``AGGREGATIONS``)."""
+              uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None,
+              visible: np.ndarray | None = None) -> np.ndarray:
+    """Dispatch by name (one of ``AGGREGATIONS``); ``visible`` only matters to reprojection."""
     if method == "average":
         return average(h)
     if method == "median":
@@ -87,7 +97,7 @@ def aggregate(h: np.ndarray, method: str, gt: np.ndarray | None = None, seed: in
     if method == "reprojection":
         if uv is None or f is None or c is None:
             raise ValueError("aggregation 'reprojection' needs the 2D input and intrinsics (f, c)")
-        return reprojection(h, uv, f, c)
+        return reprojection(h, uv, f, c, visible)
     raise ValueError(f"unknown aggregation {method!r}; known: {', '.join(AGGREGATIONS)}")
 
 

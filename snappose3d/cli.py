@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
+
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="snappose3d")
@@ -69,8 +71,8 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     except ValueError as exc:
         raise click.BadParameter(f"a comma-separated list of integers, got {hidden_joints!r}",
                                  param_hint="--hidden-joints") from exc
-    if any(not 1 <= k <= 16 for k in hidden):
-        raise click.BadParameter("each count must be between 1 and 16", param_hint="--hidden-joints")
+    if any(not 1 <= k < NUM_JOINTS for k in hidden):
+        raise click.BadParameter(f"each count must be between 1 and {NUM_JOINTS - 1}", param_hint="--hidden-joints")
     try:
         if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
             twin = DEFAULT_TWIN_WEIGHTS
@@ -137,7 +139,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Diffusion checkpoint to export (default: the shipped model).")
 def export(onnx_path: Path, checkpoint: Path | None) -> None:
-    """Export a diffusion lifter to ONNX; `SnapPose3D.load(PATH)` and `--checkpoint PATH` run it."""
+    """Export a diffusion lifter to ONNX; `SnapPose3D.load(PATH)` and `predict --checkpoint PATH` run it."""
     from .inference.api import DEFAULT_WEIGHTS
     from .inference.onnx import export_onnx
     from .models.checkpoint import load_lifter
@@ -165,7 +167,7 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--max-people", type=click.IntRange(min=1), default=4, show_default=True, help="Per frame.")
 @click.option("--batch-frames", type=click.IntRange(min=1), default=1, show_default=True,
               help="Video frames lifted together (throughput).")
-@click.option("--min-visibility", type=click.FloatRange(0, 1), default=0.5, show_default=True,
+@click.option("--min-visibility", type=click.FloatRange(0, 1), default=VISIBLE_THRESHOLD, show_default=True,
               help="Joints the detector scores below this are hidden from the lifter (0: use every position).")
 @click.option("--pictures/--no-pictures", default=True, show_default=True)
 def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None, checkpoint: Path | None,
@@ -177,6 +179,8 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
     from .inference.media import Media
     from .inference.predict import predict as run
 
+    if layout is not None and keypoints is None:
+        raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
     try:
         media = Media(source)
         model = SnapPose3D.load(checkpoint)
@@ -186,7 +190,7 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
                           min_visibility=min_visibility)
         finally:
             detector.close()
-    except (FileNotFoundError, ValueError) as exc:
+    except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; MediaPipe raises RuntimeError
         raise click.ClickException(str(exc)) from exc
     click.echo(f"{summary.frames} frame(s), {summary.people} people found, {summary.lifted} lifted")
     for path in summary.written[:10]:

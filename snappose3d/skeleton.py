@@ -79,6 +79,17 @@ LAYOUTS: dict[str, Layout] = {
 }
 
 
+# A joint whose visibility score is below this is hidden from the lifter.
+VISIBLE_THRESHOLD = 0.5
+
+
+def hide_random_joints(rng: np.random.Generator, counts: np.ndarray, num_joints: int = NUM_JOINTS) -> np.ndarray:
+    """(N, num_joints) visibility hiding ``counts[i]`` distinct random joints of row i."""
+    counts = np.asarray(counts)
+    rank = np.argsort(np.argsort(rng.random((len(counts), num_joints)), axis=1), axis=1)  # a permutation a row
+    return rank >= counts[:, None]
+
+
 def convert(points: np.ndarray, layout: str) -> np.ndarray:
     """Convert (..., K, C) points from ``layout`` into the (..., 17, C) H36M layout.
 

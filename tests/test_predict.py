@@ -101,7 +101,9 @@ def test_predict_video_one_record_per_frame_and_empty_frames(tmp_path):
     assert [len(f["people"]) for f in doc["frames"]] == [2, 2, 0]
     assert doc["frames"][1]["time_s"] == pytest.approx(0.1)
     cap = cv2.VideoCapture(str(tmp_path / "out" / "clip.mp4"))
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    n_frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    assert n_frames == 3
     assert not list((tmp_path / "out").glob("*.partial"))
 
 
@@ -166,6 +168,7 @@ def test_keypoints_file_instead_of_the_detector(tmp_path):
     (person,) = json.loads((tmp_path / "out" / f"{SAMPLE.stem}.json").read_text())["frames"][0]["people"]
     hidden = [JOINT_NAMES[j] for j, v in enumerate(person["visible"]) if not v]
     assert hidden == ["l_wrist"]
+    assert person["pose_3d"] is not None and len(person["hypotheses"]) == 3  # lifted with the wrist hidden
     assert np.allclose(person["keypoints_2d"][J["r_wrist"]], kp[10, :2], atol=0.05)  # COCO 10 = right wrist
     assert np.allclose(person["keypoints_2d"][0], kp[[11, 12], :2].mean(0), atol=0.05)  # pelvis = mid hips
 
@@ -177,8 +180,8 @@ def test_npz_keypoints_by_frame_index_with_padding(tmp_path):
     np.savez(tmp_path / "kp.npz", keypoints=kp)
     det = KeypointFile(tmp_path / "kp.npz")
     assert [len(det(None, i, f"v:{i}")) for i in range(3)] == [1, 2, 0]
+    np.savez(tmp_path / "bad.npz", keypoints=np.zeros((1, 12, 2)))
     with pytest.raises(ValueError, match="layout"):
-        np.savez(tmp_path / "bad.npz", keypoints=np.zeros((1, 12, 2)))
         KeypointFile(tmp_path / "bad.npz")
 
 
@@ -189,3 +192,29 @@ def test_same_seed_same_output(predicted, tmp_path):
     res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path), "--no-pictures"])
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / f"{SAMPLE.stem}.json").read_text()) == doc
+
+
+def test_same_seed_same_video_output_with_batching(tmp_path):
+    frame = cv2.imread(str(SAMPLE))
+    video = tmp_path / "v.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, frame.shape[1::-1])
+    for shift in (0, 6, 12):
+        writer.write(np.roll(frame, shift, axis=1))
+    writer.release()
+    docs = []
+    for run in ("a", "b"):
+        res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / run), "--batch-frames", "2",
+                                        "--no-pictures", "-H", "4", "-K", "3", "--seed", "7"])
+        assert res.exit_code == 0, res.output
+        docs.append(json.loads((tmp_path / run / "v.json").read_text()))
+    assert docs[0] == docs[1] and len(docs[0]["frames"]) == 3
+
+
+def test_folder_outputs_do_not_collide(tmp_path):
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for suffix in ("png", "jpg"):
+        cv2.imwrite(str(folder / f"a.{suffix}"), np.full((60, 80, 3), 80, np.uint8))
+    res = CliRunner().invoke(main, ["predict", str(folder), "--out", str(tmp_path / "out"), "--no-pictures"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.json")) == ["a_jpg.json", "a_png.json"]

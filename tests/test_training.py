@@ -111,3 +111,47 @@ def test_sigkill_then_resume_matches_uninterrupted(tmp_path):
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)
     assert [r["epoch"] for r in csv.DictReader(log.open())] == [str(e) for e in range(1, 7)]
     assert not list(run.glob(".*.tmp*"))  # no half-written checkpoint left behind
+
+
+SAVE_KILL_WORKER = """
+import os, signal, sys
+import torch
+import safetensors.torch as st
+from snappose3d.models.checkpoint import save_weights
+from snappose3d.models.config import Config, ModelConfig
+from snappose3d.models.lifter import Lifter
+cfg = Config("t", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100))
+torch.manual_seed(0)
+save_weights(Lifter(cfg), sys.argv[1])  # the checkpoint that must survive
+original = st.save_file
+def dying_save(tensors, filename, metadata=None):
+    original(tensors, filename, metadata=metadata)
+    with open(filename, "r+b") as fh:  # half written, then the process is killed
+        fh.truncate(os.path.getsize(filename) // 2)
+    os.kill(os.getpid(), signal.SIGKILL)
+import snappose3d.models.checkpoint as ck
+ck.save_file = dying_save
+torch.manual_seed(1)
+save_weights(Lifter(cfg), sys.argv[1])
+"""
+
+
+def test_kill_during_a_save_leaves_the_previous_checkpoint(tmp_path):
+    import signal
+
+    from snappose3d.models.checkpoint import load_lifter
+
+    script = tmp_path / "worker.py"
+    script.write_text(SAVE_KILL_WORKER)
+    path = tmp_path / "last.safetensors"
+    res = subprocess.run([sys.executable, str(script), str(path)], timeout=300)
+    assert res.returncode == -signal.SIGKILL
+    lifter = load_lifter(path)  # loads: neither truncated nor half-replaced
+    torch.manual_seed(0)
+    from snappose3d.models.config import Config, ModelConfig
+    from snappose3d.models.lifter import Lifter
+    first = Lifter(Config("t", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1,
+                                           train_timesteps=100)))
+    for k, v in first.state_dict().items():
+        assert torch.equal(lifter.state_dict()[k], v)
+    assert list(tmp_path.glob(".last.safetensors.tmp*"))  # the broken write went to a temporary file

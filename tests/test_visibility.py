@@ -126,6 +126,21 @@ def test_any_mask_lifts_or_raises_value_error(masked, data):
     np.testing.assert_array_equal(out.visible, vis)
 
 
+def test_reprojection_ignores_hidden_joints(masked):
+    """A hidden joint's coordinates (NaN or anything) change nothing; it takes the median."""
+    k = _pose(1)
+    vis = np.ones((1, 17), bool)
+    vis[0, 6] = False
+    intr = ((1000.0, 1000.0), (500.0, 500.0))
+    a = masked.lift(k, (1000, 1000), 6, 2, aggregation="reprojection", intrinsics=intr, visible=vis)
+    moved = k.copy()
+    moved[0, 6] = np.nan
+    b = masked.lift(moved, (1000, 1000), 6, 2, aggregation="reprojection", intrinsics=intr, visible=vis)
+    np.testing.assert_array_equal(a.pose_3d, b.pose_3d)
+    np.testing.assert_allclose(a.pose_3d[0, 6], np.median(a.hypotheses[0, :, 6], axis=0))
+    assert np.isfinite(a.pose_3d).all()
+
+
 def test_joint_dropout_hides_the_asked_numbers():
     vis = hide_joints(np.random.default_rng(0), 20000, 17, 0.5, 4)
     hidden = (~vis).sum(1)
@@ -146,8 +161,11 @@ def test_fine_tune_init_loads_and_names_new_tensors(tmp_path):
     assert load_initial_weights(masked, tmp_path / "plain.safetensors") == ["denoiser.mask_token"]
     torch.testing.assert_close(masked.denoiser.head.weight, plain.denoiser.head.weight)
     wider = Lifter(Config("wider", ModelConfig(visibility=True, **dict(TINY, dim=16))))
-    with pytest.raises(ValueError, match="has shape"):
+    with pytest.raises(ValueError, match="dim 8 vs 16"):
         load_initial_weights(wider, tmp_path / "plain.safetensors")
+    other_target = Lifter(Config("x0", ModelConfig(visibility=True, prediction_type="sample", **TINY)))
+    with pytest.raises(ValueError, match="prediction_type"):
+        load_initial_weights(other_target, tmp_path / "plain.safetensors")
 
 
 def test_warmup_then_decay():

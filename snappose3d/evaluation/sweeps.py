@@ -8,6 +8,7 @@ import numpy as np
 from .. import aggregation as agg
 from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter
+from ..skeleton import hide_random_joints
 from .core import sample_all
 
 H_VALUES = (1, 2, 5, 10, 20, 50, 100, 200)
@@ -53,7 +54,7 @@ def sweep_hidden(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, counts: tuple
     n, j = x.shape[:2]
     for k in counts:
         rng = np.random.default_rng([seed, k])
-        visible = np.argsort(rng.random((n, j)), axis=1).argsort(axis=1) >= k  # k distinct joints a frame
+        visible = hide_random_joints(rng, np.full(n, k), j)
         if k == 0 and hyps_visible_mm is not None:
             hyps = hyps_visible_mm
         else:

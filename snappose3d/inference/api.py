@@ -10,7 +10,7 @@ from .. import aggregation as agg
 from ..camera import normalize_screen
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
-from ..skeleton import JOINT_NAMES, LAYOUTS, convert, convert_scores
+from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
@@ -18,8 +18,6 @@ DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
 # size: beyond it the input is almost surely in another unit (normalised, or another image).
 FAR_OUTSIDE = 0.5
-# A joint whose visibility score is below this is hidden from the lifter.
-VISIBLE_THRESHOLD = 0.5
 
 
 @dataclass(frozen=True)
@@ -104,7 +102,7 @@ class SnapPose3D:
         f = c = None
         if intrinsics is not None:
             f, c = (np.asarray(v, dtype=np.float64) for v in intrinsics)
-        pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c)
+        pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
                           confidence=agg.confidence(hyps), visible=vis)
 

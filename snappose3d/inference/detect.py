@@ -24,16 +24,19 @@ from ..skeleton import LAYOUTS, convert, convert_scores
 # MediaPipe's legacy Pose ships only its "full" landmark model (complexity 1) in the wheel;
 # the lite (0) and heavy (2) ones are downloaded on first use, which fails offline.
 MEDIAPIPE_COMPLEXITY = 1
-# Segmentation masks are dilated by this many pixels before a found person is blanked out,
-# so that a fringe of them left in the image is not found again as a new person.
+# Segmentation masks are dilated by this many pixels before a found person is blanked out
+# (filled with mid grey), so that a fringe of them left in the image is not found again.
 MASK_DILATION_PX = 9
+BLANK_GREY = 127
+# The keypoint layout of a file that names none, by its number of keypoints.
+DEFAULT_FILE_LAYOUTS = {17: "coco", 33: "mediapipe"}
 
 
 @dataclass(frozen=True)
 class Person:
     keypoints: np.ndarray  # (17, 2) px, H36M order; NaN where the source has no position
     scores: np.ndarray  # (17,) visibility in [0, 1]; derived joints take their sources' minimum
-    box: tuple[float, float, float, float]  # x0, y0, x1, y1 px around the finite keypoints
+    box: tuple[float, float, float, float]  # x0, y0, x1, y1 px around the keypoints scoring > 0
 
 
 class Detector(Protocol):
@@ -43,8 +46,8 @@ class Detector(Protocol):
 def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
                 image_size: tuple[int, int] | None = None) -> Person | None:
     """A :class:`Person` from (K, 2) pixel points and (K,) scores in ``layout``; None when no
-    joint has a finite position. With ``image_size`` (w, h), a joint outside the image scores
-    0: its position can only be a guess."""
+    joint scores above 0. A joint without a finite position scores 0, and so, with
+    ``image_size`` (w, h), does a joint outside the image: its position can only be a guess."""
     k = convert(points, layout)
     s = np.nan_to_num(convert_scores(scores, layout), nan=0.0)
     s = np.where(np.isfinite(k).all(-1), s, 0.0)
@@ -52,10 +55,10 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
         with np.errstate(invalid="ignore"):
             inside = (k[:, 0] >= 0) & (k[:, 0] < image_size[0]) & (k[:, 1] >= 0) & (k[:, 1] < image_size[1])
         s = np.where(inside, s, 0.0)
-    finite = k[np.isfinite(k).all(-1)]
-    if len(finite) == 0:
+    placed = k[s > 0]  # a score of 0 means no position (COCO's "not labelled", outside the image)
+    if len(placed) == 0:
         return None
-    lo, hi = finite.min(0), finite.max(0)
+    lo, hi = placed.min(0), placed.max(0)
     return Person(k, np.clip(s, 0.0, 1.0), (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])))
 
 
@@ -113,7 +116,7 @@ class MediaPipeDetector:
                 mask = np.zeros((h, w), bool)
                 mask[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)] = True
             img = img.copy()  # never write into the caller's frame
-            img[mask] = 127
+            img[mask] = BLANK_GREY
         return sorted(people, key=lambda p: p.box[0])  # left to right, for a stable order
 
     def close(self) -> None:
@@ -157,13 +160,14 @@ class KeypointFile:
       (``image_id``, ``keypoints``). With file names, annotations are matched to input
       frames by name (image file name, extension ignored); without, ``image_id`` is the
       0-based frame index. ``v`` is a score: COCO's 0 (not labelled) hides the joint, its
-      1 and 2 (labelled) show it; results' scores below 0.5 hide it.
+      1 and 2 (labelled) show it; results' scores below the threshold hide it.
     * npz: ``keypoints`` (F, P, K, 2 or 3) or (F, K, 2 or 3) px, the third value a score;
       optional ``scores`` (F, P, K), ``names`` (F,) to match frames by name, and
       ``layout``. People whose keypoints are all NaN are padding.
 
-    ``layout`` (default: the file's, else ``coco`` for 17 joints and ``mediapipe`` for 33)
-    names the keypoint order (``skeleton.LAYOUTS``).
+    ``layout`` (default: the file's, else ``DEFAULT_FILE_LAYOUTS``: ``coco`` for 17 joints
+    and ``mediapipe`` for 33) names the keypoint order (``skeleton.LAYOUTS``). People are
+    kept left to right, as the detector gives them.
     """
 
     def __init__(self, path: str | Path, layout: str | None = None):
@@ -180,15 +184,13 @@ class KeypointFile:
             raise ValueError(f"{path}: keypoints must be a COCO-style .json or an .npz file")
 
     def __call__(self, image_rgb: np.ndarray | None, index: int, name: str) -> list[Person]:
-        key = Path(name).stem
-        if self.by_name:
-            return list(self.by_name.get(key, []))
-        return list(self.by_index.get(index, []))
+        people = self.by_name.get(Path(name).stem, []) if self.by_name else self.by_index.get(index, [])
+        return sorted(people, key=lambda p: p.box[0])
 
     @staticmethod
     def _layout(k: int, layout: str | None, path: Path) -> str:
         if layout is None:
-            layout = {17: "coco", 33: "mediapipe"}.get(k)
+            layout = DEFAULT_FILE_LAYOUTS.get(k)
         if layout not in LAYOUTS:
             raise ValueError(f"{path}: cannot tell the layout of {k} keypoints; pass one of {', '.join(LAYOUTS)}")
         if LAYOUTS[layout].num_joints != k:
@@ -203,7 +205,10 @@ class KeypointFile:
         anns = doc.get("annotations") if isinstance(doc, dict) else doc
         if not isinstance(anns, list):
             raise ValueError(f"{path}: expected a COCO dataset with 'annotations' or a list of results")
-        names = {im["id"]: Path(im["file_name"]).stem for im in doc.get("images", [])} if isinstance(doc, dict) else {}
+        try:
+            names = {im["id"]: Path(im["file_name"]).stem for im in doc.get("images", [])} if isinstance(doc, dict) else {}
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: every entry of 'images' needs 'id' and 'file_name' ({exc!r} missing)") from exc
         for n, ann in enumerate(anns):
             try:
                 kp = np.asarray(ann["keypoints"], dtype=np.float64).reshape(-1, 3)
@@ -223,7 +228,8 @@ class KeypointFile:
 
     def _read_npz(self, path: Path, layout: str | None) -> None:
         try:
-            data = np.load(path, allow_pickle=False)
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
             kp = np.asarray(data["keypoints"], dtype=np.float64)
         except (KeyError, ValueError, OSError) as exc:
             raise ValueError(f"{path}: needs an array 'keypoints' (F, [P,] K, 2 or 3) ({exc})") from exc
@@ -237,7 +243,7 @@ class KeypointFile:
             scores = kp[..., 2]
         else:
             scores = np.ones(kp.shape[:3])
-        lay = self._layout(kp.shape[2], str(data["layout"]) if "layout" in data else layout, path)
+        lay = self._layout(kp.shape[2], layout or (str(data["layout"]) if "layout" in data else None), path)
         names = [Path(str(n)).stem for n in data["names"]] if "names" in data else None
         if names is not None and len(names) != len(kp):
             raise ValueError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")

@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..skeleton import BONES, LEFT, RIGHT  # noqa: E402
+from ..skeleton import BONES, JOINT_NAMES, LEFT, RIGHT  # noqa: E402
 
 
 def _bone_colour(child: int) -> str:
@@ -97,7 +97,9 @@ def render_people(image: np.ndarray, people: list[dict], size_in: tuple[float, f
     ax = fig.add_axes((0.0, 0.0, 0.5, 1.0))
     ax.imshow(image)
     ax.set_axis_off()
-    lifted = [p for p in people if p["pose_3d"] is not None]
+    # (number, person) of the lifted, left to right in the image: their order in the 3D view
+    lifted = sorted(((n, p) for n, p in enumerate(people, start=1) if p["pose_3d"] is not None),
+                    key=lambda np_: np_[1]["box"][0])
     for n, p in enumerate(people, start=1):
         k = np.array([[np.nan, np.nan] if v is None else v for v in p["keypoints_2d"]], dtype=float)
         k[~np.asarray(p["visible"], bool)] = np.nan  # hidden joints are not drawn
@@ -107,13 +109,13 @@ def render_people(image: np.ndarray, people: list[dict], size_in: tuple[float, f
                 bbox={"facecolor": "k", "alpha": 0.6, "pad": 1})
     ax3 = fig.add_axes((0.5, 0.0, 0.5, 1.0), projection="3d")
     half = max(1.0, 0.5 * len(lifted) + 0.25)
-    for i, p in enumerate(lifted):
+    for i, (number, p) in enumerate(lifted):
         shift = np.array([(i - (len(lifted) - 1) / 2) * 1.0, 0.0, 0.0])
         hyps = _to_plot(np.asarray(p["hypotheses"]) + shift)
         ax3.add_collection3d(Line3DCollection(_segments(hyps), colors="0.6", linewidths=0.5, alpha=0.35))
         pose = _to_plot(np.asarray(p["pose_3d"]) + shift)
         ax3.add_collection3d(Line3DCollection(_segments(pose), colors=colours, linewidths=2.5))
-        ax3.text(*pose[10], str(people.index(p) + 1), fontsize=12, weight="bold")
+        ax3.text(*pose[JOINT_NAMES.index("head")], str(number), fontsize=12, weight="bold")
     ax3.set_xlim(-half, half)
     ax3.set_ylim(-half, half)
     ax3.set_zlim(-1.0, 1.0)

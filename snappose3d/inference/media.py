@@ -44,6 +44,10 @@ class Media:
             if not self.files:
                 raise MediaError(f"{self.path}: no images in this folder (looked for {', '.join(IMAGE_SUFFIXES)})")
             self.frame_count = len(self.files)
+            stems = [p.stem for p in self.files]
+            # a.jpg and a.png would both write a.json: such files keep their suffix in the output name
+            self._stems = {p.name: p.stem if stems.count(p.stem) == 1 else f"{p.stem}_{p.suffix[1:]}"
+                           for p in self.files}
         elif self.path.suffix.lower() in IMAGE_SUFFIXES:
             self.kind = "image"
             self.files = [self.path]
@@ -62,6 +66,10 @@ class Media:
             if not ok:
                 raise MediaError(f"{self.path}: cannot read this file as an image or a video "
                                  f"(images: {', '.join(IMAGE_SUFFIXES)}; videos: whatever OpenCV reads)")
+
+    def output_stem(self, frame: Frame) -> str:
+        """The name of an image's outputs (``<stem>.json``, ``<stem>.png``)."""
+        return self._stems.get(frame.name, Path(frame.name).stem) if self.kind == "images" else Path(frame.name).stem
 
     @property
     def name(self) -> str:

@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..skeleton import JOINT_NAMES
-from .api import VISIBLE_THRESHOLD, SnapPose3D
+from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
+from .api import SnapPose3D
 from .detect import Detector, Person
 from .media import Frame, Media, VideoWriter
 
 FORMAT = "snappose3d.predict/1"
+FALLBACK_FPS = 25.0  # for the mp4 of a video whose container does not say
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
 UNITS = {"keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
          "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
@@ -49,11 +50,12 @@ def _round(a, decimals: int):
 def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
                 seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD) -> list[dict]:
     """The JSON records of ``people`` (one frame or several of one size), lifted in one batch.
-    Joints scoring below ``min_visibility`` are hidden from the lifter; a person hiding more
-    joints than the model takes is recorded with ``pose_3d`` null and a note."""
+    Joints scoring below ``min_visibility``, or 0 (no position), are hidden from the lifter;
+    a person hiding more joints than the model takes, or whose keypoints the lifter refuses
+    (e.g. far outside the image), is recorded with ``pose_3d`` null and a note."""
     records, liftable = [], []
     for p in people:
-        visible = (p.scores >= min_visibility) & np.isfinite(p.keypoints).all(-1)
+        visible = (p.scores >= min_visibility) & (p.scores > 0)
         rec = {"box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
                "visible": visible.tolist(), "pose_3d": None, "hypotheses": None, "joint_std": None,
                "confidence": None, "note": None}
@@ -64,11 +66,23 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
         else:
             liftable.append(len(records))
         records.append(rec)
-    if liftable:
-        k2d = np.stack([people[i].keypoints for i in liftable])
-        vis = np.stack([records[i]["visible"] for i in liftable])
-        res = model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis)
+    if not liftable:
+        return records
+    k2d = np.stack([people[i].keypoints for i in liftable])
+    vis = np.stack([records[i]["visible"] for i in liftable])
+    try:
+        groups = [(liftable, model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis))]
+    except ValueError:
+        # Someone's keypoints are refused: lift each person alone, so that the others still come out.
+        groups = []
         for n, i in enumerate(liftable):
+            try:
+                groups.append(([i], model.lift(k2d[n:n + 1], image_size, hypotheses, steps, aggregation, seed,
+                                               visible=vis[n:n + 1])))
+            except ValueError as exc:
+                records[i]["note"] = f"not lifted: {exc}"
+    for indices, res in groups:
+        for n, i in enumerate(indices):
             records[i].update(pose_3d=_round(res.pose_3d[n], 4), hypotheses=_round(res.hypotheses[n], 4),
                               joint_std=_round(res.joint_std[n], 4), confidence=float(res.confidence[n]))
     return records
@@ -127,18 +141,15 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     stream = writer = None
     if video:
         stream = _JsonStream(out / f"{media.name}.json", header)
-        writer = VideoWriter(out / f"{media.name}.mp4", media.fps or 25.0) if pictures else None
+        writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
     try:
         for batch in _batches(media, batch_frames if video else 1):
             found = [detector(f.image, f.index, f.name) for f in batch]
-            sizes = [(f.image.shape[1], f.image.shape[0]) for f in batch]
-            if len(set(sizes)) == 1:  # the usual video batch: one lift for all its people
-                records = lift_people(model, [p for ps in found for p in ps], sizes[0], hypotheses, steps, seed,
-                                      aggregation, min_visibility)
-            else:
-                records = [r for ps, wh in zip(found, sizes)
-                           for r in lift_people(model, ps, wh, hypotheses, steps, seed, aggregation, min_visibility)]
+            # A batch is one image, or frames of one video, which share their size.
+            size = (batch[0].image.shape[1], batch[0].image.shape[0])
+            records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed,
+                                  aggregation, min_visibility)
             for f, ps in zip(batch, found):
                 people, records = records[:len(ps)], records[len(ps):]
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
@@ -151,7 +162,7 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
                     if writer is not None:
                         writer.write(render_people(f.image, people))
                 else:
-                    stem = Path(f.name).stem
+                    stem = media.output_stem(f)
                     doc = dict(header, frames=[frame])
                     path = out / f"{stem}.json"
                     path.write_text(json.dumps(doc))

@@ -11,6 +11,7 @@ what an uninterrupted one would have done.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import time
@@ -27,7 +28,7 @@ from ..metrics import mpjpe
 from ..models.checkpoint import load_training_state, save_training_state, save_weights
 from ..models.config import Config
 from ..models.lifter import Lifter
-from ..skeleton import flip_joints
+from ..skeleton import flip_joints, hide_random_joints
 
 VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
 LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
@@ -69,24 +70,28 @@ def learning_rate(tc, epoch: int, step: int) -> float:
 def hide_joints(rng: np.random.Generator, n: int, num_joints: int, fraction: float, max_joints: int) -> np.ndarray:
     """Joint dropout: (n, num_joints) visibility with ``fraction`` of the rows hiding
     1..``max_joints`` (uniform) distinct random joints."""
-    visible = np.ones((n, num_joints), bool)
     if fraction <= 0 or max_joints <= 0:
-        return visible
+        return np.ones((n, num_joints), bool)
     rows = rng.random(n) < fraction
     k = rng.integers(1, max_joints + 1, size=n)
-    rank = np.argsort(np.argsort(rng.random((n, num_joints)), axis=1), axis=1)  # a random permutation per row
-    visible[rows] = rank[rows] >= k[rows, None]
-    return visible
+    return hide_random_joints(rng, np.where(rows, k, 0), num_joints)
 
 
 def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     """Start from another checkpoint's weights (fine-tuning); tensors it lacks (e.g. a new
-    mask token) keep their initialisation and are returned. Shape mismatches are errors."""
+    mask token) keep their initialisation and are returned. Model settings other than
+    ``visibility`` must agree (a model trained for another target or scale would load
+    silently wrong); shape mismatches are errors too."""
     from safetensors.torch import load_file
 
     from ..models.checkpoint import read_metadata
 
-    read_metadata(path)  # a clear error for a file that is not a snappose3d checkpoint
+    theirs = json.loads(read_metadata(path)["config"]).get("model", {})
+    ours = dataclasses.asdict(lifter.config.model)
+    differ = sorted(k for k in ours if k not in ("visibility", "dropout") and k in theirs and theirs[k] != ours[k])
+    if differ:
+        raise ValueError(f"{path}: model settings differ from the config: "
+                         + ", ".join(f"{k} {theirs[k]!r} vs {ours[k]!r}" for k in differ))
     state, own = load_file(str(path)), lifter.state_dict()
     unexpected = sorted(set(state) - set(own))
     if unexpected:
@@ -125,6 +130,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     out = Path(out)
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
+        for stale in out.glob(".*.tmp*"):  # a write cut by a kill: the file it was replacing is intact
+            stale.unlink()
     if arrays is None:
         arrays = prepare_arrays(data, cache_dir=cache_dir)
     train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
