@@ -1,27 +1,47 @@
 #!/usr/bin/env bash
 # Every figure in README.md comes from these commands (run from the repository root, with
-# the shared data beside it). Training: about 74 min (diffusion) and 43 min (twin), one CPU
-# thread each, run side by side. The evaluations ran as two single-thread processes side by
-# side (A and B below) on the 2-core machine.
+# the shared data beside it). Training (TRAIN=1): the `cpu` model and the twin, about 74 and
+# 43 min on one CPU thread each, side by side; then the shipped `cpu_visibility` model,
+# the `cpu` model fine-tuned with joint dropout, about 57 min. The evaluations run as two
+# single-thread processes side by side (A and B below) on the 2-core machine; the
+# benchmarks (C) run alone afterwards, on a quiet machine.
 set -euo pipefail
 DATA=${DATA:-../shared/data}
 export OMP_NUM_THREADS=1
+W=snappose3d/weights
 if [ "${TRAIN:-0}" = 1 ]; then
   snappose3d train --config cpu --data "$DATA/h36m" --out runs/cpu &
   snappose3d train --config cpu_twin --data "$DATA/h36m" --out runs/cpu_twin
   wait
-  cp runs/cpu/best.safetensors snappose3d/weights/snappose3d_cpu.safetensors
-  cp runs/cpu_twin/best.safetensors snappose3d/weights/snappose3d_cpu_twin.safetensors
+  cp runs/cpu/best.safetensors $W/snappose3d_cpu.safetensors
+  cp runs/cpu_twin/best.safetensors $W/snappose3d_cpu_twin.safetensors
+  snappose3d train --config cpu_visibility --init $W/snappose3d_cpu.safetensors --data "$DATA/h36m" \
+    --out runs/cpu_visibility
+  cp runs/cpu_visibility/best.safetensors $W/snappose3d_cpu_visibility.safetensors
+  snappose3d export --onnx $W/snappose3d_cpu_visibility.onnx
 fi
-# A: Human3.6M S9/S11, all 4 cameras, every 100th frame, H = K = 20.
-snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m --stride 100 &
-# B: H36MA, the sweeps over H and K (on 200 frames of an every-500th-frame pass), 3DHP's real frames, the demo.
+# A: Human3.6M S9/S11, all 4 cameras, every 100th frame, H = K = 20 (the paper's protocol); H36MA.
 {
+  snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m --stride 100
   snappose3d evaluate --dataset h36ma --data "$DATA/h36m" --out docs/results/h36ma --stride 4
+} &
+# B: hidden joints (K = 2, the inference default), the sweeps over H and K, 3DHP's real frames,
+# the demo and the predict picture.
+{
+  snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_hidden --stride 100 -K 2 \
+    --hidden-joints 1,2,3,6 --hidden-baseline $W/snappose3d_cpu.safetensors --twin $W/snappose3d_cpu_twin.safetensors
   snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_sweeps --stride 500 \
     --sweeps --sweep-frames 200
   python scripts/make_3dhp_sample.py "$DATA/3dhp/real_frames/test_3dhp_test.npz" runs/3dhp_real_frames_test.npz
   snappose3d evaluate --dataset 3dhp --data runs/3dhp_real_frames_test.npz --out docs/results/3dhp_real_frames
   snappose3d demo --out docs/demo
+  snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out docs/predict
 }
 wait
+# C: benchmarks (their output is copied into the README).
+if [ "${BENCH:-0}" = 1 ]; then
+  unset OMP_NUM_THREADS
+  python benchmarks/bench_lift.py | tee docs/results/bench_lift.txt
+  python benchmarks/bench_accuracy.py --data "$DATA/h36m" | tee docs/results/bench_accuracy.txt
+  python benchmarks/bench_predict.py | tee docs/results/bench_predict.txt
+fi

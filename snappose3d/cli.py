@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .inference import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
 
 
@@ -57,10 +58,12 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
               help="Also sweep H (1..200) and K (1..50) on a random subset of frames.")
 @click.option("--sweep-frames", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--hidden-joints", default="", help="Also score with k random joints hidden, e.g. 1,2,3 (visibility models).")
+@click.option("--hidden-baseline", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="With --hidden-joints: also score this model without a mask, hidden joints naively imputed.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
 def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, out: Path, hypotheses: int,
              steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
-             cache_dir: Path | None) -> None:
+             hidden_baseline: Path | None, cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
@@ -78,8 +81,10 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             twin = DEFAULT_TWIN_WEIGHTS
         lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
         twin_lifter = load_lifter(twin) if twin is not None else None
+        baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
         rows, report = load_rows(dataset, data, stride, cache_dir)
-        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden)
+        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
+                  baseline)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     write(res, report, out)
@@ -93,8 +98,9 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
               show_default=True, help="Folder for demo.json and demo.png.")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint to use (default: the shipped model).")
-@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
-@click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True)
+@click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
+              help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster).")
 @click.option("--seed", type=int, default=0, show_default=True)
 def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int) -> None:
     """Lift the bundled sample (2D of four Human3.6M test frames) and write a JSON and a PNG."""
@@ -160,8 +166,9 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Lifter checkpoint (default: the shipped model).")
-@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
-@click.option("--steps", "-K", type=click.IntRange(min=1), default=20, show_default=True)
+@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True)
+@click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
+              help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
 @click.option("--max-people", type=click.IntRange(min=1), default=4, show_default=True, help="Per frame.")

@@ -90,6 +90,20 @@ def hide_random_joints(rng: np.random.Generator, counts: np.ndarray, num_joints:
     return rank >= counts[:, None]
 
 
+def impute_from_ancestors(points: np.ndarray, visible: np.ndarray) -> np.ndarray:
+    """A naive stand-in for hidden joints, as a baseline: each hidden joint of (N, 17, C)
+    ``points`` takes the position of its nearest visible ancestor (``PARENTS``), or the
+    mean of the visible joints when none is. Returns a new array."""
+    out = np.array(points, dtype=np.float64, copy=True)
+    vis = np.asarray(visible, bool)
+    for n, j in zip(*np.nonzero(~vis)):
+        a = j
+        while a != -1 and not vis[n, a]:
+            a = PARENTS[a]
+        out[n, j] = out[n, a] if a != -1 else out[n, vis[n]].mean(0)
+    return out
+
+
 def convert(points: np.ndarray, layout: str) -> np.ndarray:
     """Convert (..., K, C) points from ``layout`` into the (..., 17, C) H36M layout.
 

@@ -60,3 +60,20 @@ def test_onnx_errors(tmp_path):
     twin = Lifter(Config("twin", ModelConfig(objective="regression", **TINY)))
     with pytest.raises(ValueError, match="only diffusion"):
         export_onnx(twin, tmp_path / "twin.onnx")
+
+
+def test_shipped_onnx_is_the_shipped_model():
+    """The default backend (the shipped .onnx) lifts as the shipped safetensors does."""
+    from snappose3d.inference.api import DEFAULT_ONNX, DEFAULT_WEIGHTS
+    from snappose3d.models.checkpoint import load_lifter
+
+    if not (DEFAULT_ONNX.is_file() and DEFAULT_WEIGHTS.is_file()):
+        pytest.skip("no shipped model in this checkout")
+    onnx_lifter, torch_lifter = OnnxLifter(DEFAULT_ONNX, threads=1), load_lifter(DEFAULT_WEIGHTS)
+    assert onnx_lifter.config == torch_lifter.config
+    x = np.random.default_rng(2).uniform(-0.4, 0.4, size=(4, 17, 2)).astype(np.float32)
+    vis = np.ones((4, 17), bool)
+    vis[2, [3, 16]] = False
+    np.testing.assert_allclose(onnx_lifter.sample_numpy(x, 6, 5, seed=1, visible=vis),
+                               torch_lifter.sample_numpy(x, 6, 5, seed=1, visible=vis), atol=1e-4)
+    assert isinstance(SnapPose3D.load().lifter, OnnxLifter)

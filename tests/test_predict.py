@@ -18,9 +18,11 @@ SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2s
 # over the image, not from any detector: the woman on the left, the man on the right.
 WOMAN, MAN = (85, 245, 190, 515), (235, 200, 405, 665)
 J = {n: i for i, n in enumerate(JOINT_NAMES)}
-# Anthropometric ranges (m) of adult segment lengths, wide enough for heights 1.45..2.0 m.
-BONE_RANGE = {("hip", "knee"): (0.30, 0.60), ("knee", "ankle"): (0.30, 0.60), ("shoulder", "elbow"): (0.20, 0.45),
-              ("elbow", "wrist"): (0.17, 0.40)}
+# Segment lengths as fractions of body height (Winter, Biomechanics and Motor Control of
+# Human Movement): thigh 0.245, shank 0.246, upper arm 0.186, forearm 0.146. Plausible:
+# heights 1.45..2.0 m, with 30 % either way for the error of a lifter.
+RATIOS = {("hip", "knee"): 0.245, ("knee", "ankle"): 0.246, ("shoulder", "elbow"): 0.186, ("elbow", "wrist"): 0.146}
+BONE_RANGE = {bone: (r * 1.45 * 0.7, r * 2.0 * 1.3) for bone, r in RATIOS.items()}
 
 
 def _rgb(path: Path) -> np.ndarray:

@@ -76,3 +76,17 @@ def test_bone_lengths_hand_case():
     lengths = bone_lengths(pts)
     assert lengths[BONES.index((0, 1))] == pytest.approx(5.0)
     assert lengths[BONES.index((1, 2))] == pytest.approx(5.0)  # r_knee at the origin
+
+
+def test_impute_from_ancestors_takes_the_nearest_visible_ancestor():
+    from snappose3d.skeleton import JOINT_NAMES, impute_from_ancestors
+
+    j = {n: i for i, n in enumerate(JOINT_NAMES)}
+    pts = np.arange(17 * 2, dtype=float).reshape(1, 17, 2)
+    vis = np.ones((1, 17), bool)
+    vis[0, [j["l_wrist"], j["l_elbow"], j["pelvis"]]] = False
+    out = impute_from_ancestors(pts, vis)
+    assert np.array_equal(out[0, j["l_wrist"]], pts[0, j["l_shoulder"]])  # elbow hidden too: the shoulder
+    assert np.array_equal(out[0, j["l_elbow"]], pts[0, j["l_shoulder"]])
+    assert np.array_equal(out[0, j["pelvis"]], pts[0, vis[0]].mean(0))  # the root has no ancestor
+    assert np.array_equal(out[vis], pts[vis]) and pts[0, j["l_wrist"], 0] == 26  # input untouched

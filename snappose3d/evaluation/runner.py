@@ -72,9 +72,10 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -
 
 def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
-             out: Path | None = None, hidden: tuple[int, ...] = ()) -> dict:
+             out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None) -> dict:
     """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures.
-    ``hidden``: also score with that many random joints hidden (needs a visibility model)."""
+    ``hidden``: also score with that many random joints hidden (needs a visibility model),
+    beside ``hidden_baseline`` fed naively imputed joints."""
     x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
@@ -98,7 +99,8 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     if hidden:
         if not lifter.config.model.visibility:
             raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
-        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed, hyps)
+        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed, hyps,
+                                               hidden_baseline)
     if out is not None:
         _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out))
     return results
@@ -160,7 +162,10 @@ def markdown(results: dict, report: dict) -> str:
                           ("mpjpe_hidden_joints", "MPJPE of the hidden joints"),
                           ("mpjpe_visible_joints", "MPJPE of the visible joints"),
                           ("spread_hidden_joints", "spread of the hypotheses, hidden joints"),
-                          ("spread_visible_joints", "spread of the hypotheses, visible joints")):
+                          ("spread_visible_joints", "spread of the hypotheses, visible joints"),
+                          ("baseline_mpjpe", "baseline: no mask, hidden joints at their nearest visible ancestor")):
+            if not s[key]:
+                continue
             lines.append(f"| {name} | " + " | ".join("-" if v != v else f"{v:.1f}" for v in s[key]) + " |")
         lines.append("")
     if report:

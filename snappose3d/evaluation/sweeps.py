@@ -8,7 +8,7 @@ import numpy as np
 from .. import aggregation as agg
 from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter
-from ..skeleton import hide_random_joints
+from ..skeleton import hide_random_joints, impute_from_ancestors
 from .core import sample_all
 
 H_VALUES = (1, 2, 5, 10, 20, 50, 100, 200)
@@ -42,15 +42,18 @@ def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, h
 
 
 def sweep_hidden(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,
-                 steps: int, seed: int = 0, hyps_visible_mm: np.ndarray | None = None) -> dict:
+                 steps: int, seed: int = 0, hyps_visible_mm: np.ndarray | None = None,
+                 baseline: Lifter | None = None) -> dict:
     """MPJPE (M) with exactly k random joints of every frame hidden, k in ``counts``: over
     all joints, over the hidden ones and over the visible ones; and the hypotheses' mean
     per-joint spread (``aggregation.joint_spread``) at hidden and at visible joints. The same joints are drawn
     for every model (a generator seeded with (seed, k)). ``hyps_visible_mm``: hypotheses
-    already sampled with every joint visible (same seed), reused for k = 0."""
+    already sampled with every joint visible (same seed), reused for k = 0. ``baseline``: a
+    lifter without the mask, fed each hidden joint at its nearest visible ancestor's 2D
+    (``skeleton.impute_from_ancestors``), scored on the same frames and joints."""
     out = {"hidden": list(counts), "hypotheses": hypotheses, "steps": steps, "mpjpe": [], "p_mpjpe": [],
            "mpjpe_hidden_joints": [], "mpjpe_visible_joints": [], "spread_hidden_joints": [],
-           "spread_visible_joints": []}
+           "spread_visible_joints": [], "baseline_mpjpe": []}
     n, j = x.shape[:2]
     for k in counts:
         rng = np.random.default_rng([seed, k])
@@ -68,4 +71,8 @@ def sweep_hidden(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, counts: tuple
         out["mpjpe_visible_joints"].append(float(err[visible].mean()))
         out["spread_hidden_joints"].append(float(spread[~visible].mean()) if k else float("nan"))
         out["spread_visible_joints"].append(float(spread[visible].mean()))
+        if baseline is not None:
+            filled = impute_from_ancestors(x, visible).astype(np.float32)
+            base = agg.median(baseline.sample_numpy(filled, hypotheses, steps, seed, progress=f"baseline {k}") * 1000)
+            out["baseline_mpjpe"].append(float(np.linalg.norm(base - gt_mm, axis=-1).mean()))
     return out

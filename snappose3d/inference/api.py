@@ -10,10 +10,14 @@ from .. import aggregation as agg
 from ..camera import normalize_screen
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
+from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu.safetensors"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_visibility.safetensors"
+# The same model exported by `snappose3d export` (tests check that the two agree): ONNX
+# Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
+DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
 DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
 # size: beyond it the input is almost surely in another unit (normalised, or another image).
@@ -40,13 +44,17 @@ class SnapPose3D:
 
     @classmethod
     def load(cls, path: str | Path | None = None, threads: int = 0) -> "SnapPose3D":
-        """The shipped model, a checkpoint written by ``snappose3d train``, or an ONNX export
-        (``.onnx``, run by ONNX Runtime with ``threads`` threads, 0 = its default)."""
-        if path is not None and Path(path).suffix.lower() == ".onnx":
+        """A checkpoint written by ``snappose3d train`` (run by torch), an ONNX export
+        (``.onnx``, run by ONNX Runtime with ``threads`` threads, 0 = its default), or, with
+        no path, the shipped model through ONNX Runtime (its safetensors through torch
+        where the .onnx is absent)."""
+        if path is None:
+            path = DEFAULT_ONNX if DEFAULT_ONNX.is_file() else DEFAULT_WEIGHTS
+        if Path(path).suffix.lower() == ".onnx":
             from .onnx import OnnxLifter
 
             return cls(OnnxLifter(path, threads))
-        return cls(load_lifter(DEFAULT_WEIGHTS if path is None else path))
+        return cls(load_lifter(path))
 
     @property
     def is_diffusion(self) -> bool:
@@ -58,8 +66,8 @@ class SnapPose3D:
         cfg = self.lifter.config
         return cfg.train.hide_max_joints if cfg.model.visibility else 0
 
-    def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = 20,
-             steps: int = 20, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
+    def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = DEFAULT_HYPOTHESES,
+             steps: int = DEFAULT_STEPS, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
              batch_size: int = 256, visible: np.ndarray | None = None) -> LiftResult:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
+from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .api import SnapPose3D
 from .detect import Detector, Person
 from .media import Frame, Media, VideoWriter
@@ -118,8 +119,8 @@ def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
         yield batch
 
 
-def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = 20,
-            steps: int = 20, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
+def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = DEFAULT_HYPOTHESES,
+            steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
             pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
