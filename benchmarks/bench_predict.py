@@ -63,7 +63,7 @@ def main() -> None:
     frames = frames_640x480(opts.frames, opts.video)
     folder = tempfile.TemporaryDirectory()
     onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), Path(folder.name) / "m.onnx")
-    models = {"torch": SnapPose3D.load(), "onnx": SnapPose3D.load(onnx, threads=opts.threads)}
+    models = {"torch": SnapPose3D.load(DEFAULT_WEIGHTS), "onnx": SnapPose3D.load(onnx, threads=opts.threads)}
     with MediaPipeDetector() as det:
         det(frames[0])  # warm-up
         t0 = time.perf_counter()

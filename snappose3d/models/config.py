@@ -18,7 +18,7 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 class ModelConfig:
     """The denoiser (or its deterministic twin). ``dim`` is the paper's d."""
 
-    objective: str = "diffusion"  # "diffusion" (predicts noise) or "regression" (the twin)
+    objective: str = "diffusion"  # "diffusion" (denoises; see prediction_type) or "regression" (the twin)
     num_joints: int = 17
     dim: int = 128
     p2c_layers: int = 4
@@ -104,7 +104,7 @@ class Config:
 
 
 def load_config(name_or_path: str | Path) -> Config:
-    """A shipped config by name (``paper``, ``cpu``, ``cpu_twin``) or a TOML file path."""
+    """A shipped config by name (``paper``, ``cpu``, ``cpu_twin``, ``cpu_visibility``) or a TOML file path."""
     path = Path(name_or_path)
     if not path.suffix:
         path = CONFIG_DIR / f"{name_or_path}.toml"

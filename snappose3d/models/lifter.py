@@ -26,7 +26,8 @@ class Lifter(nn.Module):
 
     def loss(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
              visible: torch.Tensor | None = None) -> torch.Tensor:
-        """Training loss: MSE on the noise (diffusion) or MPJPE in metres (twin). ``visible``
+        """Training loss: MSE on the noise or the clean pose (diffusion, by ``prediction_type``)
+        or MPJPE in metres (twin). ``visible``
         (B, J) bool hides joints of the 2D input; the 3D target keeps them all."""
         ctx = self.denoiser.encode_context(pose_2d, visible)
         if self.diffusion is not None:
