@@ -17,7 +17,8 @@ def main() -> None:
 
 
 @main.command()
-@click.option("--config", "config_name", required=True, help="Shipped config name (paper, cpu, cpu_twin, cpu_visibility) or a TOML file.")
+@click.option("--config", "config_name", required=True,
+              help="Shipped config name (paper, cpu, cpu_twin, cpu_visibility) or a TOML file.")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="The Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, expmap_skeleton.json).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
