@@ -10,6 +10,18 @@ from .inference import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
 
 
+def _sampling_options(command):
+    """-H, -K and --seed with the inference defaults, shared by demo and predict."""
+    for option in reversed([
+        click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True),
+        click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
+                     help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster)."),
+        click.option("--seed", type=int, default=0, show_default=True),
+    ]):
+        command = option(command)
+    return command
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="snappose3d")
 def main() -> None:
@@ -99,10 +111,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
               show_default=True, help="Folder for demo.json and demo.png.")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint to use (default: the shipped model).")
-@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True)
-@click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
-              help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@_sampling_options
 def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int) -> None:
     """Lift the bundled sample (2D of four Human3.6M test frames) and write a JSON and a PNG."""
     import json
@@ -167,16 +176,13 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Lifter checkpoint (default: the shipped model).")
-@click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True)
-@click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
-              help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@_sampling_options
 @click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
 @click.option("--max-people", type=click.IntRange(min=1), default=4, show_default=True, help="Per frame.")
 @click.option("--batch-frames", type=click.IntRange(min=1), default=1, show_default=True,
               help="Video frames lifted together (throughput).")
 @click.option("--min-visibility", type=click.FloatRange(0, 1), default=VISIBLE_THRESHOLD, show_default=True,
-              help="Joints the detector scores below this are hidden from the lifter (0: use every position).")
+              help="Joints the detector scores below this are hidden from the lifter (0: every position inside the image).")
 @click.option("--pictures/--no-pictures", default=True, show_default=True)
 def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None, checkpoint: Path | None,
             hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int, batch_frames: int,

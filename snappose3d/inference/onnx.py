@@ -18,7 +18,7 @@ from torch import nn
 
 from ..diffusion.sampler import PoseDiffusion
 from ..models.config import Config
-from ..models.lifter import Lifter
+from ..models.lifter import Lifter, root_relative
 
 METADATA_KEY = "snappose3d_config"
 
@@ -108,6 +108,5 @@ class OnnxLifter:
                         "t": np.full(b * hypotheses, int(t), np.int64)}
                 pred = self.session.run(None, {k: v for k, v in feed.items() if k in self._inputs})[0]
                 x = sched.step(torch.from_numpy(pred), t, x, eta=0.0).prev_sample
-            poses = x.numpy().reshape(b, hypotheses, j, 3) / scale
-            out.append(poses - poses[..., :1, :])
+            out.append(root_relative(x.reshape(b, hypotheses, j, 3) / scale).numpy())
         return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))

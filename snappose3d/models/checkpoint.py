@@ -50,17 +50,24 @@ def load_lifter(path: str | Path) -> Lifter:
     missing, unexpected or mis-shaped tensor is named in the error."""
     meta = read_metadata(path)
     lifter = Lifter(Config.from_dict(json.loads(meta["config"])))
-    state = load_file(str(path))
-    own = lifter.state_dict()
+    load_state(lifter, path)
+    return lifter.eval()
+
+
+def load_state(lifter: Lifter, path: str | Path, allow_missing: bool = False) -> list[str]:
+    """Load the tensors of checkpoint ``path`` into ``lifter``; a missing (unless
+    ``allow_missing``), unexpected or mis-shaped tensor is named in the error. Returns the
+    names of the lifter's tensors the file lacks (they keep their initialisation)."""
+    state, own = load_file(str(path)), lifter.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
-    if missing or unexpected:
+    if unexpected or (missing and not allow_missing):
         raise ValueError(f"{path}: tensors do not match the config: missing {missing[:5]}, unexpected {unexpected[:5]}")
     for k, v in state.items():
         if v.shape != own[k].shape:
             raise ValueError(f"{path}: tensor {k!r} has shape {tuple(v.shape)}, the config needs {tuple(own[k].shape)}")
-    lifter.load_state_dict(state)
-    return lifter.eval()
+    lifter.load_state_dict(state, strict=not allow_missing)
+    return missing
 
 
 def save_training_state(path: str | Path, state: dict) -> None:

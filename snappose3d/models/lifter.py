@@ -43,12 +43,12 @@ class Lifter(nn.Module):
         root-relative camera-frame metres."""
         ctx = self.denoiser.encode_context(pose_2d, visible)
         if self.diffusion is None:
-            pose = _root_relative((self.denoiser(ctx) / self.config.model.pose_scale)[:, None])
+            pose = root_relative((self.denoiser(ctx) / self.config.model.pose_scale)[:, None])
             return (pose, pose[None]) if return_trajectory else pose
         out = self.diffusion.sample(self.denoiser, ctx, hypotheses, steps, generator, return_trajectory)
         if return_trajectory:
-            return _root_relative(out[0]), _root_relative(out[1])
-        return _root_relative(out)
+            return root_relative(out[0]), root_relative(out[1])
+        return root_relative(out)
 
     def sample_numpy(self, pose_2d: np.ndarray, hypotheses: int, steps: int, seed: int = 0,
                      batch_size: int = 64, progress: str | None = None,
@@ -70,6 +70,6 @@ class Lifter(nn.Module):
         return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
 
 
-def _root_relative(poses: torch.Tensor) -> torch.Tensor:
+def root_relative(poses: torch.Tensor) -> torch.Tensor:
     """The training targets have the root at the origin; make the outputs exactly so."""
     return poses - poses[..., :1, :]

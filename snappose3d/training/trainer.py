@@ -82,9 +82,7 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     mask token) keep their initialisation and are returned. Model settings other than
     ``visibility`` must agree (a model trained for another target or scale would load
     silently wrong); shape mismatches are errors too."""
-    from safetensors.torch import load_file
-
-    from ..models.checkpoint import read_metadata
+    from ..models.checkpoint import load_state, read_metadata
 
     theirs = json.loads(read_metadata(path)["config"]).get("model", {})
     ours = dataclasses.asdict(lifter.config.model)
@@ -92,14 +90,7 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     if differ:
         raise ValueError(f"{path}: model settings differ from the config: "
                          + ", ".join(f"{k} {theirs[k]!r} vs {ours[k]!r}" for k in differ))
-    state, own = load_file(str(path)), lifter.state_dict()
-    unexpected = sorted(set(state) - set(own))
-    if unexpected:
-        raise ValueError(f"{path}: tensors not in this model: {unexpected[:5]}")
-    for k, v in state.items():
-        if v.shape != own[k].shape:
-            raise ValueError(f"{path}: tensor {k!r} has shape {tuple(v.shape)}, this model needs {tuple(own[k].shape)}")
-    return sorted(lifter.load_state_dict(state, strict=False).missing_keys)
+    return load_state(lifter, path, allow_missing=True)
 
 
 def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, steps: int,
