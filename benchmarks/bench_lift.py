@@ -6,9 +6,10 @@ and peak resident memory, for each backend and setting, with ratios measured in 
 Every configuration runs in a fresh subprocess, so that its thread count and its peak RSS
 are its own. Rows: the shipped pose-only model (torch, batched hypotheses, conditioning
 once per frame; the same through ONNX Runtime; bf16 autocast), a naive reference loop
-(conditioning recomputed at every step, fp32, one hypothesis at a time) and the `paper`
-config (d = 128, random weights: speed does not depend on them). The image branch is not
-built yet, so its row is reported as missing.
+(conditioning recomputed at every step, fp32, one hypothesis at a time), the `paper`
+config pose-only (d = 128) and the `paper_image` config (HRNet-W32 at 256 x 192, DCE, d =
+128; the backbone runs once per frame, inside the timing), both with random weights:
+speed does not depend on them.
 """
 from __future__ import annotations
 
@@ -33,9 +34,9 @@ H, K, mode = args["H"], args["K"], args["mode"]
 if mode == "onnx":
     from snappose3d.inference.onnx import OnnxLifter
     lifter = OnnxLifter(args["onnx"], threads=args["threads"])
-elif mode == "paper":
+elif mode in ("paper", "paper_image"):
     torch.manual_seed(0)
-    lifter = Lifter(load_config("paper")).eval()
+    lifter = Lifter(load_config(mode)).eval()
 else:
     lifter = load_lifter(DEFAULT_WEIGHTS)
 
@@ -52,8 +53,17 @@ def naive():
                 pred = d(d.encode_context(p), xt, t.expand(1))
                 xt = sched.step(pred, t, xt, eta=0.0).prev_sample
 
+def with_image():
+    # One frame: a 256 x 192 crop and its joints (the crop's content does not change the cost).
+    g = torch.Generator().manual_seed(0)
+    images = torch.randn((1, 3, *lifter.config.model.image_size), generator=g)
+    joints = torch.rand((1, 17, 2), generator=g) * 1.6 - 0.8
+    lifter.sample(torch.from_numpy(x), H, K, g, images=images, crop_joints=joints)
+
 def batched():
-    if mode == "bf16":
+    if mode == "paper_image":
+        with_image()
+    elif mode == "bf16":
         with torch.autocast("cpu", dtype=torch.bfloat16):
             lifter.sample_numpy(x, H, K)
     else:
@@ -129,7 +139,10 @@ def run_all(opts: argparse.Namespace, tmp: Path) -> None:
         print("\npaper config (d = 128), pose only")
         for threads in (1, 2):
             row("paper config pose-only, torch", mode="paper", H=20, K=20, threads=threads)
-    print("paper config with the image branch: not built yet (the visual-context issue); no row")
+    if not opts.skip_paper:
+        print("\npaper config with the image branch (HRNet-W32 256 x 192 + DCE + pose), torch")
+        for threads in (1, 2):
+            row("paper_image config, torch", mode="paper_image", H=20, K=20, threads=threads)
 
     print("\nspeed-up ratios, measured in this run (H = K = 20 unless said)")
     for threads in (1, 2):
@@ -142,9 +155,13 @@ def run_all(opts: argparse.Namespace, tmp: Path) -> None:
         print(f"  {mode}: K = 2 / K = 20   x{sweep[(mode, 'K', 2)]['poses_per_s'] / sweep[(mode, 'K', 20)]['poses_per_s']:.1f}"
               f"    K = 1 / K = 20   x{sweep[(mode, 'K', 1)]['poses_per_s'] / sweep[(mode, 'K', 20)]['poses_per_s']:.1f}")
     print(f"  2 threads / 1 thread (ONNX)  x{head[2]['onnx']['poses_per_s'] / head[1]['onnx']['poses_per_s']:.2f}")
-    best = max(rows, key=lambda r: r["poses_per_s"] if (r["H"], r["K"]) == (20, 20) and r["mode"] != "paper" else 0)
+    best = max(rows, key=lambda r: r["poses_per_s"] if (r["H"], r["K"]) == (20, 20) and not r["mode"].startswith("paper") else 0)
     print(f"\ntarget 100 poses/s at H = K = 20, B = 1: best {best['poses_per_s']:.1f} ({best['label']}, "
           f"{best['threads']} threads): {'reached' if best['poses_per_s'] >= 100 else 'NOT reached'}")
+    image_rss = [r["peak_rss_mb"] for r in rows if r["mode"] == "paper_image"]
+    if image_rss:
+        print(f"target: paper config with the image branch under 1.5 GB peak RSS: {max(image_rss):.0f} MB, "
+              f"{'reached' if max(image_rss) < 1536 else 'NOT reached'}")
     if opts.json:
         opts.json.write_text(json.dumps(rows, indent=1))
 

@@ -5,7 +5,10 @@ detection (MediaPipe, several people), lifting and drawing, measured in one run.
 
 Frames come from the bundled two-person photo (or ``--video``), letterboxed to 640 x 480.
 Lifting is timed with the shipped model through torch and ONNX Runtime, at K = 20 and at
-small K; the ratios are printed.
+small K; the ratios are printed. Also timed: detection limited to one person a frame
+(``--max-people 1``: one MediaPipe pass instead of people + 1), and the image branch of the
+``paper_image`` config (random weights: the crop, HRNet-W32 at 256 x 192, DCE and sampling,
+per person found).
 """
 from __future__ import annotations
 
@@ -69,11 +72,17 @@ def main() -> None:
         t0 = time.perf_counter()
         found = [det(f) for f in frames]
         t_det = (time.perf_counter() - t0) / len(frames)
+    with MediaPipeDetector(max_people=1) as det1:
+        det1(frames[0])
+        t0 = time.perf_counter()
+        found1 = [det1(f) for f in frames]
+        t_det1 = (time.perf_counter() - t0) / len(frames)
     people = sum(len(p) for p in found)
     if people == 0:
         raise SystemExit("no person found in these frames: nothing to lift")
     print(f"{len(frames)} frames of 640 x 480, threads {opts.threads}, {people / len(frames):.1f} people a frame")
     print(f"detection (MediaPipe, blank-and-search for several people): {t_det * 1000:7.1f} ms/frame")
+    print(f"detection, --max-people 1 (one pass):                      {t_det1 * 1000:7.1f} ms/frame")
     lift = {}
     for name, model in models.items():
         for k in (20, 5, 2):
@@ -83,6 +92,14 @@ def main() -> None:
                 lift_people(model, ps, (640, 480), 20, k, 0)
             lift[(name, k)] = (time.perf_counter() - t0) / len(frames)
             print(f"lifting, {name:5s} H = 20, K = {k:2d}: {lift[(name, k)] * 1000:7.1f} ms/frame")
+    one = {}
+    for k in (20, 2):
+        t0 = time.perf_counter()
+        for ps in found1:
+            lift_people(models["onnx"], ps, (640, 480), 20, k, 0)
+        one[k] = (time.perf_counter() - t0) / len(frames)
+        print(f"lifting one person, onnx H = 20, K = {k:2d}: {one[k] * 1000:7.1f} ms/frame")
+    image = image_branch_ms(frames[:3], found[:3])  # d = 128 is slow: 3 frames are enough
     recs = lift_people(models["torch"], next(ps for ps in found if ps), (640, 480), 20, 20, 0)
     t0 = time.perf_counter()
     for f in frames[:5]:
@@ -92,12 +109,46 @@ def main() -> None:
     print("\nimage to 3D, without drawing (frames/s):")
     for (name, k), t in lift.items():
         print(f"  {name:5s} K = {k:2d}: {1 / (t_det + t):5.1f} FPS")
+    for k, t in one.items():
+        print(f"  one person (--max-people 1), onnx K = {k:2d}: {1 / (t_det1 + t):5.1f} FPS")
+    for k, t in image.items():
+        print(f"  paper_image (image branch), K = {k:2d}: {1 / (t_det + t):5.1f} FPS  (lifting {t * 1000:.0f} ms/frame)")
     base = t_det + lift[("torch", 20)]
     best = min(lift.items(), key=lambda kv: kv[1])
     print(f"\nspeed-up, {best[0][0]} K = {best[0][1]} over torch K = 20: x{base / (t_det + best[1]):.2f}; "
           f"target 10 FPS {'reached' if 1 / (t_det + best[1]) >= 10 else 'NOT reached'} "
-          f"(at K = 20: {1 / base:.1f} FPS)")
+          f"(at K = 20: {1 / base:.1f} FPS); one person a frame at K = 2: {1 / (t_det1 + one[2]):.1f} FPS, "
+          f"{'reached' if 1 / (t_det1 + one[2]) >= 10 else 'NOT reached'}")
     folder.cleanup()
+
+
+def image_branch_ms(frames: list[np.ndarray], found: list) -> dict[int, float]:
+    """Seconds a frame of the paper_image lifter (random weights) on each person found:
+    crop, normalise, HRNet-W32 + DCE once per person, then H = 20 hypotheses."""
+    import torch
+
+    from snappose3d.camera import normalize_screen
+    from snappose3d.data.crops import crop_person, grid_coords, normalize_image, to_crop
+    from snappose3d.models.config import load_config
+    from snappose3d.models.lifter import Lifter
+
+    torch.manual_seed(0)
+    lifter = Lifter(load_config("paper_image")).eval()
+    size = lifter.config.model.image_size
+    out = {}
+    for k in (20, 2):
+        t0 = time.perf_counter()
+        for frame, people in zip(frames, found):
+            rgb = frame  # frames are RGB already
+            for person in people:
+                crop, affine = crop_person(rgb, person.keypoints, size)
+                joints = grid_coords(to_crop(person.keypoints, affine), size)
+                x = normalize_screen(person.keypoints, 640, 480)
+                lifter.sample(torch.tensor(x[None], dtype=torch.float32), 20, k, torch.Generator().manual_seed(0),
+                              images=torch.from_numpy(normalize_image(crop))[None],
+                              crop_joints=torch.tensor(joints[None], dtype=torch.float32))
+        out[k] = (time.perf_counter() - t0) / len(frames)
+    return out
 
 
 if __name__ == "__main__":

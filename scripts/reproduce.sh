@@ -45,3 +45,21 @@ if [ "${BENCH:-0}" = 1 ]; then
   python benchmarks/bench_accuracy.py --data "$DATA/h36m" | tee docs/results/bench_accuracy.txt
   python benchmarks/bench_predict.py | tee docs/results/bench_predict.txt
 fi
+# D: the image-branch ablation on synthetic renders (ABLATION=1): render (about 4 min), train
+# pose only, context only and both side by side on one thread each (the image models about
+# 60 to 80 min), score each on the rendered S9/S11 test split, H = K = 20.
+if [ "${ABLATION:-0}" = 1 ]; then
+  SYN=${SYN:-runs/synthetic_data}
+  snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split train --subjects S1,S5,S6,S7 --stride 64
+  snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split validation --subjects S8 --stride 400
+  snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split test --subjects S9,S11 --stride 200
+  for v in pose image both; do
+    snappose3d train --config synthetic_$v --data "$SYN" --out runs/synthetic_$v &
+  done
+  wait
+  for v in pose image both; do
+    snappose3d evaluate --checkpoint runs/synthetic_$v/best.safetensors --dataset images --data "$SYN" \
+      --split test --out docs/results/synthetic_$v
+    cp runs/synthetic_$v/log.csv docs/results/synthetic_$v/train_log.csv
+  done
+fi

@@ -30,9 +30,11 @@ def main() -> None:
 
 @main.command()
 @click.option("--config", "config_name", required=True,
-              help="Shipped config name (paper, cpu, cpu_twin, cpu_visibility) or a TOML file.")
+              help="Shipped config name (paper, cpu, cpu_twin, cpu_visibility, paper_image, synthetic_pose, "
+                   "synthetic_image, synthetic_both) or a TOML file.")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="The Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, expmap_skeleton.json).")
+              help="train.data = mocap: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
+                   "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its state.pt.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
@@ -40,15 +42,19 @@ def main() -> None:
 @click.option("--max-steps", type=int, default=None, help="Stop after this many optimiser steps (smoke runs).")
 @click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Fine-tune: start from this checkpoint's weights (new tensors keep their initialisation).")
+@click.option("--backbone-weights", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+              help="Image models: an official pose-HRNet state dict (e.g. pose_hrnet_w32_256x192.pth) for the backbone.")
 def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path | None, max_steps: int | None,
-          init: Path | None) -> None:
-    """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8)."""
+          init: Path | None, backbone_weights: Path | None) -> None:
+    """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
+    an image dataset's train split."""
     from .models.config import load_config
     from .training.trainer import train as run
 
     try:
         cfg = load_config(config_name)
-        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init)
+        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init,
+            backbone_weights=backbone_weights)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
 
@@ -58,9 +64,14 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
               help="Diffusion checkpoint (default: the shipped model).")
 @click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Deterministic twin checkpoint, scored as a row (default: the shipped twin, with the shipped model).")
-@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz"]), default="h36m", show_default=True)
+@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images"]), default="h36m",
+              show_default=True)
 @click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
-              help="h36m/h36ma: the Human3.6M folder; 3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file.")
+              help="h36m/h36ma: the Human3.6M folder; 3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file; "
+                   "images: an image dataset in the H36M-Toolbox layout.")
+@click.option("--split", default="test", show_default=True, help="images: the annot/h36m_<split>.pkl to score.")
+@click.option("--layout", type=click.Choice(["h36m", "3dhp"]), default="h36m", show_default=True,
+              help="images: the records' joint order.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for results.json, results.md and the figures.")
 @click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=20, show_default=True)
@@ -74,8 +85,8 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
 @click.option("--hidden-baseline", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="With --hidden-joints: also score this model without a mask, hidden joints naively imputed.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
-def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, out: Path, hypotheses: int,
-             steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
+def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, split: str, layout: str, out: Path,
+             hypotheses: int, steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
              hidden_baseline: Path | None, cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
@@ -95,15 +106,49 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
         lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
         twin_lifter = load_lifter(twin) if twin is not None else None
         baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
-        rows, report = load_rows(dataset, data, stride, cache_dir)
+        rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
+        frames = None
+        if dataset == "images" and lifter.config.model.uses_image:
+            from .data.images import ImageFrames
+            frames = ImageFrames(data, split, layout, crop_size=lifter.config.model.image_size, rows=rows["image_rows"])
         res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
-                  baseline)
+                  baseline, frames)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     write(res, report, out)
     click.echo(markdown(res, report))
     click.echo(f"wrote {out}/results.json, results.md and figures ({res['frames']} frames, "
                f"{res['seconds_sampling']:.0f} s sampling)")
+
+
+@main.command("render-synthetic")
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
+              help="The Human3.6M folder (mocap and cameras).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Dataset folder: images/ and annot/h36m_<split>.pkl (H36M-Toolbox layout).")
+@click.option("--split", required=True, help="Name of the split, e.g. train, validation, test.")
+@click.option("--subjects", required=True, help="Comma-separated subjects, e.g. S1,S5,S6,S7.")
+@click.option("--stride", type=click.IntRange(min=1), default=64, show_default=True, help="Every S-th mocap frame.")
+@click.option("--scale", type=click.FloatRange(min=0.05, max=1.0), default=0.25, show_default=True,
+              help="Image size relative to the real 1000 x 1000 cameras.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
+def render_synthetic(data: Path, out: Path, split: str, subjects: str, stride: int, scale: float, seed: int,
+                     cache_dir: Path | None) -> None:
+    """Render Human3.6M mocap through the real cameras as shaded body parts, with annotations."""
+    from .data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS
+    from .data.render import render_dataset
+
+    names = [v.strip() for v in subjects.split(",") if v.strip()]
+    unknown = sorted(set(names) - set(TRAIN_SUBJECTS) - set(TEST_SUBJECTS))
+    if not names or unknown:
+        raise click.BadParameter(f"Human3.6M subjects such as S1,S9; unknown: {', '.join(unknown) or 'none given'}",
+                                 param_hint="--subjects")
+    try:
+        path = render_dataset(data, out, names, split, stride, scale=scale, seed=seed, cache_dir=cache_dir)
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"wrote {path}")
 
 
 @main.command()

@@ -45,7 +45,7 @@ ACTIONS = ("directions", "discussion", "eating", "greeting", "phoning", "photo",
            "walktogether")
 _FILE_STEMS = {"photo": "takingphoto", "walkdog": "walkingdog", "walktogether": "walkingtogether"}
 # metadata.xml action ids 2..16, in its order.
-_METADATA_ORDER = ("directions", "discussion", "eating", "greeting", "phoning", "posing",
+METADATA_ACTIONS = ("directions", "discussion", "eating", "greeting", "phoning", "posing",
                    "purchases", "sitting", "sittingdown", "smoking", "photo", "waiting",
                    "walking", "walkdog", "walktogether")
 _ALIASES = {"takingphoto": "photo", "walkingdog": "walkdog", "walkingtogether": "walktogether",
@@ -232,7 +232,7 @@ def read_metadata_names(path: str | Path) -> dict[tuple[str, str, int], str]:
     for row in rows[1:]:
         if not row[0] or not row[0].isdigit() or int(row[0]) < 2:
             continue
-        action = _METADATA_ORDER[int(row[0]) - 2]
+        action = METADATA_ACTIONS[int(row[0]) - 2]
         for subj, name in zip(header[2:], row[2:]):
             names[(subj, action, int(row[1]))] = name
     return names

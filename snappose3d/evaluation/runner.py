@@ -21,8 +21,8 @@ from . import figures
 from .core import confidence_curve, sample_all, score
 from .sweeps import sweep_hidden, sweep_hypotheses, sweep_steps
 
-DATASETS = ("h36m", "h36ma", "3dhp", "npz")
-METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"),
+DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images")
+METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"), "images": ("mpjpe", "p_mpjpe"),
            "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc")}
 TITLES = {"mpjpe": "MPJPE (mm), Protocol 1", "p_mpjpe": "P-MPJPE (mm), Protocol 2",
           "pck": "PCK at 150 mm (%)", "auc": "AUC 0-150 mm (%)"}
@@ -30,11 +30,22 @@ ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "be
              "reprojection": "Reprojection", "twin": "Deterministic twin"}
 
 
-def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -> tuple[dict, dict]:
+def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
+              layout: str = "h36m") -> tuple[dict, dict]:
     """Rows (``k2d`` px, ``p3d`` metres root-relative, ``wh``, ``group``; ``f``, ``c`` where
-    intrinsics are known) and a report of what was loaded."""
+    intrinsics are known; for ``images``, ``image_rows`` into the ``split``'s records) and a
+    report of what was loaded."""
     data = Path(data)
-    if dataset in ("h36m", "h36ma"):
+    if dataset == "images":
+        from ..data.images import ImageFrames, load_records
+
+        rec = load_records(data, split, layout)
+        index = np.arange(0, len(rec["image"]), stride)
+        wh = ImageFrames(data, split, layout, images=False, rows=index).records["wh"]
+        rows = {"k2d": rec["k2d"][index], "p3d": rec["p3d"][index], "wh": wh[index], "image_rows": index,
+                "group": rec["action"][index], "frame": index}
+        report = {"split": split, "layout": layout, "stride": stride, "input_2d": "ground truth 2D of the records"}
+    elif dataset in ("h36m", "h36ma"):
         mocap = H36MMocap(data, subjects=TEST_SUBJECTS, cache_dir=cache_dir, progress=True)
         if dataset == "h36m":
             rows, report = mocap.views(TEST_SUBJECTS, stride=stride), {"stride": stride}
@@ -72,15 +83,26 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None) -
 
 def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
-             out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None) -> dict:
+             out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None,
+             frames=None) -> dict:
     """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures.
     ``hidden``: also score with that many random joints hidden (needs a visibility model),
-    beside ``hidden_baseline`` fed naively imputed joints."""
+    beside ``hidden_baseline`` fed naively imputed joints. An image model samples
+    ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
+    for pose-only models."""
     x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
+    image_model = lifter.config.model.uses_image
+    if image_model and (frames is None or sweeps or hidden):
+        raise ValueError("an image model is evaluated on an image dataset (--dataset images), without sweeps "
+                         "or hidden joints")
     t0 = time.perf_counter()
-    hyps = sample_all(lifter, x, hypotheses, steps, seed) * 1000
+    if image_model:
+        from .images import sample_frames
+        hyps = sample_frames(lifter, frames, hypotheses, steps, seed, desc="sampling") * 1000
+    else:
+        hyps = sample_all(lifter, x, hypotheses, steps, seed) * 1000
     seconds = time.perf_counter() - t0
     res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
                 f=rows.get("f"), c=rows.get("c"))
@@ -102,11 +124,11 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
         results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed, hyps,
                                                hidden_baseline)
     if out is not None:
-        _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out))
+        _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out), frames)
     return results
 
 
-def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path) -> None:
+def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path, frames=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     figures.plot_confidence(results["confidence"], out / "confidence.png")
     if "sweep_hypotheses" in results:
@@ -118,8 +140,12 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
               for lab, i in zip(("most", "median", "least"), picks)]
     save_panels(out / "qualitative.png", rows["k2d"][picks], rows["wh"][picks], np.median(hyps[picks], axis=1),
                 hyps[picks], gt[picks], labels)
+    inputs = {}
+    if frames is not None and lifter.config.model.uses_image:
+        from .images import frame_inputs
+        inputs = {k: v[None] for k, v in frame_inputs(frames[int(picks[1])]).items()}
     _, traj = lifter.sample(torch.from_numpy(x[picks[1]:picks[1] + 1]), hypotheses, steps,
-                            torch.Generator().manual_seed(seed), return_trajectory=True)
+                            torch.Generator().manual_seed(seed), return_trajectory=True, **inputs)
     figures.plot_ddim_steps(traj[:, 0].numpy(), gt[picks[1]], out / "ddim_steps.png")
 
 

@@ -69,15 +69,17 @@ class SnapPose3D:
     def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = DEFAULT_HYPOTHESES,
              steps: int = DEFAULT_STEPS, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
-             batch_size: int = 256, visible: np.ndarray | None = None) -> LiftResult:
+             batch_size: int = 256, visible: np.ndarray | None = None, images=None) -> LiftResult:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).
 
         ``image_size`` is (width, height) in pixels. ``aggregation`` is average, median,
         random or (with ``intrinsics=((fx, fy), (cx, cy))``) reprojection. ``visible`` is
         an (N, K) mask, booleans or scores (a joint scoring below VISIBLE_THRESHOLD is
         hidden); a hidden joint's coordinates are ignored and may be NaN, and a derived
-        joint is hidden when one of its sources is. The same seed gives the same
-        hypotheses on the same machine.
+        joint is hidden when one of its sources is. ``images``: for a model with the image
+        branch, the RGB uint8 image each row of keypoints was found in, (H, W, 3) for all rows
+        or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it. The same
+        seed gives the same hypotheses on the same machine.
         """
         vis = self._check_visible(visible, keypoints_2d, layout)
         k2d = self._check_keypoints(keypoints_2d, layout, vis)
@@ -105,14 +107,41 @@ class SnapPose3D:
             raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
         x = normalize_screen(np.where(vis[..., None], k2d, 0.0), w, h)  # hidden coordinates are never read
+        crops = self._crops(images, k2d, vis) if self.uses_image else {}
         hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
-                                        visible=None if vis.all() else vis)
+                                        visible=None if vis.all() else vis, **crops)
         f = c = None
         if intrinsics is not None:
             f, c = (np.asarray(v, dtype=np.float64) for v in intrinsics)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
                           confidence=agg.confidence(hyps), visible=vis)
+
+    @property
+    def uses_image(self) -> bool:
+        cfg = getattr(self.lifter, "config", None)
+        return cfg is not None and cfg.model.uses_image
+
+    def _crops(self, images, k2d: np.ndarray, vis: np.ndarray) -> dict[str, np.ndarray]:
+        """The image branch's inputs: each row's crop around its 2D pose, and its joints in the crop."""
+        from ..data.crops import crop_person, grid_coords, normalize_image, to_crop
+
+        if images is None:
+            raise ValueError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
+                             "lift(..., images=RGB array)")
+        one = isinstance(images, np.ndarray) and images.ndim == 3
+        if not one and len(images) != len(k2d):
+            raise ValueError(f"images: one (H, W, 3) image or one per row of keypoints ({len(k2d)}), got {len(images)}")
+        size = self.lifter.config.model.image_size
+        crops, joints = [], []
+        for i in range(len(k2d)):
+            img = np.asarray(images if one else images[i])
+            if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+                raise ValueError(f"images must be RGB uint8 (H, W, 3), got {img.dtype} {img.shape}")
+            crop, affine = crop_person(img, k2d[i], size, vis[i])
+            crops.append(normalize_image(crop))
+            joints.append(grid_coords(to_crop(np.where(vis[i][:, None], k2d[i], 0.0), affine), size))
+        return {"images": np.stack(crops), "crop_joints": np.stack(joints)}
 
     @staticmethod
     def _as_keypoints(keypoints_2d: np.ndarray, layout: str) -> np.ndarray:

@@ -38,6 +38,8 @@ def export_onnx(lifter: Lifter, path: str | Path, opset: int = 17) -> Path:
 
     if lifter.diffusion is None:
         raise ValueError("only diffusion lifters are exported (the twin is a single forward pass)")
+    if lifter.image_context is not None:
+        raise ValueError("only pose-only lifters are exported: an image model's backbone and DCE run in torch")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     j = lifter.config.model.num_joints

@@ -49,8 +49,10 @@ def _round(a, decimals: int):
 
 
 def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
-                seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD) -> list[dict]:
-    """The JSON records of ``people`` (one frame or several of one size), lifted in one batch.
+                seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD,
+                images: list[np.ndarray] | None = None) -> list[dict]:
+    """The JSON records of ``people`` (one frame or several of one size), lifted in one batch;
+    ``images`` (one RGB frame per person) feed a model with the image branch.
     Joints scoring below ``min_visibility``, or 0 (no position), are hidden from the lifter;
     a person hiding more joints than the model takes, or whose keypoints the lifter refuses
     (e.g. far outside the image), is recorded with ``pose_3d`` null and a note."""
@@ -71,15 +73,17 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
         return records
     k2d = np.stack([people[i].keypoints for i in liftable])
     vis = np.stack([records[i]["visible"] for i in liftable])
+    frames = None if images is None else [images[i] for i in liftable]
     try:
-        groups = [(liftable, model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis))]
+        groups = [(liftable, model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis,
+                                        images=frames))]
     except ValueError:
         # Someone's keypoints are refused: lift each person alone, so that the others still come out.
         groups = []
         for n, i in enumerate(liftable):
             try:
                 groups.append(([i], model.lift(k2d[n:n + 1], image_size, hypotheses, steps, aggregation, seed,
-                                               visible=vis[n:n + 1])))
+                                               visible=vis[n:n + 1], images=None if frames is None else frames[n:n + 1])))
             except ValueError as exc:
                 records[i]["note"] = f"not lifted: {exc}"
     for indices, res in groups:
@@ -150,7 +154,7 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
             # A batch is one image, or frames of one video, which share their size.
             size = (batch[0].image.shape[1], batch[0].image.shape[0])
             records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed,
-                                  aggregation, min_visibility)
+                                  aggregation, min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps])
             for f, ps in zip(batch, found):
                 people, records = records[:len(ps)], records[len(ps):]
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,

@@ -11,7 +11,11 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from ..data.crops import CROP_SIZE
+
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+IMAGE_LEVELS = 4  # HRNet strides 4, 8, 16, 32: the paper's L
+CONTEXT_CHANNELS = {"pose": 1, "image": IMAGE_LEVELS, "both": 1 + IMAGE_LEVELS}
 
 
 @dataclass(frozen=True)
@@ -27,7 +31,17 @@ class ModelConfig:
     j2j_heads: int = 8
     mlp_ratio: float = 2.0
     dropout: float = 0.0
-    context_channels: int = 1  # the pose channel; the image branch adds L = 4
+    # Conditioning (the paper's ablation): "pose" (the 2D pose channel), "image" (the L = 4
+    # visual channels alone) or "both". context_channels must match: 1, 4 or 5.
+    context: str = "pose"
+    context_channels: int = 1
+    # The image branch (context "image" or "both"): a timm HRNet, the crop (height, width)
+    # in pixels (multiples of 32, the coarsest stride), DCE heads and points per head.
+    backbone: str = "hrnet_w32"
+    backbone_frozen: bool = True
+    image_size: tuple[int, int] = CROP_SIZE
+    dce_heads: int = 4
+    dce_points: int = 4
     # Hidden joints (a visibility mask) replace their projected 2D by a learned mask token in
     # the pose channel; without it the model needs every joint.
     visibility: bool = False
@@ -46,6 +60,22 @@ class ModelConfig:
             raise ValueError(f"model.objective must be 'diffusion' or 'regression', not {self.objective!r}")
         if (self.dim * self.num_joints) % self.p2c_heads:
             raise ValueError("dim * num_joints must be divisible by p2c_heads")
+        if self.context not in CONTEXT_CHANNELS:
+            raise ValueError(f"model.context must be one of {', '.join(CONTEXT_CHANNELS)}, not {self.context!r}")
+        if self.context_channels != CONTEXT_CHANNELS[self.context]:
+            raise ValueError(f"model.context {self.context!r} needs context_channels = "
+                             f"{CONTEXT_CHANNELS[self.context]}, not {self.context_channels}")
+        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))  # TOML gives a list
+        if len(self.image_size) != 2 or any(v <= 0 or v % 32 for v in self.image_size):
+            raise ValueError(f"model.image_size must be (height, width), multiples of 32, not {self.image_size}")
+
+    @property
+    def uses_image(self) -> bool:
+        return self.context != "pose"
+
+    @property
+    def uses_pose(self) -> bool:
+        return self.context != "image"
 
 
 @dataclass(frozen=True)
@@ -71,8 +101,17 @@ class TrainConfig:
     hide_max_joints: int = 0
     seed: int = 0
     threads: int = 0  # torch threads per process; 0 = torch's default
+    # What --data points to: "mocap" (the Human3.6M mocap folder, placed and projected) or
+    # "images" (an image dataset in the H36M-Toolbox layout, see snappose3d.data.images),
+    # whose annot/h36m_<split>.pkl files give the training and validation frames.
+    data: str = "mocap"
+    train_split: str = "train"
+    val_split: str = "validation"
+    workers: int = 2  # data-loader processes reading and cropping images
 
     def __post_init__(self) -> None:
+        if self.data not in ("mocap", "images"):
+            raise ValueError(f"train.data must be 'mocap' or 'images', not {self.data!r}")
         if not 0.0 <= self.hide_fraction <= 1.0:
             raise ValueError(f"train.hide_fraction must be in [0, 1], got {self.hide_fraction}")
         if self.hide_max_joints < 0 or (self.hide_fraction > 0) != (self.hide_max_joints > 0):
@@ -90,6 +129,10 @@ class Config:
             raise ValueError("joint dropout (train.hide_*) needs model.visibility = true")
         if self.train.hide_max_joints >= self.model.num_joints:
             raise ValueError("train.hide_max_joints must leave at least one joint visible")
+        if self.model.uses_image and self.train.data != "images":
+            raise ValueError(f"model.context {self.model.context!r} needs images: set train.data = 'images'")
+        if self.model.uses_image and self.model.visibility:
+            raise ValueError("the image branch samples features at every joint: it takes no visibility mask")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -104,7 +147,8 @@ class Config:
 
 
 def load_config(name_or_path: str | Path) -> Config:
-    """A shipped config by name (``paper``, ``cpu``, ``cpu_twin``, ``cpu_visibility``) or a TOML file path."""
+    """A shipped config by name (``paper``, ``paper_image``, ``cpu``, ``cpu_twin``, ``cpu_visibility``,
+    ``synthetic_pose``, ``synthetic_image``, ``synthetic_both``) or a TOML file path."""
     path = Path(name_or_path)
     if not path.suffix:
         path = CONFIG_DIR / f"{name_or_path}.toml"

@@ -40,7 +40,8 @@ class Denoiser(nn.Module):
         d, j = cfg.dim, cfg.num_joints
         self.diffusion = cfg.objective == "diffusion"
         self.channels = cfg.context_channels + (1 if self.diffusion else 0)
-        self.pose2d_proj = nn.Linear(2, d)
+        if cfg.uses_pose:
+            self.pose2d_proj = nn.Linear(2, d)
         if cfg.visibility:
             self.mask_token = nn.Parameter(torch.zeros(d))
         self.joint_embed = nn.Parameter(torch.zeros(1, 1, j, d))
@@ -58,23 +59,30 @@ class Denoiser(nn.Module):
         nn.init.normal_(self.channel_embed, std=0.02)
 
     def encode_context(self, pose_2d: torch.Tensor, visible: torch.Tensor | None = None,
-                       extra: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] [+ (B, L, J, d) visual
-        channels] -> (B, C, J, d). A hidden joint's coordinates are ignored (they may be NaN):
-        its pose-channel entry is the learned mask token."""
+                       visual: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] [, (B, L, J, d) visual
+        channels from the image branch] -> (B, C, J, d): the pose channel first (unless the
+        model is context-only), then the visual ones. A hidden joint's coordinates are
+        ignored (they may be NaN): its pose-channel entry is the learned mask token."""
+        channels = []
+        if self.cfg.uses_pose:
+            channels.append(self._pose_channel(pose_2d, visible))
+        if visual is not None:
+            channels.append(visual)
+        ctx = torch.cat(channels, dim=1) if channels else None
+        if ctx is None or ctx.shape[1] != self.cfg.context_channels:
+            got = 0 if ctx is None else ctx.shape[1]
+            raise ValueError(f"model expects {self.cfg.context_channels} context channels ({self.cfg.context}), got {got}")
+        return ctx
+
+    def _pose_channel(self, pose_2d: torch.Tensor, visible: torch.Tensor | None) -> torch.Tensor:
         if visible is not None and not bool(visible.all()):
             if not self.cfg.visibility:
                 raise ValueError("this model was trained without a visibility mask and needs every joint visible")
             hidden = ~visible.bool()[..., None]
             proj = self.pose2d_proj(pose_2d.masked_fill(hidden, 0.0))
-            ctx = torch.where(hidden, self.mask_token.to(proj.dtype), proj)[:, None]
-        else:
-            ctx = self.pose2d_proj(pose_2d)[:, None]
-        if extra is not None:
-            ctx = torch.cat([ctx, extra], dim=1)
-        if ctx.shape[1] != self.cfg.context_channels:
-            raise ValueError(f"model expects {self.cfg.context_channels} context channels, got {ctx.shape[1]}")
-        return ctx
+            return torch.where(hidden, self.mask_token.to(proj.dtype), proj)[:, None]
+        return self.pose2d_proj(pose_2d)[:, None]
 
     def forward(self, context: torch.Tensor, x_t: torch.Tensor | None = None,
                 t: torch.Tensor | None = None) -> torch.Tensor:

@@ -1,4 +1,5 @@
-"""A lifter: the denoiser, its diffusion, and the one call that goes from 2D to 3D hypotheses."""
+"""A lifter: the denoiser, its diffusion, the image branch when the config has one, and
+the one call that goes from 2D (and a crop) to 3D hypotheses."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,6 +8,7 @@ from torch import nn
 
 from ..diffusion.sampler import PoseDiffusion
 from .config import Config
+from .context import ImageContext
 from .denoiser import Denoiser
 
 
@@ -18,18 +20,32 @@ class Lifter(nn.Module):
         self.config = config
         self.denoiser = Denoiser(config.model)
         self.diffusion = PoseDiffusion(config.model) if self.denoiser.diffusion else None
+        self.image_context = ImageContext(config.model) if config.model.uses_image else None
+
+    def encode(self, pose_2d: torch.Tensor, visible: torch.Tensor | None = None,
+               images: torch.Tensor | None = None, crop_joints: torch.Tensor | None = None) -> torch.Tensor:
+        """The per-frame context (B, C, J, d): the pose channel and, for an image model, the
+        visual channels of (B, 3, H, W) normalised crops sampled at (B, J, 2) grid joints."""
+        visual = None
+        if self.image_context is not None:
+            if images is None or crop_joints is None:
+                raise ValueError(f"this model (context {self.config.model.context!r}) needs images and crop_joints")
+            visual = self.image_context(images, crop_joints)
+        return self.denoiser.encode_context(pose_2d, visible, visual)
 
     def forward(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
-                visible: torch.Tensor | None = None) -> torch.Tensor:
+                visible: torch.Tensor | None = None, images: torch.Tensor | None = None,
+                crop_joints: torch.Tensor | None = None) -> torch.Tensor:
         """The training loss (forward is the loss so that DDP can wrap the lifter)."""
-        return self.loss(pose_2d, pose_3d, generator, visible)
+        return self.loss(pose_2d, pose_3d, generator, visible, images, crop_joints)
 
     def loss(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
-             visible: torch.Tensor | None = None) -> torch.Tensor:
+             visible: torch.Tensor | None = None, images: torch.Tensor | None = None,
+             crop_joints: torch.Tensor | None = None) -> torch.Tensor:
         """Training loss: MSE on the noise or the clean pose (diffusion, by ``prediction_type``)
         or MPJPE in metres (twin). ``visible``
         (B, J) bool hides joints of the 2D input; the 3D target keeps them all."""
-        ctx = self.denoiser.encode_context(pose_2d, visible)
+        ctx = self.encode(pose_2d, visible, images, crop_joints)
         if self.diffusion is not None:
             return self.diffusion.loss(self.denoiser, ctx, pose_3d, generator)
         pred = self.denoiser(ctx) / self.config.model.pose_scale
@@ -38,10 +54,12 @@ class Lifter(nn.Module):
     @torch.no_grad()
     def sample(self, pose_2d: torch.Tensor, hypotheses: int = 20, steps: int = 20,
                generator: torch.Generator | None = None, return_trajectory: bool = False,
-               visible: torch.Tensor | None = None):
-        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] -> (B, H, J, 3)
-        root-relative camera-frame metres."""
-        ctx = self.denoiser.encode_context(pose_2d, visible)
+               visible: torch.Tensor | None = None, images: torch.Tensor | None = None,
+               crop_joints: torch.Tensor | None = None):
+        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] [, crops and their
+        joints, see :meth:`encode`] -> (B, H, J, 3) root-relative camera-frame metres. The
+        context (the backbone included) is computed once per frame, for every step."""
+        ctx = self.encode(pose_2d, visible, images, crop_joints)
         if self.diffusion is None:
             pose = root_relative((self.denoiser(ctx) / self.config.model.pose_scale)[:, None])
             return (pose, pose[None]) if return_trajectory else pose
@@ -52,8 +70,10 @@ class Lifter(nn.Module):
 
     def sample_numpy(self, pose_2d: np.ndarray, hypotheses: int, steps: int, seed: int = 0,
                      batch_size: int = 64, progress: str | None = None,
-                     visible: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`sample` over a (N, J, 2) array [and (N, J) bool visibility] in batches of
+                     visible: np.ndarray | None = None, images: np.ndarray | None = None,
+                     crop_joints: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`sample` over a (N, J, 2) array [and (N, J) bool visibility; for an image
+        model (N, 3, H, W) normalised crops and (N, J, 2) grid joints] in batches of
         ``batch_size`` frames, one generator seeded with ``seed`` for the whole pass:
         (N, H, J, 3) float64 metres. ``progress`` labels a progress bar (None: no bar)."""
         from tqdm import tqdm
@@ -64,11 +84,14 @@ class Lifter(nn.Module):
             starts = tqdm(starts, desc=progress, unit="batch", leave=False)
         x = np.asarray(pose_2d, dtype=np.float32)
         vis = None if visible is None else torch.from_numpy(np.asarray(visible, dtype=bool))
+
+        def rows(a, i):
+            return None if a is None else torch.as_tensor(np.asarray(a[i:i + batch_size], dtype=np.float32))
         out = [self.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen,
-                           visible=None if vis is None else vis[i:i + batch_size]).float().numpy() for i in starts]
+                           visible=None if vis is None else vis[i:i + batch_size], images=rows(images, i),
+                           crop_joints=rows(crop_joints, i)).float().numpy() for i in starts]
         j = self.config.model.num_joints
         return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
-
 
 def root_relative(poses: torch.Tensor) -> torch.Tensor:
     """The training targets have the root at the origin; make the outputs exactly so."""

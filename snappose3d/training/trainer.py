@@ -1,4 +1,9 @@
-"""``snappose3d train``: the paper's recipe on the placed Human3.6M mocap.
+"""``snappose3d train``: the paper's recipe on the placed Human3.6M mocap or an image dataset.
+
+``train.data = "mocap"`` trains on every camera's view of the placed mocap;
+``train.data = "images"`` on an image dataset in the H36M-Toolbox layout (its train and
+validation splits), where an image model's crops are read in ``train.workers``
+data-loader processes and a pose-only model reads the annotations alone.
 
 Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process takes a
 disjoint share of every batch through torch DDP (gloo on CPU, nccl on GPU). Rank 0
@@ -41,8 +46,32 @@ def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None) ->
             "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
 
 
+def prepare_image_arrays(config: Config, data: str | Path) -> tuple[dict[str, np.ndarray], list]:
+    """The train split then the validation split of an image dataset as the flat rows of
+    :func:`prepare_arrays` (with ``val`` marking the latter), and, for an image model,
+    the two :class:`ImageFrames` (train with flipping, validation without)."""
+    from ..data.images import ImageFrames
+
+    m, tc = config.model, config.train
+    frames = [ImageFrames(data, tc.train_split, crop_size=m.image_size, images=m.uses_image, flip=tc.flip,
+                          seed=tc.seed),
+              ImageFrames(data, tc.val_split, crop_size=m.image_size, images=m.uses_image)]
+    parts = [f.arrays() for f in frames]
+    n_train = len(parts[0]["x"])
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in ("x", "y")}
+    arrays["frame"] = np.concatenate([np.arange(len(p["x"])) for p in parts])
+    arrays["val"] = np.arange(len(arrays["x"])) >= n_train
+    return arrays, frames if m.uses_image else []
+
+
 def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """(train rows, validation rows): S8's subaction-2 sequences (names not ending ' 1') are held out."""
+    """(train rows, validation rows): S8's subaction-2 sequences (names not ending ' 1') are
+    held out, or the rows marked ``val`` (an image dataset's validation split)."""
+    if "val" in arrays:
+        held = arrays["val"]
+        val_idx = np.flatnonzero(held)
+        val_idx = np.sort(np.random.default_rng(seed).choice(val_idx, size=min(val_frames, len(val_idx)), replace=False))
+        return np.flatnonzero(~held), val_idx
     held = (arrays["subject"] == VAL_SUBJECT) & ~np.char.endswith(arrays["seq"].astype(str), " 1")
     val_idx = np.flatnonzero(held)
     if len(val_idx) == 0:  # e.g. a run without S8: hold out a random slice instead
@@ -94,22 +123,42 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
 
 
 def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, steps: int,
-             batch: int = 256) -> float:
-    """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0)."""
+             batch: int = 256, frames=None, workers: int = 0) -> float:
+    """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0); an image model samples
+    ``frames`` (the ImageFrames of the same rows) instead of ``x``."""
     lifter.eval()
-    pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)
+    if frames is not None:
+        from ..evaluation.images import sample_frames
+        pred = sample_frames(lifter, frames, hypotheses, steps, seed=0, batch_size=64, workers=workers).mean(1)
+    else:
+        pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)
     lifter.train()
     return float(np.mean(mpjpe(pred * 1000, y * 1000)))
 
 
+def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch: int):
+    """Batches of this rank's share of ``rows`` (positions in ``frames``), read and
+    cropped in ``tc.workers`` processes; flips are seeded inside the dataset."""
+    from torch.utils.data import DataLoader
+
+    frames.set_epoch(epoch)
+    n = len(rows) // tc.batch_size
+    batches = [rows[b * tc.batch_size + rank * per_rank: b * tc.batch_size + (rank + 1) * per_rank].tolist()
+               for b in range(n)]
+    return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers,
+                      persistent_workers=False, prefetch_factor=4 if tc.workers else None)
+
+
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
-          max_steps: int | None = None, init: str | Path | None = None) -> Lifter:
+          max_steps: int | None = None, init: str | Path | None = None,
+          backbone_weights: str | Path | None = None) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the trained lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
-    checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights).
+    checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
+    ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone.
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -123,9 +172,14 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         out.mkdir(parents=True, exist_ok=True)
         for stale in out.glob(".*.tmp*"):  # a write cut by a kill: the file it was replacing is intact
             stale.unlink()
-    if arrays is None:
+    image_frames = []
+    if arrays is None and tc.data == "images":
+        arrays, image_frames = prepare_image_arrays(config, data)
+    elif arrays is None:
         arrays = prepare_arrays(data, cache_dir=cache_dir)
     train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
+    # An image model validates on the crops of the same rows (they follow the train split's).
+    val_frames = image_frames[1].subset(val_idx - len(image_frames[0])) if image_frames else None
     x_all, y_all, frame = arrays["x"], arrays["y"], arrays["frame"]
 
     torch.manual_seed(tc.seed)
@@ -134,7 +188,12 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         fresh = load_initial_weights(lifter, init)
         if rank == 0:
             print(f"initialised from {init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
-    opt = torch.optim.Adam(lifter.parameters(), lr=tc.lr)
+    if backbone_weights is not None:
+        if lifter.image_context is None:
+            raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
+        from ..models.backbone import load_official_hrnet
+        load_official_hrnet(lifter.image_context.backbone, backbone_weights)
+    opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
     start_epoch, best, step = 0, float("inf"), 0
     state_path = out / "state.pt"
     if resume and state_path.is_file():
@@ -162,14 +221,20 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
         lifter.train()
         t0, losses = time.time(), []
+        loader = _image_loader(image_frames[0], rows, tc, rank, per_rank, epoch) if image_frames else None
+        batches = iter(loader) if loader is not None else None
         bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
         for b in bar:
-            sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
-            x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
             for group in opt.param_groups:
                 group["lr"] = learning_rate(tc, epoch, step)
-            vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
-            loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)  # forward() = loss, for DDP
+            if batches is not None:
+                batch = next(batches)
+                loss = model(batch["pose_2d"], batch["pose_3d"], gen, None, batch["images"], batch["crop_joints"])
+            else:
+                sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
+                x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
+                vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
+                loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)  # forward() = loss, for DDP
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -183,7 +248,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         val = float("nan")
         last_epoch = epoch == tc.epochs - 1 or (max_steps is not None and step >= max_steps)
         if rank == 0 and ((epoch + 1) % tc.val_every == 0 or last_epoch):
-            val = validate(lifter, x_all[val_idx], y_all[val_idx], tc.val_hypotheses, tc.val_steps)
+            val = validate(lifter, x_all[val_idx], y_all[val_idx], tc.val_hypotheses, tc.val_steps,
+                           frames=val_frames, workers=tc.workers)
         if rank == 0:
             row = [epoch + 1, step, np.mean(losses) if losses else float("nan"), val,
                    opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]

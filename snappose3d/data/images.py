@@ -1,0 +1,168 @@
+"""Image datasets with 3D ground truth, in the layout H36M-Toolbox produces.
+
+Layout (``ROOT`` is what ``--data`` names)::
+
+    ROOT/images/s_01_act_02_subact_01_ca_01/s_01_act_02_subact_01_ca_01_000001.jpg
+    ROOT/annot/h36m_<split>.pkl      e.g. h36m_train.pkl, h36m_validation.pkl
+
+Each pickle is a list of dicts, one per image. The keys read here:
+
+- ``image``: the path under ``ROOT/images``;
+- ``joints_2d``: (17, 2) pixels in that image;
+- ``joints_3d_camera``: (17, 3) camera frame, mm; or, without it, ``joints_3d`` (17, 3)
+  world mm and ``camera`` with ``R`` (3, 3) world-to-camera and ``T`` (3, 1) the camera
+  centre in world mm, so that X_cam = R (X - T), H36M-Toolbox's convention;
+- ``width``, ``height`` (optional, our extension): the image size, so that the 2D can be
+  normalised without opening the image (a pose-only model never does); without them
+  the image is read once to get its size.
+
+Other keys (``subject``, ``action``, ``camera``, ``center``, ``scale``, ...) are kept as
+they are. The joint order is Human3.6M's (``layout="h36m"``) or any layout of
+:mod:`snappose3d.skeleton` (``layout="3dhp"`` for MPI-INF-3DHP records, whose 17 joints
+come in the 3DHP order); it is converted to Human3.6M's on reading.
+
+:class:`ImageFrames` is a torch Dataset: each item is one frame with its crop (read and
+cropped in the data-loader worker), the 2D pose, the root-relative 3D pose in metres,
+and, when flipping is on, a mirror of all of them in half of the items.
+"""
+from __future__ import annotations
+
+import copy
+import pickle
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+import torch
+
+from ..camera import normalize_screen
+from ..skeleton import LAYOUTS, convert, flip_joints
+from .crops import CROP_SIZE, crop_person, flip_crop, grid_coords, normalize_image, to_crop
+
+
+def annotation_path(root: str | Path, split: str) -> Path:
+    return Path(root) / "annot" / f"h36m_{split}.pkl"
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """An RGB uint8 (H, W, 3) image; a missing or unreadable file is an error naming it."""
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FileNotFoundError(f"cannot read image: {path}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str, np.ndarray]:
+    """The annotations of ``split`` as arrays: ``image`` (N,) paths, ``k2d`` (N, 17, 2)
+    pixels, ``p3d`` (N, 17, 3) root-relative camera metres, ``root`` (N, 3) camera metres,
+    ``wh`` (N, 2) image sizes (NaN where the records do not give them)."""
+    path = annotation_path(root, split)
+    if not path.is_file():
+        raise FileNotFoundError(f"annotation file not found: {path}")
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown joint layout {layout!r} (known: {', '.join(LAYOUTS)})")
+    with path.open("rb") as fh:
+        records = pickle.load(fh)
+    if not isinstance(records, list) or not records:
+        raise ValueError(f"{path}: expected a non-empty list of per-image dicts")
+    need = LAYOUTS[layout].num_joints
+    k2d, cam3d, wh, names, actions = [], [], [], [], []
+    for i, r in enumerate(records):
+        try:
+            j2 = np.asarray(r["joints_2d"], np.float64)[:, :2]
+            if "joints_3d_camera" in r:
+                j3 = np.asarray(r["joints_3d_camera"], np.float64)
+            else:
+                R = np.asarray(r["camera"]["R"], np.float64)
+                T = np.asarray(r["camera"]["T"], np.float64).reshape(3)
+                j3 = (np.asarray(r["joints_3d"], np.float64) - T) @ R.T
+            names.append(str(r["image"]))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: record {i} lacks {exc}") from exc
+        if j2.shape != (need, 2) or j3.shape != (need, 3):
+            raise ValueError(f"{path}: record {i} has joints {j2.shape} / {j3.shape}, expected {need} joints ({layout})")
+        k2d.append(j2)
+        cam3d.append(j3)
+        wh.append((r.get("width", np.nan), r.get("height", np.nan)))
+        actions.append(_action_name(r.get("action")))
+    k2d = convert(np.stack(k2d), layout)
+    xc = convert(np.stack(cam3d), layout) / 1000.0
+    return {"image": np.array(names), "k2d": k2d, "p3d": xc - xc[:, :1], "root": xc[:, 0],
+            "wh": np.asarray(wh, np.float64), "action": np.array(actions)}
+
+
+def _action_name(action) -> str:
+    """H36M-Toolbox's action id (2..16, metadata.xml's order) -> our action key; other
+    values are kept as text (3DHP sequences, say)."""
+    from .h36m import METADATA_ACTIONS
+
+    if isinstance(action, (int, np.integer)) and 2 <= action < 2 + len(METADATA_ACTIONS):
+        return METADATA_ACTIONS[action - 2]
+    return str(action)
+
+
+class ImageFrames(torch.utils.data.Dataset):
+    """Frames of one split, for training and evaluation.
+
+    An item is a dict of tensors: ``pose_2d`` (17, 2) screen-normalised, ``pose_3d`` (17, 3)
+    root-relative metres, ``index`` (); with ``images`` on also ``images`` (3, H, W) the
+    ImageNet-normalised crop and ``crop_joints`` (17, 2) the joints in its grid coordinates.
+    With ``flip`` on, a generator seeded by (seed, epoch, index) mirrors half of the items
+    (call :meth:`set_epoch` before each epoch); the same seed gives the same items.
+    """
+
+    def __init__(self, root: str | Path, split: str, layout: str = "h36m", crop_size: tuple[int, int] = CROP_SIZE,
+                 images: bool = True, flip: bool = False, seed: int = 0, rows: Sequence[int] | None = None):
+        self.root = Path(root)
+        self.records = load_records(root, split, layout)
+        self.rows = np.arange(len(self.records["image"])) if rows is None else np.asarray(rows)
+        self.crop_size = tuple(crop_size)
+        self.images, self.flip, self.seed, self.epoch = images, flip, seed, 0
+        missing = np.isnan(self.records["wh"]).any(1)
+        for i in np.flatnonzero(missing):  # sizes the records do not give: read once
+            h, w = read_image(self.image_path(i)).shape[:2]
+            self.records["wh"][i] = (w, h)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def subset(self, positions: Sequence[int]) -> "ImageFrames":
+        """The same dataset restricted to ``positions`` (indices into this one's rows)."""
+        out = copy.copy(self)
+        out.rows = self.rows[np.asarray(positions, dtype=np.int64)]
+        return out
+
+    def image_path(self, row: int) -> Path:
+        return self.root / "images" / self.records["image"][row]
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """All rows without images: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
+        r = self.records
+        wh = r["wh"][self.rows]
+        return {"x": normalize_screen(r["k2d"][self.rows], wh[:, None, 0], wh[:, None, 1]).astype(np.float32),
+                "y": r["p3d"][self.rows].astype(np.float32)}
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        row = int(self.rows[i])
+        r = self.records
+        w, h = r["wh"][row]
+        k2d, p3d = r["k2d"][row], r["p3d"][row]
+        mirror = self.flip and np.random.default_rng([self.seed, self.epoch, row]).random() < 0.5
+        pose_2d = normalize_screen(k2d, w, h)
+        if mirror:
+            pose_2d, p3d = flip_joints(pose_2d), flip_joints(p3d)
+        item = {"pose_2d": torch.from_numpy(np.asarray(pose_2d, np.float32)),
+                "pose_3d": torch.from_numpy(np.asarray(p3d, np.float32)), "index": torch.tensor(row)}
+        if self.images:
+            crop, affine = crop_person(read_image(self.image_path(row)), k2d, self.crop_size)
+            joints = to_crop(k2d, affine)
+            if mirror:
+                crop, joints = flip_crop(crop, joints)
+            item["images"] = torch.from_numpy(normalize_image(crop))
+            item["crop_joints"] = torch.from_numpy(grid_coords(joints, self.crop_size).astype(np.float32))
+        return item
+
