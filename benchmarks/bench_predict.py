@@ -99,7 +99,7 @@ def main() -> None:
             lift_people(models["onnx"], ps, (640, 480), 20, k, 0)
         one[k] = (time.perf_counter() - t0) / len(frames)
         print(f"lifting one person, onnx H = 20, K = {k:2d}: {one[k] * 1000:7.1f} ms/frame")
-    image = image_branch_ms(frames[:3], found[:3])  # d = 128 is slow: 3 frames are enough
+    image = image_branch_seconds(frames[:3], found[:3])  # d = 128 is slow: 3 frames are enough
     recs = lift_people(models["torch"], next(ps for ps in found if ps), (640, 480), 20, 20, 0)
     t0 = time.perf_counter()
     for f in frames[:5]:
@@ -122,7 +122,7 @@ def main() -> None:
     folder.cleanup()
 
 
-def image_branch_ms(frames: list[np.ndarray], found: list) -> dict[int, float]:
+def image_branch_seconds(frames: list[np.ndarray], found: list) -> dict[int, float]:
     """Seconds a frame of the paper_image lifter (random weights) on each person found:
     crop, normalise, HRNet-W32 + DCE once per person, then H = 20 hypotheses."""
     import torch

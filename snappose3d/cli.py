@@ -107,10 +107,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
         twin_lifter = load_lifter(twin) if twin is not None else None
         baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
         rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
-        frames = None
-        if dataset == "images" and lifter.config.model.uses_image:
-            from .data.images import ImageFrames
-            frames = ImageFrames(data, split, layout, crop_size=lifter.config.model.image_size, rows=rows["image_rows"])
+        frames = rows.get("frames")
         res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
                   baseline, frames)
     except (FileNotFoundError, ValueError) as exc:

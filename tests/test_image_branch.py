@@ -39,9 +39,8 @@ def _real(frames_dir: Path, npz: str):
 
 
 def tiny_image_config(context: str = "both", **train) -> Config:
-    channels = {"pose": 1, "image": 4, "both": 5}[context]
     model = ModelConfig(dim=8, p2c_layers=1, p2c_heads=2, j2j_layers=1, j2j_heads=2, context=context,
-                        context_channels=channels, backbone="hrnet_w18_small", backbone_frozen=False,
+                        backbone="hrnet_w18_small", backbone_frozen=False,
                         image_size=(64, 64), dce_heads=2, dce_points=2, prediction_type="sample")
     tc = dict(data="images", epochs=1, batch_size=4, workers=0, val_frames=4, val_hypotheses=2, val_steps=2,
               threads=1)
@@ -51,26 +50,71 @@ def tiny_image_config(context: str = "both", **train) -> Config:
 
 # ---- HRNet: the official layout ----
 
-def _official_layout(backbone: HRNetBackbone) -> dict[str, torch.Tensor]:
-    """A state dict as the official pose_hrnet_w32_256x192.pth holds it: our backbone's
-    tensors under the same names, plus the 17-heatmap head, under DataParallel's prefix."""
-    sd = {k: v.clone() for k, v in backbone.net.state_dict().items()}
-    sd["final_layer.weight"] = torch.randn(17, 32, 1, 1)
-    sd["final_layer.bias"] = torch.randn(17)
+def official_w32_shapes() -> dict[str, tuple[int, ...]]:
+    """The tensors of the official pose_hrnet_w32_256x192.pth, written out from the structure
+    of the official pose_hrnet.py (Sun et al. 2019), independently of timm: stem, 4
+    bottlenecks, transitions, stages of (1, 4, 3) modules with 4 basic blocks a branch,
+    fuse layers (the last module fusing into stride 4 only), the 17-heatmap head."""
+    shapes: dict[str, tuple[int, ...]] = {}
+
+    def conv(name, cout, cin, k):
+        shapes[f"{name}.weight"] = (cout, cin, k, k)
+
+    def bn(name, c):
+        for t in ("weight", "bias", "running_mean", "running_var"):
+            shapes[f"{name}.{t}"] = (c,)
+        shapes[f"{name}.num_batches_tracked"] = ()
+
+    conv("conv1", 64, 3, 3), bn("bn1", 64), conv("conv2", 64, 64, 3), bn("bn2", 64)
+    for i in range(4):
+        cin = 64 if i == 0 else 256
+        conv(f"layer1.{i}.conv1", 64, cin, 1), bn(f"layer1.{i}.bn1", 64)
+        conv(f"layer1.{i}.conv2", 64, 64, 3), bn(f"layer1.{i}.bn2", 64)
+        conv(f"layer1.{i}.conv3", 256, 64, 1), bn(f"layer1.{i}.bn3", 256)
+    conv("layer1.0.downsample.0", 256, 64, 1), bn("layer1.0.downsample.1", 256)
+    conv("transition1.0.0", 32, 256, 3), bn("transition1.0.1", 32)
+    conv("transition1.1.0.0", 64, 256, 3), bn("transition1.1.0.1", 64)
+    widths = (32, 64, 128, 256)
+    for stage, modules, branches in ((2, 1, 2), (3, 4, 3), (4, 3, 4)):
+        if stage > 2:
+            t = f"transition{stage - 1}.{branches - 1}.0"
+            conv(f"{t}.0", widths[branches - 1], widths[branches - 2], 3), bn(f"{t}.1", widths[branches - 1])
+        for m in range(modules):
+            pre = f"stage{stage}.{m}"
+            for b in range(branches):
+                for k in range(4):
+                    c = widths[b]
+                    conv(f"{pre}.branches.{b}.{k}.conv1", c, c, 3), bn(f"{pre}.branches.{b}.{k}.bn1", c)
+                    conv(f"{pre}.branches.{b}.{k}.conv2", c, c, 3), bn(f"{pre}.branches.{b}.{k}.bn2", c)
+            last_of_net = stage == 4 and m == modules - 1
+            for i in range(1 if last_of_net else branches):
+                for j in range(branches):
+                    f = f"{pre}.fuse_layers.{i}.{j}"
+                    if j > i:
+                        conv(f"{f}.0", widths[i], widths[j], 1), bn(f"{f}.1", widths[i])
+                    for k in range(i - j):  # j < i: i - j stride-2 3x3 convs
+                        cout = widths[i] if k == i - j - 1 else widths[j]
+                        conv(f"{f}.{k}.0", cout, widths[j], 3), bn(f"{f}.{k}.1", cout)
+    shapes["final_layer.weight"], shapes["final_layer.bias"] = (17, 32, 1, 1), (17,)
+    return shapes
+
+
+def _official_checkpoint(seed: int = 0) -> dict:
+    """Random tensors in the official layout, wrapped as the official file is, under
+    DataParallel's prefix."""
+    g = torch.Generator().manual_seed(seed)
+    sd = {k: (torch.randint(0, 100, (), generator=g) if k.endswith("num_batches_tracked")
+              else torch.rand(shape, generator=g) + 0.5) for k, shape in official_w32_shapes().items()}
     return {"state_dict": {f"module.{k}": v for k, v in sd.items()}}
 
 
 def test_hrnet_w32_has_the_official_layout():
     b = HRNetBackbone("hrnet_w32")
-    sd = b.net.state_dict()
-    # Module shapes of the official pose HRNet-W32 (Sun et al. 2019, its pose_hrnet.py).
-    assert sd["conv1.weight"].shape == (64, 3, 3, 3)
-    assert sd["layer1.0.downsample.0.weight"].shape == (256, 64, 1, 1)
-    assert sd["transition1.1.0.0.weight"].shape == (64, 256, 3, 3)
-    assert sd["stage4.2.fuse_layers.0.3.0.weight"].shape == (32, 256, 1, 1)
-    assert not any(k.startswith("stage4.2.fuse_layers.1.") for k in sd)
-    # The paper's HRNet-W32 256x192 has 28.5M parameters, its 17 x 32 + 17 head included.
-    n = sum(p.numel() for p in b.parameters()) + 17 * 32 + 17
+    ours = {k: tuple(v.shape) for k, v in b.net.state_dict().items()}
+    official = {k: v for k, v in official_w32_shapes().items() if not k.startswith("final_layer")}
+    assert ours == official
+    # The HRNet paper gives 28.5M parameters for pose HRNet-W32 256x192, its head included.
+    n = sum(np.prod(s) for k, s in official_w32_shapes().items() if "running" not in k and "num_batches" not in k)
     assert abs(n - 28.5e6) < 0.05e6
     assert b.channels == (32, 64, 128, 256)
     with torch.no_grad():
@@ -79,19 +123,20 @@ def test_hrnet_w32_has_the_official_layout():
 
 
 def test_official_state_dict_round_trip(tmp_path):
-    torch.manual_seed(0)
-    src = HRNetBackbone("hrnet_w32")
     path = tmp_path / "pose_hrnet_w32_256x192.pth"
-    torch.save(_official_layout(src), path)
-    torch.manual_seed(1)
+    ckpt = _official_checkpoint()
+    torch.save(ckpt, path)
     dst = HRNetBackbone("hrnet_w32")
-    assert not torch.equal(dst.net.conv1.weight, src.net.conv1.weight)
     load_official_hrnet(dst, path)
-    for k, v in src.net.state_dict().items():
-        assert torch.equal(dst.net.state_dict()[k], v), k
+    theirs = {k[len("module."):]: v for k, v in ckpt["state_dict"].items()}
+    for k, v in dst.net.state_dict().items():
+        assert torch.equal(v, theirs[k]), k
+    # Same weights, same features: a second load into a fresh backbone gives identical outputs.
+    again = HRNetBackbone("hrnet_w32")
+    load_official_hrnet(again, path)
     x = torch.randn(1, 3, 64, 64)
     with torch.no_grad():
-        for a, b in zip(src.eval()(x), dst.eval()(x)):
+        for a, b in zip(dst.eval()(x), again.eval()(x)):
             assert torch.equal(a, b)
     # timm's full model, loaded non-strictly, lacks exactly the last module's extra fuse layers.
     import timm
@@ -107,13 +152,13 @@ def test_official_state_dict_round_trip(tmp_path):
 
 def test_official_loading_names_what_is_wrong(tmp_path):
     b = HRNetBackbone("hrnet_w32")
-    sd = _official_layout(b)["state_dict"]
+    sd = _official_checkpoint()["state_dict"]
     sd.pop("module.stage3.0.branches.0.0.conv1.weight")
     torch.save(sd, tmp_path / "bad.pth")
     with pytest.raises(ValueError, match="missing .*stage3.0.branches.0.0.conv1.weight"):
         load_official_hrnet(b, tmp_path / "bad.pth")
     small = HRNetBackbone("hrnet_w18_small")
-    torch.save(_official_layout(b), tmp_path / "w32.pth")
+    torch.save(_official_checkpoint(), tmp_path / "w32.pth")
     with pytest.raises(ValueError, match="shape mismatch"):
         load_official_hrnet(small, tmp_path / "w32.pth")
 
@@ -253,9 +298,9 @@ def test_h36m_real_frames_through_the_branch(tmp_path):
     frames = ImageFrames(root, "test", crop_size=(256, 192))
     item = frames[0]
     assert item["images"].shape == (3, 256, 192) and item["crop_joints"].shape == (17, 2)
-    # The image sizes come from the files (1000 wide; 1002 high but S8's 1000); the 2D is
+    # The image sizes come from the files' headers (1000 wide; 1002 high but S8's 1000); the 2D is
     # normalised by them: x / w * 2 - 1, y / w * 2 - h / w.
-    np.testing.assert_array_equal(frames.records["wh"], [[1000, 1002]] * 3 + [[1000, 1000]])
+    np.testing.assert_array_equal(frames.sizes(np.arange(4)), [[1000, 1002]] * 3 + [[1000, 1000]])
     arrays = frames.arrays()
     assert arrays["x"].shape == (4, 17, 2) and arrays["y"].shape == (4, 17, 3)
     part, h = rec["k2d"], np.array([1002, 1002, 1002, 1000])[:, None]
@@ -296,13 +341,14 @@ def test_dataset_flip_mirrors_image_2d_and_3d(tmp_path):
     torch.testing.assert_close(again[2]["images"], flipping[2]["images"])
 
 
-def test_3dhp_records_convert_to_h36m_order(tmp_path):
-    _need(DHP_FRAMES / "test_3dhp_train.npz")
+@pytest.mark.parametrize("npz", ["test_3dhp_train.npz", "test_3dhp_test.npz"])
+def test_3dhp_records_convert_to_h36m_order(tmp_path, npz):
+    _need(DHP_FRAMES / npz)
     from snappose3d.data.images import ImageFrames, load_records
 
-    root = write_toolbox(DHP_FRAMES, "test_3dhp_train.npz", tmp_path / "tb")
+    root = write_toolbox(DHP_FRAMES, npz, tmp_path / "tb")
     rec = load_records(root, "test", layout="3dhp")
-    with np.load(DHP_FRAMES / "test_3dhp_train.npz") as z:
+    with np.load(DHP_FRAMES / npz) as z:
         part = z["part"][..., :2]
     # 3DHP's pelvis is its joint 14, the head top its joint 0 (shared/data/README.md).
     np.testing.assert_allclose(rec["k2d"][:, 0], part[:, 14])
@@ -332,8 +378,16 @@ def test_bad_image_datasets_fail_clearly(tmp_path):
         load_records(tmp_path, "train")
     with (tmp_path / "annot" / "h36m_train.pkl").open("wb") as fh:
         pickle.dump([{"image": "missing.jpg", "joints_2d": np.zeros((17, 2)), "joints_3d_camera": np.ones((17, 3))}], fh)
+    frames = ImageFrames(tmp_path, "train")  # sizes and pixels are read when first needed
     with pytest.raises(FileNotFoundError, match="missing.jpg"):
-        ImageFrames(tmp_path, "train")
+        frames.arrays()
+    with pytest.raises(FileNotFoundError, match="missing.jpg"):
+        frames[0]
+    for bad, match in ((np.full((17, 2), np.nan), "NaN"), (np.zeros(17), "malformed|expected 17")):
+        with (tmp_path / "annot" / "h36m_train.pkl").open("wb") as fh:
+            pickle.dump([{"image": "a.jpg", "joints_2d": bad, "joints_3d_camera": np.ones((17, 3))}], fh)
+        with pytest.raises(ValueError, match=match):
+            load_records(tmp_path, "train")
 
 
 def test_training_with_images(tmp_path):
@@ -350,7 +404,8 @@ def test_training_with_images(tmp_path):
     assert len(log) == 3 and all(float(row.split(",")[3]) > 0 for row in log[1:])
     trained = load_lifter(tmp_path / "run" / "last.safetensors")
     assert trained.config.model.context == "both"
-    changed = [k for k, v in trained.state_dict().items() if not torch.equal(v, before[k])]
+    params = dict(trained.named_parameters())  # weights only: batch-norm statistics move without gradients
+    changed = [k for k, v in params.items() if not torch.equal(v, before[k])]
     assert any(k.startswith("image_context.backbone") for k in changed)
     assert any(k.startswith("image_context.dce") for k in changed)
 

@@ -1,7 +1,6 @@
 """The synthetic renderer: ray-sphere z-buffer, the H36M-Toolbox records, the images, resuming."""
 import pickle
 import re
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,7 +11,6 @@ from snappose3d.data.h36m import CAMERA_IDS
 from snappose3d.data.render import cast_rays, draw_look, render_dataset, render_frame
 from snappose3d.skeleton import bone_lengths
 
-H36M = Path(__file__).resolve().parents[2] / "shared" / "data" / "h36m"
 STRIDE = 2000
 CAM = CAMERA_IDS[1]
 KEYS = {"image", "joints_2d", "joints_3d", "joints_3d_camera", "joints_vis", "subject", "action", "subaction",
@@ -20,11 +18,9 @@ KEYS = {"image", "joints_2d", "joints_3d", "joints_3d_camera", "joints_vis", "su
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory, cache_dir):
-    if not (H36M / "mocap_expmap").is_dir():
-        pytest.skip(f"Human3.6M mocap not found at {H36M}")
+def rendered(tmp_path_factory, h36m_dir, cache_dir):
     out = tmp_path_factory.mktemp("render")
-    annot = render_dataset(H36M, out, ["S1"], "train", STRIDE, cache_dir=cache_dir, cameras=[CAM], progress=False)
+    annot = render_dataset(h36m_dir, out, ["S1"], "train", STRIDE, cache_dir=cache_dir, cameras=[CAM], progress=False)
     with annot.open("rb") as fh:
         return out, annot, pickle.load(fh)
 
@@ -43,9 +39,9 @@ def test_near_sphere_occludes_far_one():
         assert np.isinf(t[2])
 
 
-def test_records_follow_the_toolbox_layout(rendered):
+def test_records_follow_the_toolbox_layout(rendered, h36m_dir):
     out, _, recs = rendered
-    cam = load_h36m_cameras(H36M / "cameras.pkl")[("S1", CAM)]
+    cam = load_h36m_cameras(h36m_dir / "cameras.pkl")[("S1", CAM)]
     assert len(recs) > 30
     assert recs[0]["image"] == "s_01_act_02_subact_01_ca_02/s_01_act_02_subact_01_ca_02_000001.jpg"
     for r in recs:
@@ -102,13 +98,13 @@ def test_person_covers_the_joints_and_nothing_far_away(rendered):
         assert (img[~far] != bg[~far]).any(-1).mean() > 0.05
 
 
-def test_rerun_keeps_images_and_same_seed_same_images(rendered, tmp_path, cache_dir):
+def test_rerun_keeps_images_and_same_seed_same_images(rendered, h36m_dir, tmp_path, cache_dir):
     out, annot, recs = rendered
     paths = [out / "images" / r["image"] for r in recs]
     before = [p.stat().st_mtime_ns for p in paths]
     data = paths[3].read_bytes()
     paths[3].unlink()
-    render_dataset(H36M, out, ["S1"], "train", STRIDE, cache_dir=cache_dir, cameras=[CAM], progress=False)
+    render_dataset(h36m_dir, out, ["S1"], "train", STRIDE, cache_dir=cache_dir, cameras=[CAM], progress=False)
     after = [p.stat().st_mtime_ns for p in paths]
     assert [a == b for a, b in zip(before, after)] == [i != 3 for i in range(len(paths))]
     assert paths[3].read_bytes() == data  # re-rendered identically
@@ -116,10 +112,13 @@ def test_rerun_keeps_images_and_same_seed_same_images(rendered, tmp_path, cache_
         again = pickle.load(fh)
     assert pickle.dumps(again) == pickle.dumps(recs)
     # A fresh folder with the same seed: identical files; another seed: other images, same records.
-    render_dataset(H36M, tmp_path / "a", ["S1"], "train", STRIDE * 4, cache_dir=cache_dir, cameras=[CAM], progress=False)
-    other = render_dataset(H36M, tmp_path / "b", ["S1"], "train", STRIDE * 4, seed=1, cache_dir=cache_dir,
+    render_dataset(h36m_dir, tmp_path / "a", ["S1"], "train", STRIDE * 4, cache_dir=cache_dir, cameras=[CAM], progress=False)
+    other = render_dataset(h36m_dir, tmp_path / "b", ["S1"], "train", STRIDE * 4, seed=1, cache_dir=cache_dir,
                            cameras=[CAM], progress=False)
     names = [r["image"] for r in pickle.loads(other.read_bytes())]
+    with pytest.raises(ValueError, match="rendered with"):
+        render_dataset(h36m_dir, tmp_path / "b", ["S1"], "train", STRIDE * 4, seed=2, cache_dir=cache_dir,
+                       cameras=[CAM], progress=False)
     assert names and all(n in {r["image"] for r in recs} for n in names)
     assert all((tmp_path / "a" / "images" / n).read_bytes() == (out / "images" / n).read_bytes() for n in names)
     assert all((tmp_path / "b" / "images" / n).read_bytes() != (out / "images" / n).read_bytes() for n in names)

@@ -13,11 +13,12 @@ Each pickle is a list of dicts, one per image. The keys read here:
   world mm and ``camera`` with ``R`` (3, 3) world-to-camera and ``T`` (3, 1) the camera
   centre in world mm, so that X_cam = R (X - T), H36M-Toolbox's convention;
 - ``width``, ``height`` (optional, our extension): the image size, so that the 2D can be
-  normalised without opening the image (a pose-only model never does); without them
-  the image is read once to get its size.
+  normalised without opening the image; without them the size is read from the image
+  file's header when first needed;
+- ``action`` (optional): H36M-Toolbox's action id (2..16), which groups the scores.
 
-Other keys (``subject``, ``action``, ``camera``, ``center``, ``scale``, ...) are kept as
-they are. The joint order is Human3.6M's (``layout="h36m"``) or any layout of
+Other keys (``subject``, ``camera``, ``center``, ``scale``, ...) are not needed and not
+read. The joint order is Human3.6M's (``layout="h36m"``) or any layout of
 :mod:`snappose3d.skeleton` (``layout="3dhp"`` for MPI-INF-3DHP records, whose 17 joints
 come in the 3DHP order); it is converted to Human3.6M's on reading.
 
@@ -45,6 +46,23 @@ def annotation_path(root: str | Path, split: str) -> Path:
     return Path(root) / "annot" / f"h36m_{split}.pkl"
 
 
+def mirrored(seed: int, epoch: int, rows: np.ndarray) -> np.ndarray:
+    """Which ``rows`` are flipped in ``epoch``: one draw per (seed, epoch, row), so that an
+    image model and a pose-only model trained on the same dataset see the same flips."""
+    return np.array([np.random.default_rng([seed, epoch, int(r)]).random() < 0.5 for r in rows], dtype=bool)
+
+
+def image_size(path: str | Path) -> tuple[int, int]:
+    """(width, height) of an image file from its header (the pixels are not decoded)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except (OSError, ValueError) as exc:
+        raise FileNotFoundError(f"cannot read image: {path} ({exc})") from exc
+
+
 def read_image(path: str | Path) -> np.ndarray:
     """An RGB uint8 (H, W, 3) image; a missing or unreadable file is an error naming it."""
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -70,7 +88,7 @@ def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str
     k2d, cam3d, wh, names, actions = [], [], [], [], []
     for i, r in enumerate(records):
         try:
-            j2 = np.asarray(r["joints_2d"], np.float64)[:, :2]
+            j2 = np.asarray(r["joints_2d"], np.float64)
             if "joints_3d_camera" in r:
                 j3 = np.asarray(r["joints_3d_camera"], np.float64)
             else:
@@ -78,10 +96,15 @@ def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str
                 T = np.asarray(r["camera"]["T"], np.float64).reshape(3)
                 j3 = (np.asarray(r["joints_3d"], np.float64) - T) @ R.T
             names.append(str(r["image"]))
-        except (KeyError, TypeError) as exc:
+        except KeyError as exc:
             raise ValueError(f"{path}: record {i} lacks {exc}") from exc
-        if j2.shape != (need, 2) or j3.shape != (need, 3):
+        except (TypeError, ValueError, IndexError) as exc:
+            raise ValueError(f"{path}: record {i} is malformed: {exc}") from exc
+        if j2.ndim != 2 or j2.shape[0] != need or j2.shape[1] < 2 or j3.shape != (need, 3):
             raise ValueError(f"{path}: record {i} has joints {j2.shape} / {j3.shape}, expected {need} joints ({layout})")
+        j2 = j2[:, :2]
+        if not (np.isfinite(j2).all() and np.isfinite(j3).all()):
+            raise ValueError(f"{path}: record {i} ({names[-1]}) holds NaN or infinite joints")
         k2d.append(j2)
         cam3d.append(j3)
         wh.append((r.get("width", np.nan), r.get("height", np.nan)))
@@ -119,10 +142,20 @@ class ImageFrames(torch.utils.data.Dataset):
         self.rows = np.arange(len(self.records["image"])) if rows is None else np.asarray(rows)
         self.crop_size = tuple(crop_size)
         self.images, self.flip, self.seed, self.epoch = images, flip, seed, 0
-        missing = np.isnan(self.records["wh"]).any(1)
-        for i in np.flatnonzero(missing):  # sizes the records do not give: read once
-            h, w = read_image(self.image_path(i)).shape[:2]
-            self.records["wh"][i] = (w, h)
+
+    def for_model(self, model) -> "ImageFrames":
+        """The same frames as ``model`` (a ModelConfig) reads them: its crop size, and crops
+        only if it has the image branch."""
+        out = copy.copy(self)
+        out.images, out.crop_size = model.uses_image, tuple(model.image_size)
+        return out
+
+    def sizes(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), 2) image sizes, from the records or else the files' headers (cached)."""
+        wh = self.records["wh"]
+        for i in np.asarray(rows)[np.isnan(wh[rows]).any(1)]:
+            wh[i] = image_size(self.image_path(i))
+        return wh[rows]
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -142,16 +175,16 @@ class ImageFrames(torch.utils.data.Dataset):
     def arrays(self) -> dict[str, np.ndarray]:
         """All rows without images: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
         r = self.records
-        wh = r["wh"][self.rows]
+        wh = self.sizes(self.rows)
         return {"x": normalize_screen(r["k2d"][self.rows], wh[:, None, 0], wh[:, None, 1]).astype(np.float32),
                 "y": r["p3d"][self.rows].astype(np.float32)}
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         row = int(self.rows[i])
         r = self.records
-        w, h = r["wh"][row]
+        w, h = self.sizes(np.array([row]))[0]
         k2d, p3d = r["k2d"][row], r["p3d"][row]
-        mirror = self.flip and np.random.default_rng([self.seed, self.epoch, row]).random() < 0.5
+        mirror = self.flip and bool(mirrored(self.seed, self.epoch, [row])[0])
         pose_2d = normalize_screen(k2d, w, h)
         if mirror:
             pose_2d, p3d = flip_joints(pose_2d), flip_joints(p3d)

@@ -2,8 +2,8 @@
 
 No image dataset with 3D ground truth is at hand, so every placed mocap sequence of
 :class:`~snappose3d.data.h36m.H36MMocap` is seen by the real Human3.6M cameras as a body of
-simply shaded swept-sphere capsules (one per bone of the 17-joint skeleton, plus a head)
-over a random background: a linear colour gradient, 5-15 filled rectangles and ellipses and
+simply shaded swept-sphere capsules (one per bone of the 17-joint skeleton; the neck-to-head
+bone is the head) over a random background: a linear colour gradient, 5-15 filled rectangles and ellipses and
 mild Gaussian noise. Rendering is a z-buffered pinhole ray cast of the spheres inside the
 person's projected box (nearest hit wins), Lambertian shading, edge pixels supersampled 2x2.
 Clothing colours and the light are drawn per (seed, sequence, camera), the background per image.
@@ -29,6 +29,7 @@ Images are written as BGR JPEGs (OpenCV order), quality 90.
 """
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import zlib
@@ -51,6 +52,7 @@ BONE_GROUP = (1, 1, 1, 1, 1, 1, 0, 0, 2, 2, 0, 0, 2, 0, 0, 2)  # 0 top, 1 trouse
 MIN_SPHERES, SPHERE_SPACING = 6, 0.8  # spheres per bone; spacing <= 0.8 x the smaller radius
 AMBIENT, DIFFUSE = 0.35, 0.65
 JPEG_QUALITY = 90
+RENDER_VERSION = 1  # bump when the images a setting gives change
 NOISE_SIGMA = 4.0  # grey levels
 TILE = 16  # px; each tile of the person's box tests only the spheres whose projected box reaches it
 _SUB = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])  # 2x2 sub-pixel offsets
@@ -134,9 +136,10 @@ def _cast_pixels(u, v, fx, fy, cx, cy, centres, radii, box):
     rays = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], 1)
     t, idx = np.full(len(u), np.inf), np.full(len(u), -1)
     tx, ty = np.floor(u / TILE).astype(int), np.floor(v / TILE).astype(int)
-    tiles, inverse = np.unique(ty * 100_000 + tx, return_inverse=True)
-    for k, code in enumerate(tiles):
-        lo = np.array([code % 100_000, code // 100_000]) * TILE
+    tiles, inverse = np.unique(np.stack([tx, ty], 1), axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    for k, tile in enumerate(tiles):
+        lo = tile * TILE
         near = np.flatnonzero(((box[:, 2:] >= lo) & (box[:, :2] <= lo + TILE)).all(1))
         if len(near):
             sel = np.flatnonzero(inverse == k)
@@ -188,6 +191,19 @@ def render_frame(joints_cam: np.ndarray, fx: float, fy: float, cx: float, cy: fl
     return np.clip(img + noise, 0, 255).astype(np.uint8)
 
 
+def _check_settings(out_dir: Path, settings: dict) -> None:
+    """Images on disk are kept when rendering again, so a folder holds one set of settings:
+    ``out_dir/render.json`` records them, and other settings are refused."""
+    path = out_dir / "render.json"
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if old != settings:
+            raise ValueError(f"{out_dir} holds images rendered with {old}, not {settings}: use another folder")
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(settings))
+
+
 def _seq_key(seq) -> int:
     return zlib.crc32(f"{seq.subject}/{seq.action}_{seq.subaction}".encode())
 
@@ -198,6 +214,7 @@ def render_dataset(h36m_root: str | Path, out_dir: str | Path, subjects: Iterabl
     """Render every ``frame_stride``-th frame of ``subjects`` for ``cameras`` (module docstring);
     images already on disk are kept. Returns the path of ``out_dir/annot/h36m_<split>.pkl``."""
     subjects = list(subjects)
+    _check_settings(Path(out_dir), {"scale": scale, "seed": seed, "render_version": RENDER_VERSION})
     mocap = H36MMocap(h36m_root, subjects=subjects, cache_dir=cache_dir, progress=progress)
     seqs = sorted((s for s in mocap.sequences if s.subject in subjects),
                   key=lambda s: (int(s.subject[1:]), METADATA_ACTIONS.index(s.action), s.subaction))

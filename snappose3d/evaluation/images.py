@@ -17,7 +17,7 @@ def frame_inputs(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 @torch.no_grad()
 def sample_frames(lifter: Lifter, frames: ImageFrames, hypotheses: int, steps: int, seed: int = 0,
-                  batch_size: int = 32, workers: int = 0, desc: str | None = None) -> np.ndarray:
+                  batch_size: int = 64, workers: int = 0, desc: str | None = None) -> np.ndarray:
     """(N, H, 17, 3) float64 metres for every frame of ``frames``, in order; one generator
     seeded with ``seed`` for the whole pass (as :meth:`Lifter.sample_numpy`)."""
     loader = DataLoader(frames, batch_size=batch_size, shuffle=False, num_workers=workers)

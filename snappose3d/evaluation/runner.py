@@ -33,16 +33,17 @@ ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "be
 def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
               layout: str = "h36m") -> tuple[dict, dict]:
     """Rows (``k2d`` px, ``p3d`` metres root-relative, ``wh``, ``group``; ``f``, ``c`` where
-    intrinsics are known; for ``images``, ``image_rows`` into the ``split``'s records) and a
-    report of what was loaded."""
+    intrinsics are known; for ``images``, ``frames``, the :class:`ImageFrames` of those rows)
+    and a report of what was loaded."""
     data = Path(data)
     if dataset == "images":
-        from ..data.images import ImageFrames, load_records
+        from ..data.images import ImageFrames
 
-        rec = load_records(data, split, layout)
-        index = np.arange(0, len(rec["image"]), stride)
-        wh = ImageFrames(data, split, layout, images=False, rows=index).records["wh"]
-        rows = {"k2d": rec["k2d"][index], "p3d": rec["p3d"][index], "wh": wh[index], "image_rows": index,
+        frames = ImageFrames(data, split, layout, images=False)
+        index = np.arange(0, len(frames), stride)
+        frames = frames.subset(index)
+        rec = frames.records
+        rows = {"k2d": rec["k2d"][index], "p3d": rec["p3d"][index], "wh": frames.sizes(index), "frames": frames,
                 "group": rec["action"][index], "frame": index}
         report = {"split": split, "layout": layout, "stride": stride, "input_2d": "ground truth 2D of the records"}
     elif dataset in ("h36m", "h36ma"):
@@ -89,7 +90,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     ``hidden``: also score with that many random joints hidden (needs a visibility model),
     beside ``hidden_baseline`` fed naively imputed joints. An image model samples
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
-    for pose-only models."""
+    for pose-only models, and the twin is pose-only."""
     x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
@@ -97,10 +98,13 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     if image_model and (frames is None or sweeps or hidden):
         raise ValueError("an image model is evaluated on an image dataset (--dataset images), without sweeps "
                          "or hidden joints")
+    if twin is not None and twin.config.model.uses_image:
+        raise ValueError("the twin row takes a pose-only twin; this one has the image branch")
     t0 = time.perf_counter()
     if image_model:
         from .images import sample_frames
-        hyps = sample_frames(lifter, frames, hypotheses, steps, seed, desc="sampling") * 1000
+        hyps = sample_frames(lifter, frames.for_model(lifter.config.model), hypotheses, steps, seed,
+                             desc="sampling") * 1000
     else:
         hyps = sample_all(lifter, x, hypotheses, steps, seed) * 1000
     seconds = time.perf_counter() - t0
@@ -143,7 +147,8 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
     inputs = {}
     if frames is not None and lifter.config.model.uses_image:
         from .images import frame_inputs
-        inputs = {k: v[None] for k, v in frame_inputs(frames[int(picks[1])]).items()}
+        item = frames.for_model(lifter.config.model)[int(picks[1])]
+        inputs = {k: v[None] for k, v in frame_inputs(item).items()}
     _, traj = lifter.sample(torch.from_numpy(x[picks[1]:picks[1] + 1]), hypotheses, steps,
                             torch.Generator().manual_seed(seed), return_trajectory=True, **inputs)
     figures.plot_ddim_steps(traj[:, 0].numpy(), gt[picks[1]], out / "ddim_steps.png")

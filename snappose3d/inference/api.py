@@ -107,7 +107,7 @@ class SnapPose3D:
             raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
         x = normalize_screen(np.where(vis[..., None], k2d, 0.0), w, h)  # hidden coordinates are never read
-        crops = self._crops(images, k2d, vis) if self.uses_image else {}
+        crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
         hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
                                         visible=None if vis.all() else vis, **crops)
         f = c = None
@@ -122,7 +122,7 @@ class SnapPose3D:
         cfg = getattr(self.lifter, "config", None)
         return cfg is not None and cfg.model.uses_image
 
-    def _crops(self, images, k2d: np.ndarray, vis: np.ndarray) -> dict[str, np.ndarray]:
+    def _crops(self, images, k2d: np.ndarray, vis: np.ndarray, width: float, height: float) -> dict[str, np.ndarray]:
         """The image branch's inputs: each row's crop around its 2D pose, and its joints in the crop."""
         from ..data.crops import crop_person, grid_coords, normalize_image, to_crop
 
@@ -130,6 +130,8 @@ class SnapPose3D:
             raise ValueError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
                              "lift(..., images=RGB array)")
         one = isinstance(images, np.ndarray) and images.ndim == 3
+        if not one and not (isinstance(images, (list, tuple)) or (isinstance(images, np.ndarray) and images.ndim == 4)):
+            raise ValueError("images must be one RGB uint8 (H, W, 3) image, or a list or (N, H, W, 3) array of them")
         if not one and len(images) != len(k2d):
             raise ValueError(f"images: one (H, W, 3) image or one per row of keypoints ({len(k2d)}), got {len(images)}")
         size = self.lifter.config.model.image_size
@@ -138,6 +140,9 @@ class SnapPose3D:
             img = np.asarray(images if one else images[i])
             if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
                 raise ValueError(f"images must be RGB uint8 (H, W, 3), got {img.dtype} {img.shape}")
+            if (img.shape[1], img.shape[0]) != (width, height):
+                raise ValueError(f"image {i} is {img.shape[1]} x {img.shape[0]} px but image_size is "
+                                 f"{width:g} x {height:g}: the 2D and the crop would disagree")
             crop, affine = crop_person(img, k2d[i], size, vis[i])
             crops.append(normalize_image(crop))
             joints.append(grid_coords(to_crop(np.where(vis[i][:, None], k2d[i], 0.0), affine), size))

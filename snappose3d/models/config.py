@@ -32,9 +32,9 @@ class ModelConfig:
     mlp_ratio: float = 2.0
     dropout: float = 0.0
     # Conditioning (the paper's ablation): "pose" (the 2D pose channel), "image" (the L = 4
-    # visual channels alone) or "both". context_channels must match: 1, 4 or 5.
+    # visual channels alone) or "both". context_channels follows (1, 4 or 5); given, it must match.
     context: str = "pose"
-    context_channels: int = 1
+    context_channels: int | None = None
     # The image branch (context "image" or "both"): a timm HRNet, the crop (height, width)
     # in pixels (multiples of 32, the coarsest stride), DCE heads and points per head.
     backbone: str = "hrnet_w32"
@@ -62,12 +62,16 @@ class ModelConfig:
             raise ValueError("dim * num_joints must be divisible by p2c_heads")
         if self.context not in CONTEXT_CHANNELS:
             raise ValueError(f"model.context must be one of {', '.join(CONTEXT_CHANNELS)}, not {self.context!r}")
+        if self.context_channels is None:
+            object.__setattr__(self, "context_channels", CONTEXT_CHANNELS[self.context])
         if self.context_channels != CONTEXT_CHANNELS[self.context]:
             raise ValueError(f"model.context {self.context!r} needs context_channels = "
                              f"{CONTEXT_CHANNELS[self.context]}, not {self.context_channels}")
         object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))  # TOML gives a list
         if len(self.image_size) != 2 or any(v <= 0 or v % 32 for v in self.image_size):
             raise ValueError(f"model.image_size must be (height, width), multiples of 32, not {self.image_size}")
+        if self.dce_heads < 1 or self.dce_points < 1 or self.dim % self.dce_heads:
+            raise ValueError(f"model.dce_heads and dce_points must be >= 1 and dim ({self.dim}) divisible by dce_heads")
 
     @property
     def uses_image(self) -> bool:
@@ -107,6 +111,7 @@ class TrainConfig:
     data: str = "mocap"
     train_split: str = "train"
     val_split: str = "validation"
+    layout: str = "h36m"  # joint order of an image dataset's records (e.g. "3dhp")
     workers: int = 2  # data-loader processes reading and cropping images
 
     def __post_init__(self) -> None:

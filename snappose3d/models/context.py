@@ -17,6 +17,11 @@ channel, in one layer. The query is the feature at the joint plus a learned join
 embedding (Zhao et al. start from the pose tokens; in SnapPose3D the pose has its own
 channel). Offsets are in units of the level's feature cells and start on a ring (as in
 deformable DETR), so that an untrained module already looks around the joint.
+
+Reference points use grid_sample's align_corners=False grid, which places cell i of a
+stride-s level at input pixel s*i + (s-1)/2; HRNet's strided convolutions centre it at s*i,
+so the reference point reads (s-1)/2 px off the joint: a constant shift that the offsets'
+learned biases can absorb (README, "The image branch").
 """
 from __future__ import annotations
 

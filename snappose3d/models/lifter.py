@@ -93,6 +93,7 @@ class Lifter(nn.Module):
         j = self.config.model.num_joints
         return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
 
+
 def root_relative(poses: torch.Tensor) -> torch.Tensor:
     """The training targets have the root at the origin; make the outputs exactly so."""
     return poses - poses[..., :1, :]

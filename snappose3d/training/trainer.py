@@ -6,10 +6,10 @@ validation splits), where an image model's crops are read in ``train.workers``
 data-loader processes and a pose-only model reads the annotations alone.
 
 Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process takes a
-disjoint share of every batch through torch DDP (gloo on CPU, nccl on GPU). Rank 0
+disjoint share of every batch through torch DDP (gloo: training runs on the CPU). Rank 0
 writes the run folder: ``config.json``, ``log.csv`` (one row a epoch),
 ``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
-(model, optimiser, scheduler, epoch) for ``--resume``. Every epoch draws its frames,
+(model, optimiser, epoch, step, best) for ``--resume``. Every epoch draws its frames,
 flips and noise from generators seeded by (seed, epoch, rank), so a resumed run repeats
 what an uninterrupted one would have done.
 """
@@ -53,14 +53,15 @@ def prepare_image_arrays(config: Config, data: str | Path) -> tuple[dict[str, np
     from ..data.images import ImageFrames
 
     m, tc = config.model, config.train
-    frames = [ImageFrames(data, tc.train_split, crop_size=m.image_size, images=m.uses_image, flip=tc.flip,
-                          seed=tc.seed),
-              ImageFrames(data, tc.val_split, crop_size=m.image_size, images=m.uses_image)]
+    frames = [ImageFrames(data, tc.train_split, tc.layout, crop_size=m.image_size, images=m.uses_image,
+                          flip=tc.flip, seed=tc.seed),
+              ImageFrames(data, tc.val_split, tc.layout, crop_size=m.image_size, images=m.uses_image)]
     parts = [f.arrays() for f in frames]
     n_train = len(parts[0]["x"])
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in ("x", "y")}
     arrays["frame"] = np.concatenate([np.arange(len(p["x"])) for p in parts])
     arrays["val"] = np.arange(len(arrays["x"])) >= n_train
+    arrays["n_train"] = n_train
     return arrays, frames if m.uses_image else []
 
 
@@ -129,7 +130,7 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
     lifter.eval()
     if frames is not None:
         from ..evaluation.images import sample_frames
-        pred = sample_frames(lifter, frames, hypotheses, steps, seed=0, batch_size=64, workers=workers).mean(1)
+        pred = sample_frames(lifter, frames, hypotheses, steps, seed=0, batch_size=batch, workers=workers).mean(1)
     else:
         pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)
     lifter.train()
@@ -145,8 +146,9 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
     n = len(rows) // tc.batch_size
     batches = [rows[b * tc.batch_size + rank * per_rank: b * tc.batch_size + (rank + 1) * per_rank].tolist()
                for b in range(n)]
-    return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers,
-                      persistent_workers=False, prefetch_factor=4 if tc.workers else None)
+    # Its own generator: the loader's worker seeds then never draw on the global torch stream.
+    gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
+    return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers, generator=gen)
 
 
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
@@ -162,7 +164,7 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        dist.init_process_group("gloo")  # the model and batches stay on the CPU
     rank = dist.get_rank() if world > 1 else 0
     tc = config.train
     if tc.threads > 0:
@@ -179,7 +181,10 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         arrays = prepare_arrays(data, cache_dir=cache_dir)
     train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
     # An image model validates on the crops of the same rows (they follow the train split's).
-    val_frames = image_frames[1].subset(val_idx - len(image_frames[0])) if image_frames else None
+    val_frames = None
+    if image_frames:
+        assert val_idx.min() >= arrays["n_train"]
+        val_frames = image_frames[1].subset(val_idx - arrays["n_train"])
     x_all, y_all, frame = arrays["x"], arrays["y"], arrays["frame"]
 
     torch.manual_seed(tc.seed)
@@ -193,6 +198,10 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
             raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
         from ..models.backbone import load_official_hrnet
         load_official_hrnet(lifter.image_context.backbone, backbone_weights)
+    elif config.model.uses_image and config.model.backbone_frozen and init is None and not resume:
+        raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
+                         "or --init): frozen at its random initialisation it would give meaningless features; "
+                         "set model.backbone_frozen = false to train it from scratch")
     opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
     start_epoch, best, step = 0, float("inf"), 0
     state_path = out / "state.pt"
@@ -217,6 +226,9 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         rows = rng.permutation(rows)
         n_batches = len(rows) // tc.batch_size
         flips = rng.random(len(rows)) < 0.5 if tc.flip else np.zeros(len(rows), bool)
+        if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
+            from ..data.images import mirrored
+            flips = mirrored(tc.seed, epoch, rows)
         visible = hide_joints(rng, len(rows), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
         gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
         lifter.train()
