@@ -53,13 +53,14 @@ if [ "${ABLATION:-0}" = 1 ]; then
   snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split train --subjects S1,S5,S6,S7 --stride 64
   snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split validation --subjects S8 --stride 400
   snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split test --subjects S9,S11 --stride 200
+  python scripts/synthetic_samples.py "$SYN" test docs/results/synthetic_samples.jpg
   for v in pose image both; do
     snappose3d train --config synthetic_$v --data "$SYN" --out runs/synthetic_$v &
   done
   wait
   for v in pose image both; do
     snappose3d evaluate --checkpoint runs/synthetic_$v/best.safetensors --dataset images --data "$SYN" \
-      --split test --out docs/results/synthetic_$v
+      --split test --stride 2 --out docs/results/synthetic_$v
     cp runs/synthetic_$v/log.csv docs/results/synthetic_$v/train_log.csv
   done
 fi

@@ -31,7 +31,7 @@ from tqdm import tqdm
 from ..data.h36m import TRAIN_SUBJECTS, H36MMocap, normalized_inputs
 from ..metrics import mpjpe
 from ..models.checkpoint import load_training_state, save_training_state, save_weights
-from ..models.config import Config
+from ..models.config import Config, ModelConfig
 from ..models.lifter import Lifter
 from ..skeleton import flip_joints, hide_random_joints
 
@@ -114,7 +114,11 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     silently wrong); shape mismatches are errors too."""
     from ..models.checkpoint import load_state, read_metadata
 
-    theirs = json.loads(read_metadata(path)["config"]).get("model", {})
+    raw = json.loads(read_metadata(path)["config"]).get("model", {})
+    try:  # through ModelConfig, so that JSON lists compare equal to tuples and old files get defaults
+        theirs = {k: v for k, v in dataclasses.asdict(ModelConfig(**raw)).items() if k in raw}
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: its model settings are not valid here: {exc}") from exc
     ours = dataclasses.asdict(lifter.config.model)
     differ = sorted(k for k in ours if k not in ("visibility", "dropout") and k in theirs and theirs[k] != ours[k])
     if differ:
