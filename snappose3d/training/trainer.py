@@ -159,7 +159,7 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_steps: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None) -> Lifter:
-    """Train ``config`` on ``data`` (the h36m folder) into ``out``; returns the trained lifter.
+    """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
