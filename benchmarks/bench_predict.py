@@ -128,7 +128,7 @@ def image_branch_seconds(frames: list[np.ndarray], found: list) -> dict[int, flo
     import torch
 
     from snappose3d.camera import normalize_screen
-    from snappose3d.data.crops import crop_person, grid_coords, normalize_image, to_crop
+    from snappose3d.data.crops import branch_inputs
     from snappose3d.models.config import load_config
     from snappose3d.models.lifter import Lifter
 
@@ -138,15 +138,12 @@ def image_branch_seconds(frames: list[np.ndarray], found: list) -> dict[int, flo
     out = {}
     for k in (20, 2):
         t0 = time.perf_counter()
-        for frame, people in zip(frames, found):
-            rgb = frame  # frames are RGB already
+        for frame, people in zip(frames, found):  # frames are RGB already
             for person in people:
-                crop, affine = crop_person(rgb, person.keypoints, size)
-                joints = grid_coords(to_crop(person.keypoints, affine), size)
+                crop, joints = branch_inputs(frame, person.keypoints, size)
                 x = normalize_screen(person.keypoints, 640, 480)
                 lifter.sample(torch.tensor(x[None], dtype=torch.float32), 20, k, torch.Generator().manual_seed(0),
-                              images=torch.from_numpy(normalize_image(crop))[None],
-                              crop_joints=torch.tensor(joints[None], dtype=torch.float32))
+                              images=torch.from_numpy(crop)[None], crop_joints=torch.from_numpy(joints)[None])
         out[k] = (time.perf_counter() - t0) / len(frames)
     return out
 

@@ -10,7 +10,6 @@ ground truth in the wild). The 2 x 3 affine ``A`` maps image pixels to crop pixe
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from ..skeleton import FLIP_PERM
@@ -56,6 +55,8 @@ def crop_person(image: np.ndarray, joints_px: np.ndarray, crop_size: tuple[int, 
                 visible: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Crop (H, W, 3) ``image`` around the 2D pose -> (crop (h, w, 3), affine (2, 3));
     outside the image the crop is black."""
+    import cv2  # here, not at the top: configs import CROP_SIZE, and they should not load OpenCV
+
     centre, size = pose_box(joints_px, crop_size, visible)
     affine = crop_affine(centre, size, crop_size)
     crop = cv2.warpAffine(image, affine, (crop_size[1], crop_size[0]), flags=cv2.INTER_LINEAR,
@@ -78,6 +79,22 @@ def grid_coords(joints_crop: np.ndarray, crop_size: tuple[int, int] = CROP_SIZE)
     h, w = crop_size
     j = np.asarray(joints_crop, dtype=np.float64)
     return np.stack([(j[..., 0] + 0.5) / w * 2 - 1, (j[..., 1] + 0.5) / h * 2 - 1], axis=-1)
+
+
+def branch_inputs(image: np.ndarray, joints_px: np.ndarray, crop_size: tuple[int, int] = CROP_SIZE,
+                  visible: np.ndarray | None = None, mirror: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """What the image branch takes for one person: the normalised crop (3, h, w) float32 and
+    the (J, 2) joints in its grid coordinates; ``mirror`` flips both (:func:`flip_crop`).
+    Hidden joints (``visible`` False) do not shape the box; their grid entries are the
+    crop position of pixel (0, 0)."""
+    crop, affine = crop_person(image, joints_px, crop_size, visible)
+    pts = np.asarray(joints_px, dtype=np.float64)
+    if visible is not None:
+        pts = np.where(np.asarray(visible, bool)[:, None], pts, 0.0)
+    joints = to_crop(pts, affine)
+    if mirror:
+        crop, joints = flip_crop(crop, joints)
+    return normalize_image(crop), grid_coords(joints, crop_size).astype(np.float32)
 
 
 def normalize_image(crop: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ import torch
 
 from ..camera import normalize_screen
 from ..skeleton import LAYOUTS, convert, flip_joints
-from .crops import CROP_SIZE, crop_person, flip_crop, grid_coords, normalize_image, to_crop
+from .crops import CROP_SIZE, branch_inputs
 
 
 def annotation_path(root: str | Path, split: str) -> Path:
@@ -66,7 +66,7 @@ def image_size(path: str | Path) -> tuple[int, int]:
 def read_image(path: str | Path) -> np.ndarray:
     """An RGB uint8 (H, W, 3) image; a missing or unreadable file is an error naming it."""
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
+    if img is None or img.size == 0:
         raise FileNotFoundError(f"cannot read image: {path}")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
@@ -191,11 +191,7 @@ class ImageFrames(torch.utils.data.Dataset):
         item = {"pose_2d": torch.from_numpy(np.asarray(pose_2d, np.float32)),
                 "pose_3d": torch.from_numpy(np.asarray(p3d, np.float32)), "index": torch.tensor(row)}
         if self.images:
-            crop, affine = crop_person(read_image(self.image_path(row)), k2d, self.crop_size)
-            joints = to_crop(k2d, affine)
-            if mirror:
-                crop, joints = flip_crop(crop, joints)
-            item["images"] = torch.from_numpy(normalize_image(crop))
-            item["crop_joints"] = torch.from_numpy(grid_coords(joints, self.crop_size).astype(np.float32))
+            crop, joints = branch_inputs(read_image(self.image_path(row)), k2d, self.crop_size, mirror=mirror)
+            item["images"], item["crop_joints"] = torch.from_numpy(crop), torch.from_numpy(joints)
         return item
 

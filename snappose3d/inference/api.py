@@ -124,7 +124,7 @@ class SnapPose3D:
 
     def _crops(self, images, k2d: np.ndarray, vis: np.ndarray, width: float, height: float) -> dict[str, np.ndarray]:
         """The image branch's inputs: each row's crop around its 2D pose, and its joints in the crop."""
-        from ..data.crops import crop_person, grid_coords, normalize_image, to_crop
+        from ..data.crops import branch_inputs
 
         if images is None:
             raise ValueError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
@@ -143,9 +143,9 @@ class SnapPose3D:
             if (img.shape[1], img.shape[0]) != (width, height):
                 raise ValueError(f"image {i} is {img.shape[1]} x {img.shape[0]} px but image_size is "
                                  f"{width:g} x {height:g}: the 2D and the crop would disagree")
-            crop, affine = crop_person(img, k2d[i], size, vis[i])
-            crops.append(normalize_image(crop))
-            joints.append(grid_coords(to_crop(np.where(vis[i][:, None], k2d[i], 0.0), affine), size))
+            crop, joint = branch_inputs(img, k2d[i], size, vis[i])
+            crops.append(crop)
+            joints.append(joint)
         return {"images": np.stack(crops), "crop_joints": np.stack(joints)}
 
     @staticmethod

@@ -104,12 +104,13 @@ class Media:
 
 
 def _read_image(path: Path) -> np.ndarray | None:
-    import cv2
+    """The RGB image, or None where OpenCV cannot read it (the caller says why)."""
+    from ..data.images import read_image
 
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None or bgr.size == 0:
+    try:
+        return read_image(path)
+    except FileNotFoundError:
         return None
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 class VideoWriter:

@@ -141,6 +141,11 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
     return float(np.mean(mpjpe(pred * 1000, y * 1000)))
 
 
+def epoch_seed(tc, epoch: int, rank: int) -> int:
+    """The seed of an epoch's torch generators (noise, data-loader workers) on one rank."""
+    return int(tc.seed * 1_000_003 + epoch * 1009 + rank)
+
+
 def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch: int):
     """Batches of this rank's share of ``rows`` (positions in ``frames``), read and
     cropped in ``tc.workers`` processes; flips are seeded inside the dataset."""
@@ -151,7 +156,7 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
     batches = [rows[b * tc.batch_size + rank * per_rank: b * tc.batch_size + (rank + 1) * per_rank].tolist()
                for b in range(n)]
     # Its own generator: the loader's worker seeds then never draw on the global torch stream.
-    gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
+    gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
     return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers, generator=gen)
 
 
@@ -234,7 +239,7 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
             from ..data.images import mirrored
             flips = mirrored(tc.seed, epoch, rows)
         visible = hide_joints(rng, len(rows), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
-        gen = torch.Generator().manual_seed(int(tc.seed * 1_000_003 + epoch * 1009 + rank))
+        gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
         lifter.train()
         t0, losses = time.time(), []
         loader = _image_loader(image_frames[0], rows, tc, rank, per_rank, epoch) if image_frames else None
