@@ -34,7 +34,7 @@ def main() -> None:
     from snappose3d.models.checkpoint import load_lifter
 
     rows = H36MMocap(opts.data, subjects=TEST_SUBJECTS, cache_dir=opts.cache_dir).views(TEST_SUBJECTS, stride=opts.stride)
-    x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
+    x = normalized_inputs(rows).astype(np.float32)
     gt = rows["p3d"] * 1000
     torch_lifter = load_lifter(DEFAULT_WEIGHTS)
     with tempfile.TemporaryDirectory() as folder:

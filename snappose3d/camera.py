@@ -103,3 +103,51 @@ def load_h36m_cameras(path: str | Path) -> dict[tuple[str, str], Camera]:
         except (KeyError, TypeError) as exc:
             raise ValueError(f"{path}: camera {key!r} lacks field {exc}") from exc
     return cams
+
+
+# How the lifter's 2D input is normalised (the model config's ``input_norm``):
+#   screen  pixels / image width, centred (normalize_screen): the paper's and VideoPose3D's;
+#   person  centred on the box of the visible joints and divided by half its longer side:
+#           no trace of where the person is in the image, or how large;
+#   rays    the pinhole rays (uv - c) / f: the geometry itself, given the intrinsics (or an
+#           assumed field of view, ASSUMED_FOV_DEG along the longer image side).
+INPUT_NORMS = ("screen", "person", "rays")
+ASSUMED_FOV_DEG = 60.0
+
+
+def assumed_intrinsics(wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 2) image sizes -> focal lengths (..., 2) and principal points (..., 2), px, of a
+    centred pinhole with ``ASSUMED_FOV_DEG`` along the longer side."""
+    wh = np.asarray(wh, dtype=np.float64)
+    focal = wh.max(-1, keepdims=True) / 2 / np.tan(np.radians(ASSUMED_FOV_DEG) / 2)
+    return np.broadcast_to(focal, wh.shape).copy(), wh / 2
+
+
+def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+                     f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
+    """(N, J, 2) px -> (N, J, 2) lifter input by ``mode`` (``INPUT_NORMS``).
+
+    ``wh`` (N, 2) image sizes; ``visible`` (N, J) bool (hidden joints take no part in the
+    person box and come out as 0); ``f``, ``c`` (N, 2) px intrinsics for ``rays`` (None:
+    :func:`assumed_intrinsics`). Returns a new float64 array.
+    """
+    k2d = np.asarray(k2d, dtype=np.float64)
+    wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (len(k2d), 2))
+    vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
+    k = np.where(vis[..., None], k2d, 0.0)
+    if mode == "screen":
+        out = normalize_screen(k, wh[:, None, 0], wh[:, None, 1])
+    elif mode == "person":
+        lo = np.where(vis[..., None], k, np.inf).min(1)
+        hi = np.where(vis[..., None], k, -np.inf).max(1)
+        half = np.maximum((hi - lo).max(-1) / 2, 1e-6)
+        out = (k - ((lo + hi) / 2)[:, None]) / half[:, None, None]
+    elif mode == "rays":
+        if f is None or c is None:
+            f, c = assumed_intrinsics(wh)
+        f = np.broadcast_to(np.asarray(f, dtype=np.float64), (len(k2d), 2))
+        c = np.broadcast_to(np.asarray(c, dtype=np.float64), (len(k2d), 2))
+        out = (k - c[:, None]) / f[:, None]
+    else:
+        raise ValueError(f"unknown input normalisation {mode!r}; known: {', '.join(INPUT_NORMS)}")
+    return np.where(vis[..., None], out, 0.0)

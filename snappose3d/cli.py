@@ -44,8 +44,10 @@ def main() -> None:
               help="Fine-tune: start from this checkpoint's weights (new tensors keep their initialisation).")
 @click.option("--backbone-weights", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Image models: an official pose-HRNet state dict (e.g. pose_hrnet_w32_256x192.pth) for the backbone.")
+@click.option("--bandai", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="train.data = mixed: the Bandai Namco motion folder (default: bandai_motion_1 beside --data).")
 def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path | None, max_steps: int | None,
-          init: Path | None, backbone_weights: Path | None) -> None:
+          init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
     """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
     an image dataset's train split."""
     from .models.config import load_config
@@ -54,7 +56,7 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
     try:
         cfg = load_config(config_name)
         run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init,
-            backbone_weights=backbone_weights)
+            backbone_weights=backbone_weights, bandai=bandai)
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
 
@@ -64,11 +66,12 @@ def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path
               help="Diffusion checkpoint (default: the shipped model).")
 @click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Deterministic twin checkpoint, scored as a row (default: the shipped twin, with the shipped model).")
-@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images"]), default="h36m",
+@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images", "pose2sim"]), default="h36m",
               show_default=True)
 @click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
               help="h36m/h36ma: the Human3.6M folder; 3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file; "
-                   "images: an image dataset in the H36M-Toolbox layout.")
+                   "images: an image dataset in the H36M-Toolbox layout; pose2sim: the reference npz of "
+                   "scripts/pose2sim_reference.py.")
 @click.option("--split", default="test", show_default=True, help="images: the annot/h36m_<split>.pkl to score.")
 @click.option("--layout", type=click.Choice(["h36m", "3dhp"]), default="h36m", show_default=True,
               help="images: the records' joint order.")

@@ -1,5 +1,6 @@
 """Generic npz for scoring your own data: ``k2d`` (N, 17, 2) px, ``p3d`` (N, 17, 3) mm in the
-camera frame, ``wh`` (2,) or (N, 2) image width and height, optional ``seq`` (N,) labels and
+camera frame, ``wh`` (2,) or (N, 2) image width and height, optional ``f`` and ``c`` (2,) or
+(N, 2) focal lengths and principal point px (the intrinsics), ``seq`` (N,) labels and
 ``layout`` (a name of :data:`snappose3d.skeleton.LAYOUTS`, default h36m). NaN marks joints
 a dataset lacks in ``p3d``; they are left out of every score."""
 from __future__ import annotations
@@ -35,5 +36,12 @@ def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
     if np.isnan(root).any():
         raise ValueError(f"{path}: p3d lacks the pelvis (joint 0) in some frames; poses are scored root-relative")
     seq = z["seq"].astype(str) if "seq" in z else np.full(n, "all")
-    return {"k2d": k2d.astype(np.float32), "p3d": (p3d - root).astype(np.float32), "wh": wh, "seq": seq,
+    rows = {"k2d": k2d.astype(np.float32), "p3d": (p3d - root).astype(np.float32), "wh": wh, "seq": seq,
             "frame": np.arange(n)}
+    if ("f" in z) != ("c" in z):
+        raise ValueError(f"{path}: give both f and c (the intrinsics) or neither")
+    for key in ("f", "c") if "f" in z else ():
+        rows[key] = np.broadcast_to(np.asarray(z[key], dtype=np.float64), (n, 2)).copy()
+        if not np.isfinite(rows[key]).all() or (key == "f" and (rows[key] <= 0).any()):
+            raise ValueError(f"{path}: {key} must be finite" + (" and positive" if key == "f" else ""))
+    return rows

@@ -33,7 +33,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ..camera import Camera, load_h36m_cameras, normalize_screen
+from ..camera import Camera, load_h36m_cameras, normalize_inputs
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
 TEST_SUBJECTS = ("S9", "S11")
@@ -317,6 +317,7 @@ class H36MMocap:
 
         ``k2d`` (N, 17, 2) pixels with distortion, ``p3d`` (N, 17, 3) camera frame, metres,
         root-relative, ``root`` (N, 3) camera-frame root in metres, ``wh`` (N, 2) image size,
+        ``f`` and ``c`` (N, 2) the camera's focal lengths and principal point (px),
         ``subject``, ``action``, ``camera`` (str) and ``frame`` (0-based) per row.
         """
         subjects = set(subjects)
@@ -335,11 +336,19 @@ class H36MMocap:
         return {"k2d": cam.project(xc).astype(np.float32), "p3d": (xc - xc[:, :1]).astype(np.float32),
                 "root": xc[:, 0].astype(np.float32),
                 "wh": np.tile(np.array([cam.width, cam.height], np.float32), (n, 1)),
+                "f": np.tile(cam.f.astype(np.float32), (n, 1)), "c": np.tile(cam.c.astype(np.float32), (n, 1)),
                 "subject": np.full(n, seq.subject), "action": np.full(n, seq.action),
                 "camera": np.full(n, camera_id), "frame": frames, "seq": np.full(n, seq.name)}
 
 
-def normalized_inputs(k2d: np.ndarray, wh: np.ndarray) -> np.ndarray:
-    """(N, 17, 2) pixels and (N, 2) image sizes -> screen-normalised 2D (N, 17, 2)."""
-    wh = np.asarray(wh, dtype=np.float64)
-    return normalize_screen(k2d, wh[:, None, 0], wh[:, None, 1])
+def normalized_inputs(rows: dict[str, np.ndarray], mode: str = "screen") -> np.ndarray:
+    """The lifter input (N, 17, 2) of :meth:`H36MMocap.views` rows, by ``mode``
+    (``camera.INPUT_NORMS``), with the rows' own intrinsics and visibility where they have them."""
+    return normalize_inputs(rows["k2d"], rows["wh"], mode, rows.get("visible"), f=rows.get("f"), c=rows.get("c"))
+
+
+def training_poses(mocap: H36MMocap, subjects: Iterable[str], exclude=lambda seq: False) -> np.ndarray:
+    """Root-relative world poses (F, 17, 3) metres, z up, of every frame of ``subjects``
+    (sequences for which ``exclude`` holds are left out): a motion pool for training."""
+    parts = [s.world - s.world[:, :1] for s in mocap.sequences if s.subject in set(subjects) and not exclude(s)]
+    return np.concatenate(parts).astype(np.float32)

@@ -16,9 +16,12 @@ ORACLE_ROWS = ("best_pose", "best_joint")
 
 
 def sample_all(lifter: Lifter, x: np.ndarray, hypotheses: int, steps: int, seed: int,
-               batch_size: int = 64, desc: str = "sampling") -> np.ndarray:
-    """(N, 17, 2) normalised 2D -> (N, H, 17, 3) metres, batched with a progress bar."""
-    return lifter.sample_numpy(x, hypotheses, steps, seed, batch_size, progress=desc)
+               batch_size: int = 64, desc: str = "sampling", visible: np.ndarray | None = None) -> np.ndarray:
+    """(N, 17, 2) normalised 2D [, (N, 17) bool visibility] -> (N, H, 17, 3) metres, batched
+    with a progress bar."""
+    if visible is not None and visible.all():
+        visible = None
+    return lifter.sample_numpy(x, hypotheses, steps, seed, batch_size, progress=desc, visible=visible)
 
 
 def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("mpjpe", "p_mpjpe"),

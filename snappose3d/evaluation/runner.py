@@ -17,17 +17,19 @@ from .. import aggregation as agg
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs
 from ..inference.figures import save_panels
 from ..models.lifter import Lifter
+from ..skeleton import impute_from_ancestors
 from . import figures
 from .core import confidence_curve, sample_all, score
 from .sweeps import sweep_hidden, sweep_hypotheses, sweep_steps
 
-DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images")
+DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images", "pose2sim")
 METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"), "images": ("mpjpe", "p_mpjpe"),
-           "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc")}
+           "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc"),
+           "pose2sim": ("p_mpjpe", "mpjpe")}
 TITLES = {"mpjpe": "MPJPE (mm), Protocol 1", "p_mpjpe": "P-MPJPE (mm), Protocol 2",
           "pck": "PCK at 150 mm (%)", "auc": "AUC 0-150 mm (%)"}
 ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
-             "reprojection": "Reprojection", "twin": "Deterministic twin"}
+             "reprojection": "Reprojection", "twin": "Deterministic twin", "baseline_3d": "MediaPipe world landmarks"}
 
 
 def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
@@ -69,6 +71,12 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
         report = {"frames_total": int(total), "valid_frames": n_valid,
                   "stride": stride, "input_2d": "ground truth 2D (annot2 / data_2d)",
                   "target": "data_3d of the npz" if data.suffix == ".npz" else "univ_annot3"}
+    elif dataset == "pose2sim":
+        from ..data.pose2sim import reference_rows
+        rows = {k: v[::stride] for k, v in reference_rows(data).items()}
+        report = {"stride": stride, "input_2d": "MediaPipe Pose (full) in each of the 4 views",
+                  "target": "MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), "
+                            "14 joints both skeletons define alike (spine, thorax and head left out)"}
     elif dataset == "npz":
         from ..data.generic import load_generic_npz
         rows = {k: v[::stride] for k, v in load_generic_npz(data).items()}
@@ -91,7 +99,8 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     beside ``hidden_baseline`` fed naively imputed joints. An image model samples
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
     for pose-only models, and the twin is pose-only."""
-    x = normalized_inputs(rows["k2d"], rows["wh"]).astype(np.float32)
+    visible = rows.get("visible")
+    x = normalized_inputs(rows, lifter.config.model.input_norm).astype(np.float32)
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
     image_model = lifter.config.model.uses_image
@@ -106,15 +115,24 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
         hyps = sample_frames(lifter, frames.for_model(lifter.config.model), hypotheses, steps, seed,
                              desc="sampling") * 1000
     else:
-        hyps = sample_all(lifter, x, hypotheses, steps, seed) * 1000
+        hyps = sample_all(lifter, x, hypotheses, steps, seed, visible=visible) * 1000
     seconds = time.perf_counter() - t0
     res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
                 f=rows.get("f"), c=rows.get("c"))
     if twin is not None:
-        pose = sample_all(twin, x, 1, 1, seed, batch_size=1024, desc="twin")[:, 0] * 1000
+        twin_rows, twin_vis = rows, visible
+        if visible is not None and not twin.config.model.visibility:  # a twin without a mask: naive imputation
+            twin_rows = {**rows, "k2d": impute_from_ancestors(rows["k2d"], visible), "visible": None}
+            twin_vis = None
+        x_twin = normalized_inputs(twin_rows, twin.config.model.input_norm).astype(np.float32)
+        pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0] * 1000
         twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
         for m in metrics:
             res[m]["twin"] = twin_res[m]["average"]
+    if "baseline_3d" in rows:  # another method's 3D of the same rows (Pose2Sim: MediaPipe's world landmarks)
+        base = score(rows["baseline_3d"][:, None] * 1000, gt, rows["group"], metrics, rows=("average",))
+        for m in metrics:
+            res[m]["baseline_3d"] = base[m]["average"]
     results = {"dataset": dataset, "hypotheses": hypotheses, "steps": steps, "seed": seed,
                "frames": int(len(x)), "seconds_sampling": seconds,
                "seconds_per_frame": seconds / len(x), "scores": res, "confidence": confidence_curve(hyps, gt)}

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import aggregation as agg
-from ..camera import normalize_screen
+from ..camera import normalize_inputs
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
@@ -106,16 +106,32 @@ class SnapPose3D:
                                  "and needs all 17 joints")
             raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
-        x = normalize_screen(np.where(vis[..., None], k2d, 0.0), w, h)  # hidden coordinates are never read
+        f = c = None
+        if intrinsics is not None:
+            f, c = self._check_intrinsics(intrinsics)
+        # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
+        x = normalize_inputs(k2d, (w, h), self.input_norm, vis, f, c)
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
         hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
                                         visible=None if vis.all() else vis, **crops)
-        f = c = None
-        if intrinsics is not None:
-            f, c = (np.asarray(v, dtype=np.float64) for v in intrinsics)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
                           confidence=agg.confidence(hyps), visible=vis)
+
+    @property
+    def input_norm(self) -> str:
+        """How this model's 2D input is normalised (``camera.INPUT_NORMS``)."""
+        return self.lifter.config.model.input_norm
+
+    @staticmethod
+    def _check_intrinsics(intrinsics) -> tuple[np.ndarray, np.ndarray]:
+        try:
+            f, c = (np.asarray(v, dtype=np.float64).reshape(2) for v in intrinsics)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px, got {intrinsics!r}") from exc
+        if not (np.isfinite(f).all() and np.isfinite(c).all() and (f > 0).all()):
+            raise ValueError(f"intrinsics must be finite with positive focal lengths, got {intrinsics!r}")
+        return f, c
 
     @property
     def uses_image(self) -> bool:

@@ -11,7 +11,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from ..camera import INPUT_NORMS
 from ..data.crops import CROP_SIZE
+from ..data.synthesis import SynthesisConfig
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 IMAGE_LEVELS = 4  # HRNet strides 4, 8, 16, 32: the paper's L
@@ -45,6 +47,9 @@ class ModelConfig:
     # Hidden joints (a visibility mask) replace their projected 2D by a learned mask token in
     # the pose channel; without it the model needs every joint.
     visibility: bool = False
+    # How the 2D input is normalised (camera.INPUT_NORMS): "screen" (the paper's), "person"
+    # (centred and scaled on the person's box) or "rays" (through the inverse intrinsics).
+    input_norm: str = "screen"
     pose_scale: float = 3.0  # 3D poses (metres) are multiplied by this inside the model
     # diffusion (ignored by the regression twin)
     train_timesteps: int = 1000
@@ -54,6 +59,8 @@ class ModelConfig:
     prediction_type: str = "epsilon"
 
     def __post_init__(self) -> None:
+        if self.input_norm not in INPUT_NORMS:
+            raise ValueError(f"model.input_norm must be one of {', '.join(INPUT_NORMS)}, not {self.input_norm!r}")
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"model.prediction_type must be 'epsilon' or 'sample', not {self.prediction_type!r}")
         if self.objective not in ("diffusion", "regression"):
@@ -105,18 +112,23 @@ class TrainConfig:
     hide_max_joints: int = 0
     seed: int = 0
     threads: int = 0  # torch threads per process; 0 = torch's default
-    # What --data points to: "mocap" (the Human3.6M mocap folder, placed and projected) or
-    # "images" (an image dataset in the H36M-Toolbox layout, see snappose3d.data.images),
+    # What --data points to: "mocap" (the Human3.6M mocap folder, placed and projected through
+    # its 4 cameras), "mixed" (the same folder's training subjects and the Bandai clips
+    # (--bandai), with new bodies, cameras and 2D noise per sample: snappose3d.data.synthesis)
+    # or "images" (an image dataset in the H36M-Toolbox layout, see snappose3d.data.images),
     # whose annot/h36m_<split>.pkl files give the training and validation frames.
     data: str = "mocap"
+    samples_per_epoch: int = 64000  # "mixed": samples drawn per epoch
     train_split: str = "train"
     val_split: str = "validation"
     layout: str = "h36m"  # joint order of an image dataset's records (e.g. "3dhp")
     workers: int = 2  # data-loader processes reading and cropping images
 
     def __post_init__(self) -> None:
-        if self.data not in ("mocap", "images"):
-            raise ValueError(f"train.data must be 'mocap' or 'images', not {self.data!r}")
+        if self.data not in ("mocap", "mixed", "images"):
+            raise ValueError(f"train.data must be 'mocap', 'mixed' or 'images', not {self.data!r}")
+        if self.samples_per_epoch < self.batch_size:
+            raise ValueError("train.samples_per_epoch must be at least one batch")
         if not 0.0 <= self.hide_fraction <= 1.0:
             raise ValueError(f"train.hide_fraction must be in [0, 1], got {self.hide_fraction}")
         if self.hide_max_joints < 0 or (self.hide_fraction > 0) != (self.hide_max_joints > 0):
@@ -128,6 +140,7 @@ class Config:
     name: str
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)  # train.data = "mixed"
 
     def __post_init__(self) -> None:
         if self.train.hide_max_joints and not self.model.visibility:
@@ -136,6 +149,9 @@ class Config:
             raise ValueError("train.hide_max_joints must leave at least one joint visible")
         if self.model.uses_image and self.train.data != "images":
             raise ValueError(f"model.context {self.model.context!r} needs images: set train.data = 'images'")
+        if self.train.data == "mixed" and not (self.model.visibility and self.train.hide_max_joints):
+            raise ValueError("train.data = 'mixed' hides joints outside the image: it needs model.visibility = true "
+                             "and train.hide_max_joints > 0")
         if self.model.uses_image and self.model.visibility:
             raise ValueError("the image branch samples features at every joint: it takes no visibility mask")
 
@@ -146,7 +162,8 @@ class Config:
     def from_dict(cls, d: dict) -> "Config":
         try:
             return cls(name=d.get("name", "unnamed"), model=ModelConfig(**d.get("model", {})),
-                       train=TrainConfig(**d.get("train", {})))
+                       train=TrainConfig(**d.get("train", {})),
+                       synthesis=SynthesisConfig.from_dict(d.get("synthesis", {})))
         except TypeError as exc:
             raise ValueError(f"bad config: {exc}") from exc
 

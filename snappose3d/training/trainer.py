@@ -28,22 +28,60 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from ..data.h36m import TRAIN_SUBJECTS, H36MMocap, normalized_inputs
+from ..camera import normalize_inputs
+from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, normalized_inputs, training_poses
+from ..data.synthesis import PoseStream
 from ..metrics import mpjpe
 from ..models.checkpoint import load_training_state, save_training_state, save_weights
 from ..models.config import Config, ModelConfig
 from ..models.lifter import Lifter
-from ..skeleton import flip_joints, hide_random_joints
+from ..skeleton import FLIP_PERM, flip_joints, hide_random_joints
 
 VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
 LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
 
 
-def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None) -> dict[str, np.ndarray]:
+def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
+                   input_norm: str = "screen") -> dict[str, np.ndarray]:
     """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
     v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
-    return {"x": normalized_inputs(v["k2d"], v["wh"]).astype(np.float32), "y": v["p3d"],
+    return {"x": normalized_inputs(v, input_norm).astype(np.float32), "y": v["p3d"],
             "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
+
+
+def is_validation(seq) -> bool:
+    """S8's subaction-2 sequences are held out for validation."""
+    return seq.subject == VAL_SUBJECT and not seq.name.endswith(" 1")
+
+
+def mixed_stream(config: Config, data: str | Path, bandai: str | Path | None, cache_dir=None) -> PoseStream:
+    """The ``mixed`` training stream: the Human3.6M training subjects' poses (validation
+    sequences left out) and the Bandai training clips, through the synthesis of config."""
+    mocap = H36MMocap(data, subjects=TRAIN_SUBJECTS, cache_dir=cache_dir, progress=True)
+    pools = {"h36m": training_poses(mocap, TRAIN_SUBJECTS, exclude=is_validation)}
+    if config.synthesis.pools.get("bandai", 0) > 0:
+        from ..data.bandai import load_bandai, split_clips, to_h36m
+
+        root = Path(bandai) if bandai is not None else Path(data).parent / "bandai_motion_1"
+        train_clips, _ = split_clips(load_bandai(root))  # the held-out contents are never read into training
+        pools["bandai"] = to_h36m(train_clips, reference=pools["h36m"][::10]).astype(np.float32)
+    cams = []
+    for subject in TRAIN_SUBJECTS:
+        group = [mocap.camera(subject, c) for c in CAMERA_IDS]
+        cams += [(cam, capture_centre(group)) for cam in group]
+    return PoseStream(pools, config.synthesis, cams, max_hidden=config.train.hide_max_joints)
+
+
+def stream_batch(stream: PoseStream, config: Config, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """One batch of the mixed stream: normalised 2D (n, 17, 2), 3D targets (n, 17, 3) and
+    visibility (n, 17): the stream's (outside the image, flagged detector errors) with joint
+    dropout on top, never hiding more than ``train.hide_max_joints`` joints."""
+    tc = config.train
+    s = stream.sample(rng, n)
+    dropped = s.visible & hide_joints(rng, n, config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
+    visible = np.where(((~dropped).sum(1) > tc.hide_max_joints)[:, None], s.visible, dropped)
+    x = normalize_inputs(s.k2d, s.wh, config.model.input_norm, visible, s.f, s.c)
+    return x.astype(np.float32), s.p3d.astype(np.float32), visible
 
 
 def prepare_image_arrays(config: Config, data: str | Path) -> tuple[dict[str, np.ndarray], list]:
@@ -73,7 +111,7 @@ def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) 
         val_idx = np.flatnonzero(held)
         val_idx = np.sort(np.random.default_rng(seed).choice(val_idx, size=min(val_frames, len(val_idx)), replace=False))
         return np.flatnonzero(~held), val_idx
-    held = (arrays["subject"] == VAL_SUBJECT) & ~np.char.endswith(arrays["seq"].astype(str), " 1")
+    held = (arrays["subject"] == VAL_SUBJECT) & ~np.char.endswith(arrays["seq"].astype(str), " 1")  # is_validation
     val_idx = np.flatnonzero(held)
     if len(val_idx) == 0:  # e.g. a run without S8: hold out a random slice instead
         val_idx = np.random.default_rng(seed).choice(len(held), size=min(val_frames, len(held) // 10), replace=False)
@@ -163,13 +201,14 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_steps: int | None = None, init: str | Path | None = None,
-          backbone_weights: str | Path | None = None) -> Lifter:
+          backbone_weights: str | Path | None = None, bandai: str | Path | None = None) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
-    ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone.
+    ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone;
+    ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``).
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -187,7 +226,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     if arrays is None and tc.data == "images":
         arrays, image_frames = prepare_image_arrays(config, data)
     elif arrays is None:
-        arrays = prepare_arrays(data, cache_dir=cache_dir)
+        arrays = prepare_arrays(data, cache_dir=cache_dir, input_norm=config.model.input_norm)
+    stream = mixed_stream(config, data, bandai, cache_dir) if tc.data == "mixed" else None
     train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
     # An image model validates on the crops of the same rows (they follow the train split's).
     val_frames = None
@@ -234,6 +274,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         rows = train_idx[frame[train_idx] % tc.frame_stride == phase]
         rows = rng.permutation(rows)
         n_batches = len(rows) // tc.batch_size
+        if stream is not None:  # drawn afresh each batch; the rows above only validate
+            rows, n_batches = rows[:0], tc.samples_per_epoch // tc.batch_size
         flips = rng.random(len(rows)) < 0.5 if tc.flip else np.zeros(len(rows), bool)
         if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
             from ..data.images import mirrored
@@ -251,6 +293,15 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
             if batches is not None:
                 batch = next(batches)
                 loss = model(batch["pose_2d"], batch["pose_3d"], gen, None, batch["images"], batch["crop_joints"])
+            elif stream is not None:  # every rank draws the whole batch (one stream), then takes its share
+                x, y, vis_b = stream_batch(stream, config, rng, tc.batch_size)
+                flip_b = rng.random(tc.batch_size) < 0.5 if tc.flip else np.zeros(tc.batch_size, bool)
+                sl = slice(rank * per_rank, (rank + 1) * per_rank)
+                x, y = flip_batch(x[sl], y[sl], flip_b[sl])
+                vis_b = vis_b[sl]
+                vis_b = np.where(flip_b[sl, None], vis_b[:, list(FLIP_PERM)], vis_b)  # hidden joints swap sides too
+                vis = torch.from_numpy(vis_b)
+                loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)
             else:
                 sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
                 x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])

@@ -1,0 +1,105 @@
+"""Write the held-out sets of the generalization table as generic npz files (``snappose3d
+evaluate --dataset npz``): nothing in them is ever trained on.
+
+(a) ``bandai_heldout.npz``: every 4th frame of the Bandai clips of the held-out contents
+    (``bandai.HELD_OUT_CONTENTS``: bow, byebye, dance-short, kick), each retargeted onto a
+    new body and seen by a new virtual camera (seeded apart from training), with
+    detector-like 2D (the fitted noise at its nominal level: offsets, jitter, gross errors
+    and swaps); ``k2d_clean`` holds the true 2D. Only views with every joint in the image.
+(b) ``real_frames.npz``: the four real Human3.6M frames (S1, S5, S7, S8) and the four real
+    MPI-INF-3DHP frames (S4, S8, TS1, TS2) of shared/data, with their true 2D, their 3D and
+    their cameras' intrinsics; one ``seq`` per frame, so that every frame is reported.
+
+Usage: python scripts/make_generalization_sets.py --data ../shared/data --out runs/sets
+"""
+import argparse
+import dataclasses
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from snappose3d.data.bandai import load_bandai, split_clips, to_h36m
+from snappose3d.data.bodies import BodyModel, retarget
+from snappose3d.data.h36m import TRAIN_SUBJECTS, H36MMocap, training_poses
+from snappose3d.data.views import CameraModel, sample_views
+from snappose3d.models.config import load_config
+from snappose3d.skeleton import convert
+
+SEED = 20261215  # apart from every training seed
+
+
+def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
+    synth = load_config("general").synthesis
+    mocap = H36MMocap(data / "h36m", subjects=TRAIN_SUBJECTS)
+    reference = training_poses(mocap, TRAIN_SUBJECTS)[::10]
+    _, held = split_clips(load_bandai(data / "bandai_motion_1"))
+    poses, seq = [], []
+    for clip in held:
+        p = to_h36m([clip], reference)[::stride]
+        poses.append(p)
+        seq += [clip.content] * len(p)
+    world = np.concatenate(poses)
+    seq = np.asarray(seq)
+    rng = np.random.default_rng(SEED)
+    world = retarget(world, BodyModel().sample(rng, len(world)))
+    nominal = dataclasses.replace(synth.noise, clean_fraction=0.0, level=(1.0, 1.0), offset_strength=(1.0, 1.0))
+    k2d = np.empty((len(world), 17, 2))
+    keep = np.zeros(len(world), bool)
+    fields = {k: np.empty((len(world),) + s) for k, s in (("p3d", (17, 3)), ("wh", (2,)), ("f", (2,)), ("c", (2,)))}
+    todo = np.arange(len(world))
+    for _ in range(20):  # redraw the camera until every joint is in the image
+        v = sample_views(rng, world[todo], CameraModel(**dataclasses.asdict(synth.cameras)))
+        ok = v.visible.all(1)
+        rows = todo[ok]
+        k2d[rows] = v.k2d[ok]
+        for k in fields:
+            fields[k][rows] = getattr(v, k)[ok]
+        keep[rows] = True
+        todo = todo[~ok]
+        if len(todo) == 0:
+            break
+    noisy, _ = nominal.apply(rng, k2d[keep], np.ones((keep.sum(), 17), bool))
+    np.savez(out / "bandai_heldout.npz", k2d=noisy, k2d_clean=k2d[keep], p3d=fields["p3d"][keep] * 1000,
+             wh=fields["wh"][keep], f=fields["f"][keep], c=fields["c"][keep], seq=seq[keep])
+    print(f"(a) {keep.sum()} frames of {len(held)} held-out clips -> {out / 'bandai_heldout.npz'}")
+
+
+def real_frames(data: Path, out: Path) -> None:
+    k2d, p3d, wh, f, c, seq = [], [], [], [], [], []
+    with open(data / "h36m" / "cameras.pkl", "rb") as fh:
+        h36m_cams = pickle.load(fh)
+    with np.load(data / "h36m" / "real_frames" / "test_h36m_body3d.npz") as z:
+        for name, part, s in zip(z["imgname"], z["part"], z["S"]):
+            stem = Path(str(name)).stem  # S1_Directions_1.54138969_000001
+            subject, camera = stem.split("_")[0], stem.split(".")[1].split("_")[0]
+            cam = h36m_cams[(subject, camera)]
+            k2d.append(part[:, :2]), p3d.append(s[:, :3] * 1000), wh.append((cam["w"], cam["h"]))
+            f.append(np.ravel(cam["f"])), c.append(np.ravel(cam["c"])), seq.append(f"h36m {stem}")
+    for split in ("train", "test"):
+        with open(data / "3dhp" / "real_frames" / f"cameras_{split}.pkl", "rb") as fh:
+            cams = pickle.load(fh)
+        with np.load(data / "3dhp" / "real_frames" / f"test_3dhp_{split}.npz") as z:
+            for name, part, s in zip(z["imgname"], z["part"], z["S"]):
+                stem = Path(str(name)).stem  # S4_Seq2_Cam0_001033 or TS1_002001
+                cam = cams["_".join(stem.split("_")[:-1])]
+                k2d.append(convert(part[:, :2], "3dhp")), p3d.append(convert(s[:, :3], "3dhp") * 1000)
+                wh.append((cam["w"], cam["h"])), f.append(np.ravel(cam["f"])), c.append(np.ravel(cam["c"]))
+                seq.append(f"3dhp {stem}")
+    np.savez(out / "real_frames.npz", k2d=np.asarray(k2d, float), p3d=np.asarray(p3d, float),
+             wh=np.asarray(wh, float), f=np.asarray(f, float), c=np.asarray(c, float), seq=np.asarray(seq))
+    print(f"(b) {len(seq)} real frames -> {out / 'real_frames.npz'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=Path("../shared/data"))
+    ap.add_argument("--out", type=Path, default=Path("runs/sets"))
+    opts = ap.parse_args()
+    opts.out.mkdir(parents=True, exist_ok=True)
+    bandai_heldout(opts.data, opts.out)
+    real_frames(opts.data, opts.out)
+
+
+if __name__ == "__main__":
+    main()
