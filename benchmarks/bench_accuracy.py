@@ -27,16 +27,19 @@ def main() -> None:
 
     torch.set_num_threads(opts.threads)
     from snappose3d.aggregation import median
-    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs
+    from snappose3d.camera import rotate_rows
+    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
     from snappose3d.inference.api import DEFAULT_WEIGHTS
     from snappose3d.inference.onnx import OnnxLifter, export_onnx
     from snappose3d.metrics import mpjpe
     from snappose3d.models.checkpoint import load_lifter
 
     rows = H36MMocap(opts.data, subjects=TEST_SUBJECTS, cache_dir=opts.cache_dir).views(TEST_SUBJECTS, stride=opts.stride)
-    x = normalized_inputs(rows).astype(np.float32)
-    gt = rows["p3d"] * 1000
     torch_lifter = load_lifter(DEFAULT_WEIGHTS)
+    mode = torch_lifter.config.model.input_norm
+    x = normalized_inputs(rows, mode).astype(np.float32)
+    rot = rows_rotation(rows, mode)  # the lifter's frame -> the camera's
+    gt = rows["p3d"] * 1000
     with tempfile.TemporaryDirectory() as folder:
         onnx_lifter = OnnxLifter(export_onnx(torch_lifter, Path(folder) / "m.onnx"), threads=opts.threads)
         runs = [("torch fp32", torch_lifter, contextlib.nullcontext, (1, 2, 5, 20)),
@@ -49,7 +52,7 @@ def main() -> None:
             for k in ks:
                 with ctx():
                     t0 = time.perf_counter()
-                    hyps = lifter.sample_numpy(x, 20, k, seed=0)
+                    hyps = rotate_rows(lifter.sample_numpy(x, 20, k, seed=0), rot)
                     sec = (time.perf_counter() - t0) / len(x)
                 err = float(np.mean(mpjpe(median(hyps * 1000), gt)))
                 ref.setdefault(k, err)

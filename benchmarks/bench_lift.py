@@ -102,14 +102,17 @@ def main() -> None:
 def run_all(opts: argparse.Namespace, tmp: Path) -> None:
     import numpy as np
 
-    from snappose3d.camera import normalize_screen
+    from snappose3d.camera import normalize_inputs
     from snappose3d.inference.api import DEFAULT_WEIGHTS
     from snappose3d.inference.onnx import export_onnx
     from snappose3d.models.checkpoint import load_lifter
 
     demo = np.load(Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "demo_h36m.npz")
-    np.savez(tmp / "x.npz", x=normalize_screen(demo["keypoints_2d"], *demo["image_size"][0]).astype(np.float32))
-    onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), tmp / "m.onnx")
+    shipped = load_lifter(DEFAULT_WEIGHTS)
+    x = normalize_inputs(demo["keypoints_2d"], demo["image_size"], shipped.config.model.input_norm,
+                         f=demo["intrinsics"][:, :2], c=demo["intrinsics"][:, 2:])
+    np.savez(tmp / "x.npz", x=x.astype(np.float32))
+    onnx = export_onnx(shipped, tmp / "m.onnx")
     base = {"sample": str(tmp / "x.npz"), "onnx": str(onnx), "min_reps": 2 if opts.quick else 5,
             "min_seconds": 0.5 if opts.quick else 3.0}
     rows = []

@@ -1,7 +1,8 @@
 """The generalization table: diffusion models and their twins on data no training run touches.
 
 Sets: (a) the Bandai held-out clips through unseen virtual cameras with detector-like 2D,
-(b) the 8 real Human3.6M and MPI-INF-3DHP frames (every frame), (c) the Pose2Sim videos
+(b) the 8 real Human3.6M and MPI-INF-3DHP frames (every frame), (m) the same frames with
+MediaPipe's 2D (those it finds; MediaPipe's world landmarks beside), (c) the Pose2Sim videos
 (MediaPipe 2D per view against the triangulated landmarks; MediaPipe's world landmarks
 beside), (d) Human3.6M S9/S11 (every 100th frame, 4 cameras); and MPJPE against Gaussian
 2D noise (px) on Human3.6M S9/S11. Writes ``OUT/table.md`` and ``OUT/table.json``.
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs
+from snappose3d.camera import rotate_rows
+from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
 from snappose3d.evaluation.core import sample_all
 from snappose3d.evaluation.runner import evaluate, load_rows
 from snappose3d.aggregation import median
@@ -26,6 +28,7 @@ from snappose3d.metrics import mpjpe
 from snappose3d.models.checkpoint import load_lifter
 
 SETS = {"a": ("npz", "runs/sets/bandai_heldout.npz", 1), "b": ("npz", "runs/sets/real_frames.npz", 1),
+        "m": ("npz", "runs/sets/real_frames_mediapipe.npz", 1),
         "c": ("pose2sim", "runs/pose2sim/reference.npz", 1), "d": ("h36m", "../shared/data/h36m", 100)}
 NOISE_PX = (0.0, 5.0, 10.0, 20.0, 40.0)
 
@@ -55,7 +58,8 @@ def noise_sweep(models: dict, data: str, hypotheses: int, steps: int) -> dict:
         for sigma in NOISE_PX:
             noisy = {**rows, "k2d": rows["k2d"] + np.random.default_rng(0).normal(0, sigma, rows["k2d"].shape)}
             x = normalized_inputs(noisy, lifter.config.model.input_norm).astype(np.float32)
-            hyps = sample_all(lifter, x, hypotheses, steps, 0, desc=f"{name} {sigma:g}px") * 1000
+            rot = rows_rotation(noisy, lifter.config.model.input_norm)
+            hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, 0, desc=f"{name} {sigma:g}px"), rot) * 1000
             errs.append(float(np.mean(mpjpe(median(hyps), gt))))
         out[name] = errs
     return out
@@ -64,11 +68,13 @@ def noise_sweep(models: dict, data: str, hypotheses: int, steps: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--model", action="append", required=True, help="name=diffusion.safetensors,twin.safetensors")
+    ap.add_argument("--model", action="append", required=True, help="name=diffusion.safetensors[,twin.safetensors]")
     ap.add_argument("--noise-model", action="append", default=[], help="name=checkpoint: extra rows of the noise sweep")
     ap.add_argument("-H", "--hypotheses", type=int, default=20)
     ap.add_argument("-K", "--steps", type=int, default=2)
-    ap.add_argument("--sets", default="abcd")
+    ap.add_argument("--sets", default="abmcd")
+    ap.add_argument("--h36m-stride", type=int, default=SETS["d"][2])
+    ap.add_argument("--no-noise-sweep", dest="noise_sweep", action="store_false")
     opts = ap.parse_args()
     torch.set_num_threads(1)
     opts.out.mkdir(parents=True, exist_ok=True)
@@ -76,23 +82,85 @@ def main() -> None:
     pairs = {}
     for spec in opts.model:
         name, paths = spec.split("=", 1)
-        main_path, twin_path = paths.split(",")
-        pairs[name] = (load_lifter(main_path), load_lifter(twin_path))
+        main_path, _, twin_path = paths.partition(",")
+        pairs[name] = (load_lifter(main_path), load_lifter(twin_path) if twin_path else None)
     for key in opts.sets:
         dataset, path, stride = SETS[key]
+        stride = opts.h36m_stride if key == "d" else stride
         rows, report = load_rows(dataset, path, stride)
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
             res = evaluate(lifter, rows, dataset, opts.hypotheses, opts.steps, 0, twin)
             table["sets"][key][name] = summary(res, rows)
             print(key, name, json.dumps(table["sets"][key][name])[:400], flush=True)
-    noise = {name: lifter for name, (lifter, _) in pairs.items()}
-    for spec in opts.noise_model:
-        name, path = spec.split("=", 1)
-        noise[name] = load_lifter(path)
-    table["noise_sweep"] = noise_sweep(noise, SETS["d"][1], opts.hypotheses, opts.steps)
+    if opts.noise_sweep:
+        noise = {name: lifter for name, (lifter, _) in pairs.items()}
+        for spec in opts.noise_model:
+            name, path = spec.split("=", 1)
+            noise[name] = load_lifter(path)
+        table["noise_sweep"] = noise_sweep(noise, SETS["d"][1], opts.hypotheses, opts.steps)
+        print(json.dumps(table["noise_sweep"]))
     (opts.out / "table.json").write_text(json.dumps(table, indent=2))
-    print(json.dumps(table["noise_sweep"]))
+    (opts.out / "table.md").write_text(markdown(table, list(pairs)))
+
+
+SET_NAMES = {"a": "(a) Bandai held-out, virtual cameras, detector-like 2D", "b": "(b) real frames, true 2D",
+             "m": "(b') real frames, MediaPipe 2D", "c": "(c) Pose2Sim, MediaPipe 2D", "d": "(d) Human3.6M S9/S11"}
+# What the first table averages over (each group frame-weighted inside, then the plain mean).
+GROUPS = {"a": "contents", "b": "frames", "m": "frames", "c": "views", "d": "actions"}
+
+
+def markdown(table: dict, names: list[str]) -> str:
+    """The one table (P-MPJPE / MPJPE, mm), the confidence rows, per-frame tables and the noise sweep."""
+    keys = [k for k in SET_NAMES if k in table["sets"] and table["sets"][k].get(names[0])]
+    head = "| | " + " | ".join(SET_NAMES[k] for k in keys) + " |\n|---|" + "---:|" * len(keys) + "\n"
+    lines = []
+
+    def cell(k, name, metric):
+        v = table["sets"][k].get(name, {}).get(metric)
+        return "-" if v is None else f"{v:.1f}"
+
+    for name in names:
+        for label, suffix in (("M", "M"), ("twin", "twin")):
+            if any(f"p_mpjpe_{suffix}" in table["sets"][k].get(name, {}) for k in keys):
+                lines.append(f"| {name} {label} | " + " | ".join(
+                    f"{cell(k, name, f'p_mpjpe_{suffix}')} / {cell(k, name, f'mpjpe_{suffix}')}" for k in keys) + " |")
+    first = names[0]
+    if any("p_mpjpe_baseline_3d" in table["sets"][k].get(first, {}) for k in keys):
+        lines.append("| MediaPipe world landmarks | " + " | ".join(
+            f"{cell(k, first, 'p_mpjpe_baseline_3d')} / {cell(k, first, 'mpjpe_baseline_3d')}"
+            if "p_mpjpe_baseline_3d" in table["sets"][k].get(first, {}) else "-" for k in keys) + " |")
+    def confidence(k, name):
+        r = table["sets"][k].get(name, {})
+        return f"{r['spearman']:.2f}; {r['mpjpe_at_90']:.1f} / {r['mpjpe_at_100']:.1f}" if r else "-"
+
+    d = table["sets"].get("d", {})
+    means = "; ".join(f"{k}: mean over {GROUPS[k]}" for k in keys)
+    out = [f"**P-MPJPE / MPJPE (mm)**, median of H = {table['hypotheses']} hypotheses at K = {table['steps']} "
+           f"({means}; (d) every {d.get('stride', '-')}th frame of the 4 cameras)\n",
+           head + "\n".join(lines), "",
+           "**Confidence**: Spearman (confidence, MPJPE); MPJPE (mean over frames) of the 90 % most confident "
+           "frames / of all frames\n",
+           head + "\n".join(f"| {name} | " + " | ".join(confidence(k, name) for k in keys) + " |" for name in names)]
+    for k in ("b", "m"):
+        if k not in keys:
+            continue
+        frames = list(table["sets"][k][first]["per_group_p_mpjpe_M"])
+        out += ["", f"**{SET_NAMES[k]}: P-MPJPE (mm) per frame**\n",
+                "| | " + " | ".join(frames) + " |\n|---|" + "---:|" * len(frames)]
+        for name in names:
+            for suffix in ("M", "twin"):
+                per = table["sets"][k][name].get(f"per_group_p_mpjpe_{suffix}")
+                if per:
+                    out.append(f"| {name} {suffix} | " + " | ".join(f"{per[f]:.1f}" for f in frames) + " |")
+    if "noise_sweep" in table:
+        ns = table["noise_sweep"]
+        out += ["", f"**MPJPE (mm, M) against Gaussian 2D noise** (Human3.6M S9/S11, every 400th frame, "
+                f"{ns['frames']} rows)\n", "| sigma (px) | " + " | ".join(f"{v:g}" for v in ns["noise_px"]) + " |\n|---|"
+                + "---:|" * len(ns["noise_px"])]
+        out += [f"| {name} | " + " | ".join(f"{v:.1f}" for v in vals) + " |"
+                for name, vals in ns.items() if name not in ("noise_px", "frames")]
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ evaluate --dataset npz``): nothing in them is ever trained on.
     (``bandai.HELD_OUT_CONTENTS``: bow, byebye, dance-short, kick), each retargeted onto a
     new body and seen by a new virtual camera (seeded apart from training), with
     detector-like 2D (the fitted noise at its nominal level: offsets, jitter, gross errors
-    and swaps); ``k2d_clean`` holds the true 2D. Only views with every joint in the image.
+    and swaps; the joints it flags are hidden, ``visible``);
+    Only views with every joint in the image. The clips take the definition mapping fitted
+    on the training clips, as in training.
 (b) ``real_frames.npz``: the four real Human3.6M frames (S1, S5, S7, S8) and the four real
     MPI-INF-3DHP frames (S4, S8, TS1, TS2) of shared/data, with their true 2D, their 3D and
     their cameras' intrinsics; one ``seq`` per frame, so that every frame is reported.
@@ -24,6 +26,7 @@ from snappose3d.data.bodies import BodyModel, retarget
 from snappose3d.data.h36m import TRAIN_SUBJECTS, H36MMocap, training_poses
 from snappose3d.data.views import CameraModel, sample_views
 from snappose3d.models.config import load_config
+from snappose3d.training.trainer import is_validation
 from snappose3d.skeleton import convert
 
 SEED = 20261215  # apart from every training seed
@@ -32,11 +35,12 @@ SEED = 20261215  # apart from every training seed
 def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
     synth = load_config("general").synthesis
     mocap = H36MMocap(data / "h36m", subjects=TRAIN_SUBJECTS)
-    reference = training_poses(mocap, TRAIN_SUBJECTS)[::10]
-    _, held = split_clips(load_bandai(data / "bandai_motion_1"))
+    # The same mapping as training's (trainer.mixed_stream): fitted on the training clips.
+    reference = training_poses(mocap, TRAIN_SUBJECTS, exclude=is_validation)[::10]
+    train_clips, held = split_clips(load_bandai(data / "bandai_motion_1"))
     poses, seq = [], []
     for clip in held:
-        p = to_h36m([clip], reference)[::stride]
+        p = to_h36m([clip], reference, fit_clips=train_clips)[::stride]
         poses.append(p)
         seq += [clip.content] * len(p)
     world = np.concatenate(poses)
@@ -59,8 +63,9 @@ def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
         todo = todo[~ok]
         if len(todo) == 0:
             break
-    noisy, _ = nominal.apply(rng, k2d[keep], np.ones((keep.sum(), 17), bool))
-    np.savez(out / "bandai_heldout.npz", k2d=noisy, k2d_clean=k2d[keep], p3d=fields["p3d"][keep] * 1000,
+    # Joints the noise model flags (half of its gross errors, as a low score would) are hidden.
+    noisy, flagged = nominal.apply(rng, k2d[keep], np.ones((keep.sum(), 17), bool))
+    np.savez(out / "bandai_heldout.npz", k2d=noisy, visible=flagged, p3d=fields["p3d"][keep] * 1000,
              wh=fields["wh"][keep], f=fields["f"][keep], c=fields["c"][keep], seq=seq[keep])
     print(f"(a) {keep.sum()} frames of {len(held)} held-out clips -> {out / 'bandai_heldout.npz'}")
 
@@ -91,6 +96,44 @@ def real_frames(data: Path, out: Path) -> None:
     print(f"(b) {len(seq)} real frames -> {out / 'real_frames.npz'}")
 
 
+def real_frames_mediapipe(data: Path, out: Path) -> None:
+    """(b') The same real frames with MediaPipe's 2D as the input (hidden below a score of 0.5)
+    and MediaPipe's world landmarks as a baseline; 3D scored on the 14 joints both define alike."""
+    from snappose3d.data.pose2sim import MAX_HIDDEN, MIN_SCORE, SHARED_JOINTS, MediaPipeLandmarks
+    from snappose3d.data.images import read_image
+    from snappose3d.skeleton import convert_scores
+
+    ref = dict(np.load(out / "real_frames.npz"))
+    detector = MediaPipeLandmarks(max_people=2)
+    folders = {"h36m": data / "h36m" / "real_frames", "3dhp": data / "3dhp" / "real_frames"}
+    keep, k2d, vis, base = [], [], [], []
+    for i, name in enumerate(ref["seq"]):
+        source, stem = str(name).split(" ")
+        people = detector(read_image(folders[source] / f"{stem}.jpg"))
+        if not people:
+            print(f"  MediaPipe finds no one in {name}: left out")
+            continue
+        pelvis = ref["k2d"][i, 0]  # the person nearest the true pelvis
+        person = min(people, key=lambda p: np.linalg.norm(p.image[23:25].mean(0) - pelvis))
+        w, h = ref["wh"][i]
+        inside = (person.image >= 0).all(-1) & (person.image[:, 0] < w) & (person.image[:, 1] < h)
+        seen = convert_scores(np.where(inside, person.visibility, 0.0), "mediapipe") >= MIN_SCORE
+        if (~seen).sum() > MAX_HIDDEN:
+            print(f"  MediaPipe scores {(~seen).sum()} of 17 joints below {MIN_SCORE} in {name}: left out")
+            continue
+        keep.append(i), k2d.append(convert(person.image, "mediapipe")), vis.append(seen)
+        base.append(convert(person.world, "mediapipe") * 1000)
+    detector.close()
+    p3d = np.asarray(ref["p3d"], dtype=np.float64)[keep]
+    shared = np.zeros(17, bool)
+    shared[list(SHARED_JOINTS)] = True
+    p3d[:, ~shared] = np.nan
+    np.savez(out / "real_frames_mediapipe.npz", k2d=np.asarray(k2d), visible=np.asarray(vis), p3d=p3d,
+             baseline_3d=np.asarray(base), wh=ref["wh"][keep], f=ref["f"][keep], c=ref["c"][keep],
+             seq=ref["seq"][keep])
+    print(f"(b') {len(keep)} real frames with MediaPipe 2D -> {out / 'real_frames_mediapipe.npz'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=Path("../shared/data"))
@@ -99,6 +142,7 @@ def main() -> None:
     opts.out.mkdir(parents=True, exist_ok=True)
     bandai_heldout(opts.data, opts.out)
     real_frames(opts.data, opts.out)
+    real_frames_mediapipe(opts.data, opts.out)
 
 
 if __name__ == "__main__":

@@ -110,8 +110,12 @@ def load_h36m_cameras(path: str | Path) -> dict[tuple[str, str], Camera]:
 #   person  centred on the box of the visible joints and divided by half its longer side:
 #           no trace of where the person is in the image, or how large;
 #   rays    the pinhole rays (uv - c) / f: the geometry itself, given the intrinsics (or an
-#           assumed field of view, ASSUMED_FOV_DEG along the longer image side).
-INPUT_NORMS = ("screen", "person", "rays")
+#           assumed field of view, ASSUMED_FOV_DEG along the longer image side);
+#   crop    a virtual camera turned to look straight at the person (the rays rotated so that
+#           the box centre's ray is the optical axis), then person-normalised: the geometry of
+#           the rays with the invariance of "person". The lifter then works in that virtual
+#           camera's frame: targets are turned into it (view_rotation) and outputs back.
+INPUT_NORMS = ("screen", "person", "rays", "crop")
 ASSUMED_FOV_DEG = 60.0
 
 
@@ -123,31 +127,86 @@ def assumed_intrinsics(wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.broadcast_to(focal, wh.shape).copy(), wh / 2
 
 
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations taking unit vectors a (n, 3) onto b (n, 3), about a x b
+    (Rodrigues; a and b must not be opposite)."""
+    v = np.cross(a, b)
+    cos = (a * b).sum(-1)
+    zero = np.zeros(len(a))
+    k = np.stack([zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero], -1).reshape(-1, 3, 3)
+    return np.eye(3) + k + (k @ k) / (1.0 + cos)[:, None, None]
+
+
+def _person_box(k: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (N, 2) and half the longer side (N,) of the box around the visible joints."""
+    lo = np.where(vis[..., None], k, np.inf).min(1)
+    hi = np.where(vis[..., None], k, -np.inf).max(1)
+    return (lo + hi) / 2, np.maximum((hi - lo).max(-1) / 2, 1e-9)
+
+
+def _intrinsics(wh: np.ndarray, f, c) -> tuple[np.ndarray, np.ndarray]:
+    if f is None or c is None:
+        f, c = assumed_intrinsics(wh)
+    n = len(wh)
+    return (np.broadcast_to(np.asarray(f, dtype=np.float64), (n, 2)),
+            np.broadcast_to(np.asarray(c, dtype=np.float64), (n, 2)))
+
+
+def _rays(k2d: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(N, J, 2) px -> (N, J, 3) rays (x, y, 1) of the pinhole."""
+    xy = (k2d - c[:, None]) / f[:, None]
+    return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], -1)
+
+
+def view_rotation(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+                  f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3, 3) rotations from the camera frame into the lifter's frame: for ``crop`` the
+    virtual camera that looks at the centre of the person's box (a 3D point ``X`` becomes
+    ``X @ Q.T``; an output ``Y`` goes back as ``Y @ Q``), the identity for the other modes."""
+    k2d = np.asarray(k2d, dtype=np.float64)
+    n = len(k2d)
+    if mode != "crop":
+        return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (n, 2))
+    vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
+    f, c = _intrinsics(wh, f, c)
+    centre, _ = _person_box(np.where(vis[..., None], k2d, 0.0), vis)
+    d = _rays(centre[:, None], f, c)[:, 0]
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return rotation_between(d, np.broadcast_to([0.0, 0.0, 1.0], (n, 3)))
+
+
 def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
                      f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
     """(N, J, 2) px -> (N, J, 2) lifter input by ``mode`` (``INPUT_NORMS``).
 
     ``wh`` (N, 2) image sizes; ``visible`` (N, J) bool (hidden joints take no part in the
-    person box and come out as 0); ``f``, ``c`` (N, 2) px intrinsics for ``rays`` (None:
-    :func:`assumed_intrinsics`). Returns a new float64 array.
+    person box and come out as 0); ``f``, ``c`` (N, 2) px intrinsics for ``rays`` and
+    ``crop`` (None: :func:`assumed_intrinsics`). Returns a new float64 array.
     """
+    if mode not in INPUT_NORMS:
+        raise ValueError(f"unknown input normalisation {mode!r}; known: {', '.join(INPUT_NORMS)}")
     k2d = np.asarray(k2d, dtype=np.float64)
     wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (len(k2d), 2))
     vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
     k = np.where(vis[..., None], k2d, 0.0)
     if mode == "screen":
         out = normalize_screen(k, wh[:, None, 0], wh[:, None, 1])
-    elif mode == "person":
-        lo = np.where(vis[..., None], k, np.inf).min(1)
-        hi = np.where(vis[..., None], k, -np.inf).max(1)
-        half = np.maximum((hi - lo).max(-1) / 2, 1e-6)
-        out = (k - ((lo + hi) / 2)[:, None]) / half[:, None, None]
     elif mode == "rays":
-        if f is None or c is None:
-            f, c = assumed_intrinsics(wh)
-        f = np.broadcast_to(np.asarray(f, dtype=np.float64), (len(k2d), 2))
-        c = np.broadcast_to(np.asarray(c, dtype=np.float64), (len(k2d), 2))
-        out = (k - c[:, None]) / f[:, None]
+        out = _rays(k, *_intrinsics(wh, f, c))[..., :2]
     else:
-        raise ValueError(f"unknown input normalisation {mode!r}; known: {', '.join(INPUT_NORMS)}")
+        if mode == "crop":  # the rays seen by the virtual camera, on its image plane at z = 1
+            rays = _rays(k, *_intrinsics(wh, f, c)) @ np.swapaxes(view_rotation(k, wh, mode, vis, f, c), 1, 2)
+            k = rays[..., :2] / rays[..., 2:]
+        centre, half = _person_box(k, vis)
+        out = (k - centre[:, None]) / half[:, None, None]
     return np.where(vis[..., None], out, 0.0)
+
+
+def rotate_rows(points: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Row vectors times a matrix per row: (N, ..., 3) ``points`` @ (N, 3, 3) ``rotation``.
+    With :func:`view_rotation`'s Q, ``rotate_rows(X, Q.T)`` goes into the lifter's frame and
+    ``rotate_rows(Y, Q)`` back into the camera's."""
+    p = np.asarray(points, dtype=np.float64)
+    r = np.asarray(rotation, dtype=np.float64)
+    return (p.reshape(len(p), -1, 3) @ r).reshape(p.shape)

@@ -30,10 +30,10 @@ def main() -> None:
 
 @main.command()
 @click.option("--config", "config_name", required=True,
-              help="Shipped config name (paper, cpu, cpu_twin, cpu_visibility, paper_image, synthetic_pose, "
-                   "synthetic_image, synthetic_both) or a TOML file.")
+              help="Shipped config name (general, general_twin, paper, cpu, cpu_twin, cpu_visibility, paper_image, "
+                   "synthetic_pose, synthetic_image, synthetic_both) or a TOML file.")
 @click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="train.data = mocap: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
+              help="train.data = mocap or mixed: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
                    "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its state.pt.")
@@ -173,7 +173,9 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
     except (FileNotFoundError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
-    results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed) for i in range(len(k2d))]
+    cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
+    results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed,
+                          intrinsics=(cams[i, :2], cams[i, 2:])) for i in range(len(k2d))]
     pose = np.concatenate([r.pose_3d for r in results])
     hyps = np.concatenate([r.hypotheses for r in results])
     err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)

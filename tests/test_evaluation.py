@@ -163,22 +163,35 @@ def test_generic_npz_errors(tmp_path):
 
 def test_hidden_joint_sweep_scores_hidden_and_visible_joints():
     """With an oracle lifter that returns the ground truth for visible joints and a pose
-    10 mm off for hidden ones, the sweep's numbers follow by hand."""
+    10 mm off for hidden ones, the sweep's numbers follow by hand; the input of every k is
+    normalised on that k's visible joints alone."""
+    from types import SimpleNamespace
+
+    from snappose3d.camera import normalize_inputs
     from snappose3d.evaluation.sweeps import sweep_hidden
 
     rng = np.random.default_rng(0)
     gt = rng.normal(size=(50, 17, 3)) * 100
+    k2d = rng.uniform(100, 900, size=(50, 17, 2))
+    seen = []
 
     class Oracle:
-        def sample_numpy(self, x, hypotheses, steps, seed, progress=None, visible=None):
+        config = SimpleNamespace(model=SimpleNamespace(input_norm="person"))
+
+        def sample_numpy(self, x, hypotheses, steps, seed, batch_size=64, progress=None, visible=None):
+            seen.append((x, visible))
             out = np.repeat(gt[:, None] / 1000, hypotheses, axis=1)
             if visible is not None:
                 out[~np.repeat(visible[:, None], hypotheses, axis=1)] += [0.010, 0, 0]
             return out
 
-    res = sweep_hidden(Oracle(), np.zeros((50, 17, 2)), gt, (0, 1, 3), hypotheses=2, steps=1)
+    rows = {"k2d": k2d, "wh": np.full((50, 2), 1000.0)}
+    res = sweep_hidden(Oracle(), rows, gt, (0, 1, 3), hypotheses=2, steps=1)
     np.testing.assert_allclose(res["mpjpe"], [0.0, 10 / 17, 30 / 17], atol=1e-9)
     np.testing.assert_allclose(res["mpjpe_hidden_joints"][1:], [10.0, 10.0], atol=1e-9)
     np.testing.assert_allclose(res["mpjpe_visible_joints"], [0.0, 0.0, 0.0], atol=1e-9)
     assert np.isnan(res["mpjpe_hidden_joints"][0])
+    x3, vis3 = seen[-1]
+    assert (~vis3).sum(1).tolist() == [3] * 50
+    np.testing.assert_allclose(x3, normalize_inputs(k2d, rows["wh"], "person", vis3), atol=1e-6)
     np.testing.assert_allclose(res["spread_visible_joints"], 0.0, atol=1e-9)  # identical hypotheses

@@ -195,3 +195,30 @@ def test_pose_stream_mixes_pools_and_cameras_and_bounds_hidden_joints():
     assert 0.4 < np.mean(cos > 0.999) < 0.6
     with pytest.raises(ValueError, match="no poses"):
         PoseStream({"h36m": pools["h36m"]}, cfg)
+
+
+def test_crop_normalisation_is_the_person_box_seen_by_a_camera_turned_to_the_person():
+    from snappose3d.camera import rotate_rows, view_rotation
+
+    rng = np.random.default_rng(6)
+    n = 50
+    # Camera-frame poses off the optical axis (to the right and up), 3 to 6 m away.
+    centre = np.stack([rng.uniform(0.5, 2.0, n), rng.uniform(-1.0, 0.0, n), rng.uniform(3, 6, n)], -1)
+    x_cam = STAND[None] @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]]).T + centre[:, None]
+    f, c, wh = np.array([[1000.0, 1000.0]] * n), np.array([[640.0, 360.0]] * n), np.array([[1280.0, 720.0]] * n)
+    uv = np.stack([project(x_cam[i], f[i], c[i]) for i in range(n)])
+    q = view_rotation(uv, wh, "crop", f=f, c=c)
+    assert np.allclose(np.einsum("nij,nkj->nik", q, q), np.eye(3))
+    # The box centre's ray becomes the optical axis of the virtual camera.
+    lo, hi = uv.min(1), uv.max(1)
+    ray = np.concatenate([((lo + hi) / 2 - c) / f, np.ones((n, 1))], -1)
+    turned = np.einsum("nij,nj->ni", q, ray)
+    np.testing.assert_allclose(turned[:, :2] / turned[:, 2:], 0.0, atol=1e-12)
+    # Independently: the 3D turned into the virtual camera, projected by a unit pinhole, person-normalised.
+    xv = rotate_rows(x_cam, np.swapaxes(q, 1, 2))
+    plane = xv[..., :2] / xv[..., 2:]
+    expect = normalize_inputs(plane, wh, "person")
+    np.testing.assert_allclose(normalize_inputs(uv, wh, "crop", f=f, c=c), expect, atol=1e-9)
+    np.testing.assert_allclose(rotate_rows(xv, q), x_cam, atol=1e-12)  # and back
+    # Other modes do not turn anything.
+    np.testing.assert_allclose(view_rotation(uv, wh, "person"), np.broadcast_to(np.eye(3), (n, 3, 3)))

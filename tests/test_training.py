@@ -155,3 +155,35 @@ def test_kill_during_a_save_leaves_the_previous_checkpoint(tmp_path):
     for k, v in first.state_dict().items():
         assert torch.equal(lifter.state_dict()[k], v)
     assert list(tmp_path.glob(".last.safetensors.tmp*"))  # the broken write went to a temporary file
+
+
+def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
+    """train.data = "mixed": batches drawn from a pose stream (new bodies, cameras, noise per
+    sample), joints outside the image hidden; a resumed run repeats the uninterrupted one."""
+    import numpy as np
+
+    from snappose3d.data.synthesis import PoseStream, SynthesisConfig
+
+    arrays = synthetic_arrays(200)
+    world = np.asarray(arrays["y"])[:, :, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # camera y down -> world z up
+    model = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
+                        visibility=True, input_norm="crop", prediction_type="sample")
+
+    def cfg(epochs):
+        return Config("m", model, TrainConfig(epochs=epochs, batch_size=32, samples_per_epoch=96, val_frames=16,
+                                              val_hypotheses=2, val_steps=2, threads=1, data="mixed",
+                                              hide_fraction=0.3, hide_max_joints=4))
+
+    def stream():
+        return PoseStream({"h36m": world}, SynthesisConfig(pools={"h36m": 1.0}), max_hidden=4)
+
+    train(cfg(2), None, tmp_path / "straight", arrays=arrays, stream=stream())
+    train(cfg(1), None, tmp_path / "split", arrays=arrays, stream=stream())
+    train(cfg(2), None, tmp_path / "split", arrays=arrays, stream=stream(), resume=True)
+    a = load_file(str(tmp_path / "straight" / "last.safetensors"))
+    b = load_file(str(tmp_path / "split" / "last.safetensors"))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)
+    rows = list(csv.DictReader((tmp_path / "straight" / "log.csv").open()))
+    assert [int(r["step"]) for r in rows] == [3, 6]  # 96 samples an epoch, batch 32
+    assert load_lifter(tmp_path / "straight" / "last.safetensors").config.model.input_norm == "crop"

@@ -187,14 +187,9 @@ NOSE_OFFSET_M = (0.04, 0.09)
 HEAD_TOP_OFFSET_M = (0.14, 0.03)
 
 
-def to_h36m(clips: Sequence[BandaiClip], reference: np.ndarray) -> np.ndarray:
-    """All frames of ``clips`` as (F, 17, 3) root-relative world poses in Human3.6M's joint
-    definitions: the mapped joints (:data:`BANDAI_TO_H36M`), nose and head top placed in the
-    head frame, then :data:`DEFINITION_BONES` turned so that their mean directions match
-    ``reference`` (Human3.6M poses, (M, 17, 3)). Bone lengths stay Bandai's: the bodies of
-    the training stream replace them."""
-    from .bodies import match_definitions
-
+def mapped_joints(clips: Sequence[BandaiClip]) -> np.ndarray:
+    """All frames of ``clips``, (F, 17, 3) root-relative: the joints of :data:`BANDAI_TO_H36M`,
+    with the nose and head top placed in the head frame; Bandai's own definitions otherwise."""
     parts = []
     for clip in clips:
         joints = raw_h36m_joints(clip).astype(np.float64)
@@ -203,4 +198,17 @@ def to_h36m(clips: Sequence[BandaiClip], reference: np.ndarray) -> np.ndarray:
         for j, (up, fwd) in ((9, NOSE_OFFSET_M), (10, HEAD_TOP_OFFSET_M)):
             joints[:, j] = base + up * head[:, :, HEAD_UP] + fwd * head[:, :, HEAD_FORWARD]
         parts.append(joints - joints[:, :1])
-    return match_definitions(np.concatenate(parts), reference, DEFINITION_BONES)
+    return np.concatenate(parts)
+
+
+def to_h36m(clips: Sequence[BandaiClip], reference: np.ndarray,
+            fit_clips: Sequence[BandaiClip] | None = None) -> np.ndarray:
+    """All frames of ``clips`` as (F, 17, 3) root-relative world poses in Human3.6M's joint
+    definitions: :func:`mapped_joints`, then :data:`DEFINITION_BONES` turned so that their
+    mean directions over ``fit_clips`` (default ``clips``; the training clips, for a held-out
+    set, so that both share one mapping) match ``reference`` (Human3.6M poses, (M, 17, 3)).
+    Bone lengths stay Bandai's: the bodies of the training stream replace them."""
+    from .bodies import match_definitions
+
+    source = None if fit_clips is None else mapped_joints(fit_clips)
+    return match_definitions(mapped_joints(clips), reference, DEFINITION_BONES, source)

@@ -10,8 +10,9 @@ stretched, and bone lengths are exactly the new ones in every frame.
 The lengths come from :class:`BodyModel`: one of the reference bodies (real people's
 measured segment lengths, :data:`REFERENCE_BODIES`), scaled as a whole (stature), then per
 segment group (legs, arms, torso, head, shoulder width, hip width), then per side (a small
-left/right asymmetry), each factor log-normal and clipped, and finally clipped to the human
-ranges of :data:`SEGMENT_RANGES_M`.
+left/right asymmetry), each factor log-normal and clipped; the segments are clipped to the
+human ranges of :data:`SEGMENT_RANGES_M` before the asymmetry, which may take a bone up to
+1.5 % beyond them.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..camera import rotation_between
 from ..skeleton import BONES, LEFT, NUM_JOINTS, PARENTS, RIGHT
 
 # The ten symmetric segments, each a list of (parent, child) bones of ``skeleton.BONES``.
@@ -165,14 +167,15 @@ def mean_directions(pose: np.ndarray, bones=BONES) -> np.ndarray:
     return np.asarray(out)
 
 
-def match_definitions(pose: np.ndarray, reference: np.ndarray, bones) -> np.ndarray:
-    """Turn ``bones`` of (N, 17, 3) ``pose`` so that their mean directions in the torso frame
-    equal ``reference``'s (M, 17, 3): a fixed rotation per bone in that frame, which maps one
-    dataset's joint definitions (where a hip or shoulder joint sits) onto another's. Lengths
-    are kept, and every joint below a turned bone moves with it. Returns a new array."""
-    from .views import rotation_between
-
-    src, ref = mean_directions(pose, bones), mean_directions(reference, bones)
+def match_definitions(pose: np.ndarray, reference: np.ndarray, bones, source: np.ndarray | None = None) -> np.ndarray:
+    """Turn ``bones`` of (N, 17, 3) ``pose`` so that the mean directions in the torso frame of
+    ``source`` (K, 17, 3) poses of the same dataset (default: ``pose`` itself) become
+    ``reference``'s (M, 17, 3): a fixed rotation per bone in that frame, which maps one
+    dataset's joint definitions (where a hip or shoulder joint sits) onto another's. Fit on
+    a whole dataset, not on one motion, the rotations carry no trace of what the motion does.
+    Lengths are kept, and every joint below a turned bone moves with it. Returns a new array."""
+    src = mean_directions(pose if source is None else source, bones)
+    ref = mean_directions(reference, bones)
     turn = {b: rotation_between(s[None], r[None])[0] for b, s, r in zip(bones, src, ref)}
     frames = torso_frames(pose)
     out = np.asarray(pose, dtype=np.float64).copy()

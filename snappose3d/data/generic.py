@@ -1,6 +1,7 @@
 """Generic npz for scoring your own data: ``k2d`` (N, 17, 2) px, ``p3d`` (N, 17, 3) mm in the
 camera frame, ``wh`` (2,) or (N, 2) image width and height, optional ``f`` and ``c`` (2,) or
-(N, 2) focal lengths and principal point px (the intrinsics), ``seq`` (N,) labels and
+(N, 2) focal lengths and principal point px (the intrinsics), ``visible`` (N, K) joints the
+lifter may read, ``baseline_3d`` (N, K, 3) mm another method's 3D to score beside it, ``seq`` (N,) labels and
 ``layout`` (a name of :data:`snappose3d.skeleton.LAYOUTS`, default h36m). NaN marks joints
 a dataset lacks in ``p3d``; they are left out of every score."""
 from __future__ import annotations
@@ -9,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..skeleton import convert
+from ..skeleton import convert, convert_scores
 
 
 def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
@@ -29,8 +30,9 @@ def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
     n = len(k2d)
     if len(p3d) != n:
         raise ValueError(f"{path}: k2d has {n} frames, p3d {len(p3d)}")
-    if not np.isfinite(k2d).all():
-        raise ValueError(f"{path}: k2d holds NaN or infinite values (the lifter needs every 2D joint)")
+    if "visible" not in z and not np.isfinite(k2d).all():
+        raise ValueError(f"{path}: k2d holds NaN or infinite values (the lifter needs every 2D joint; "
+                         "or give a visible mask)")
     wh = np.broadcast_to(np.asarray(z["wh"], dtype=np.float32), (n, 2)).copy()
     root = p3d[:, :1]
     if np.isnan(root).any():
@@ -38,6 +40,13 @@ def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
     seq = z["seq"].astype(str) if "seq" in z else np.full(n, "all")
     rows = {"k2d": k2d.astype(np.float32), "p3d": (p3d - root).astype(np.float32), "wh": wh, "seq": seq,
             "frame": np.arange(n)}
+    if "visible" in z:  # (N, K) bool in the file's layout: hidden joints are never read
+        vis = convert_scores(np.asarray(z["visible"], dtype=np.float64), layout) >= 0.5
+        rows["visible"] = vis
+        rows["k2d"] = np.where(vis[..., None], np.nan_to_num(k2d), 0.0).astype(np.float32)
+    if "baseline_3d" in z:  # another method's 3D of the same rows, mm, scored beside the lifter
+        base = convert(z["baseline_3d"], layout) / 1000.0
+        rows["baseline_3d"] = base - base[:, :1]
     if ("f" in z) != ("c" in z):
         raise ValueError(f"{path}: give both f and c (the intrinsics) or neither")
     for key in ("f", "c") if "f" in z else ():

@@ -18,7 +18,7 @@ from .bodies import BodyModel, retarget
 from .noise import DetectorNoise
 from .views import NEAR_M, CameraModel, sample_views
 
-PLACE_RADIUS_M = 1.0  # real-camera samples stand within this of the capture centre
+PLACE_RADIUS_M = 1.0  # real-camera samples stand in a square of this half-side around the capture centre
 REDRAWS = 8
 
 
@@ -83,6 +83,9 @@ class PoseStream:
             out = Samples(*(_replace(a, bad, b) for a, b in zip(_fields(out), _fields(again))))
         bad = (~out.visible).sum(1) > self.max_hidden
         good = np.flatnonzero(~bad)  # rare: fill the rest with copies of good samples
+        if len(good) == 0:
+            raise ValueError(f"no sample with at most {self.max_hidden} hidden joints in {REDRAWS + 1} draws: "
+                             "the camera model puts the bodies outside the images")
         fill = good[rng.integers(len(good), size=int(bad.sum()))]
         return Samples(*(_replace(a, np.flatnonzero(bad), a[fill]) for a in _fields(out)))
 

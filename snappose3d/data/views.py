@@ -5,6 +5,10 @@ the root (:class:`CameraModel`): azimuth all round, elevation from below the hip
 high corner view, distance, field of view, image size (portrait or landscape), an
 off-centre principal point and a small roll; it is then turned so that the root lands at
 a random pixel, which puts the person anywhere in the frame, partly outside it at times.
+That turn is the smallest rotation taking the optical axis onto the root's ray, so it
+tilts the camera's horizon a little more, the more so the farther the ray is from the
+axis (with no drawn roll: median 2.7 degrees, 95 % below 13, at most 30 over the default
+ranges): a handheld camera is seldom level either.
 Joints outside the image, or too close to the camera, are reported as not visible.
 
 Camera frame as everywhere in snappose3d: x right, y down, z forward, metres; pixels x
@@ -15,6 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..camera import rotation_between
 
 # Image sizes (width, height) px of common cameras: webcams, phones, video, Human3.6M's.
 IMAGE_SIZES: tuple[tuple[int, int], ...] = (
@@ -34,7 +40,7 @@ class CameraModel:
     min_camera_height_m: float = 0.1  # above the lowest joint: no camera under the floor
     fov_deg: tuple[float, float] = (35.0, 95.0)  # along the image's long side
     principal_offset: float = 0.05  # |c - centre| up to this fraction of the size
-    roll_sd_deg: float = 4.0
+    roll_sd_deg: float = 4.0  # drawn roll, before the aiming turn adds its own (module doc)
     roll_clip_deg: float = 12.0
     root_margin: float = 0.12  # the root lands in [margin, 1 - margin] of the image
 
@@ -62,16 +68,6 @@ def look_at(forward: np.ndarray, up: np.ndarray = WORLD_UP) -> np.ndarray:
     x /= np.linalg.norm(x, axis=-1, keepdims=True)
     y = np.cross(z, x)
     return np.stack([x, y, z], axis=-1)
-
-
-def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations taking unit vectors a (n, 3) onto b (n, 3), about a x b
-    (Rodrigues; a and b must not be opposite)."""
-    v = np.cross(a, b)
-    cos = (a * b).sum(-1)
-    zero = np.zeros(len(a))
-    k = np.stack([zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero], -1).reshape(-1, 3, 3)
-    return np.eye(3) + k + (k @ k) / (1.0 + cos)[:, None, None]
 
 
 def sample_views(rng: np.random.Generator, world: np.ndarray, model: CameraModel = CameraModel()) -> Views:

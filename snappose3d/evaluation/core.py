@@ -26,13 +26,15 @@ def sample_all(lifter: Lifter, x: np.ndarray, hypotheses: int, steps: int, seed:
 
 def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("mpjpe", "p_mpjpe"),
           rows=("average", "median", "random", "best_pose", "best_joint"), seed: int = 0,
-          uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None) -> dict:
+          uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None,
+          visible: np.ndarray | None = None) -> dict:
     """{metric: {row: {group: value, "average": value}}}; ``reprojection`` is added when
-    intrinsics ``f``, ``c`` (N, 2) and the pixel input ``uv`` are given."""
+    intrinsics ``f``, ``c`` (N, 2) and the pixel input ``uv`` are given (``visible`` (N, J):
+    the joints it may use)."""
     rows = list(rows) + (["reprojection"] if f is not None else [])
     out: dict = {m: {} for m in metrics}
     for row in rows:
-        pose = agg.aggregate(hyps_mm, row, gt=gt_mm, seed=seed, uv=uv, f=f, c=c)
+        pose = agg.aggregate(hyps_mm, row, gt=gt_mm, seed=seed, uv=uv, f=f, c=c, visible=visible)
         for m in metrics:
             out[m][row] = per_action(METRICS[m](pose, gt_mm), groups)
     return out

@@ -14,7 +14,8 @@ import numpy as np
 import torch
 
 from .. import aggregation as agg
-from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs
+from ..camera import rotate_rows
+from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
 from ..inference.figures import save_panels
 from ..models.lifter import Lifter
 from ..skeleton import impute_from_ancestors
@@ -101,6 +102,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     for pose-only models, and the twin is pose-only."""
     visible = rows.get("visible")
     x = normalized_inputs(rows, lifter.config.model.input_norm).astype(np.float32)
+    rot = rows_rotation(rows, lifter.config.model.input_norm)  # the lifter's frame -> the camera's
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
     image_model = lifter.config.model.uses_image
@@ -115,17 +117,18 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
         hyps = sample_frames(lifter, frames.for_model(lifter.config.model), hypotheses, steps, seed,
                              desc="sampling") * 1000
     else:
-        hyps = sample_all(lifter, x, hypotheses, steps, seed, visible=visible) * 1000
+        hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, visible=visible), rot) * 1000
     seconds = time.perf_counter() - t0
     res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
-                f=rows.get("f"), c=rows.get("c"))
+                f=rows.get("f"), c=rows.get("c"), visible=visible)
     if twin is not None:
         twin_rows, twin_vis = rows, visible
         if visible is not None and not twin.config.model.visibility:  # a twin without a mask: naive imputation
             twin_rows = {**rows, "k2d": impute_from_ancestors(rows["k2d"], visible), "visible": None}
             twin_vis = None
         x_twin = normalized_inputs(twin_rows, twin.config.model.input_norm).astype(np.float32)
-        pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0] * 1000
+        pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0]
+        pose = rotate_rows(pose, rows_rotation(twin_rows, twin.config.model.input_norm)) * 1000
         twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
         for m in metrics:
             res[m]["twin"] = twin_res[m]["average"]
@@ -137,20 +140,26 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
                "frames": int(len(x)), "seconds_sampling": seconds,
                "seconds_per_frame": seconds / len(x), "scores": res, "confidence": confidence_curve(hyps, gt)}
     sub = np.random.default_rng(seed).choice(len(x), size=min(sweep_frames, len(x)), replace=False)
+    gt_model = rotate_rows(gt, np.swapaxes(rot, 1, 2))  # the H and K sweeps score the lifter in its own frame
     if sweeps:
-        results["sweep_hypotheses"] = sweep_hypotheses(lifter, x[sub], gt[sub], steps=steps, seed=seed)
-        results["sweep_steps"] = sweep_steps(lifter, x[sub], gt[sub], hypotheses=hypotheses, seed=seed)
+        vis_sub = None if visible is None else visible[sub]
+        results["sweep_hypotheses"] = sweep_hypotheses(lifter, x[sub], gt_model[sub], steps=steps, seed=seed,
+                                                       visible=vis_sub)
+        results["sweep_steps"] = sweep_steps(lifter, x[sub], gt_model[sub], hypotheses=hypotheses, seed=seed,
+                                             visible=vis_sub)
     if hidden:
         if not lifter.config.model.visibility:
             raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
-        results["sweep_hidden"] = sweep_hidden(lifter, x, gt, (0, *hidden), hypotheses, steps, seed, hyps,
+        if visible is not None:
+            raise ValueError("--hidden-joints draws its own hidden joints: use a dataset without a visibility mask")
+        results["sweep_hidden"] = sweep_hidden(lifter, rows, gt, (0, *hidden), hypotheses, steps, seed, hyps,
                                                hidden_baseline)
     if out is not None:
-        _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out), frames)
+        _figures(lifter, results, rows, x, hyps / 1000, gt / 1000, hypotheses, steps, seed, Path(out), frames, rot)
     return results
 
 
-def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path, frames=None) -> None:
+def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path, frames=None, rot=None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     figures.plot_confidence(results["confidence"], out / "confidence.png")
     if "sweep_hypotheses" in results:
@@ -167,9 +176,13 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
         from .images import frame_inputs
         item = frames.for_model(lifter.config.model)[int(picks[1])]
         inputs = {k: v[None] for k, v in frame_inputs(item).items()}
-    _, traj = lifter.sample(torch.from_numpy(x[picks[1]:picks[1] + 1]), hypotheses, steps,
+    p = int(picks[1])
+    if rows.get("visible") is not None:
+        inputs["visible"] = torch.from_numpy(np.asarray(rows["visible"][p:p + 1], bool))
+    _, traj = lifter.sample(torch.from_numpy(x[p:p + 1]), hypotheses, steps,
                             torch.Generator().manual_seed(seed), return_trajectory=True, **inputs)
-    figures.plot_ddim_steps(traj[:, 0].numpy(), gt[picks[1]], out / "ddim_steps.png")
+    traj = traj[:, 0].numpy() @ (np.eye(3) if rot is None else rot[p])  # back to the camera frame
+    figures.plot_ddim_steps(traj, gt[p], out / "ddim_steps.png")
 
 
 def markdown(results: dict, report: dict) -> str:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import aggregation as agg
-from ..camera import normalize_inputs
+from ..camera import normalize_inputs, rotate_rows, view_rotation
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
@@ -111,9 +111,11 @@ class SnapPose3D:
             f, c = self._check_intrinsics(intrinsics)
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x = normalize_inputs(k2d, (w, h), self.input_norm, vis, f, c)
+        rot = view_rotation(k2d, (w, h), self.input_norm, vis, f, c)  # the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
         hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
                                         visible=None if vis.all() else vis, **crops)
+        hyps = rotate_rows(hyps, rot)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
                           confidence=agg.confidence(hyps), visible=vis)

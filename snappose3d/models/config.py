@@ -48,7 +48,8 @@ class ModelConfig:
     # the pose channel; without it the model needs every joint.
     visibility: bool = False
     # How the 2D input is normalised (camera.INPUT_NORMS): "screen" (the paper's), "person"
-    # (centred and scaled on the person's box) or "rays" (through the inverse intrinsics).
+    # (centred and scaled on the person's box), "rays" (through the inverse intrinsics) or
+    # "crop" (a virtual camera looking at the person, then as "person").
     input_norm: str = "screen"
     pose_scale: float = 3.0  # 3D poses (metres) are multiplied by this inside the model
     # diffusion (ignored by the regression twin)
@@ -152,6 +153,12 @@ class Config:
         if self.train.data == "mixed" and not (self.model.visibility and self.train.hide_max_joints):
             raise ValueError("train.data = 'mixed' hides joints outside the image: it needs model.visibility = true "
                              "and train.hide_max_joints > 0")
+        if self.train.data == "images" and self.model.input_norm != "screen":
+            raise ValueError("image datasets are read screen-normalised (the image branch's crops follow that 2D): "
+                             "set model.input_norm = 'screen'")
+        if self.train.data == "mocap" and self.model.input_norm in ("person", "crop") and self.train.hide_max_joints:
+            raise ValueError(f"model.input_norm {self.model.input_norm!r} normalises on the visible joints, which joint "
+                             "dropout on train.data = 'mocap' does not know of: train it on 'mixed' data")
         if self.model.uses_image and self.model.visibility:
             raise ValueError("the image branch samples features at every joint: it takes no visibility mask")
 
@@ -169,7 +176,8 @@ class Config:
 
 
 def load_config(name_or_path: str | Path) -> Config:
-    """A shipped config by name (``paper``, ``paper_image``, ``cpu``, ``cpu_twin``, ``cpu_visibility``,
+    """A shipped config by name (``general``, ``general_twin``, ``paper``, ``paper_image``, ``cpu``,
+    ``cpu_twin``, ``cpu_visibility``,
     ``synthetic_pose``, ``synthetic_image``, ``synthetic_both``) or a TOML file path."""
     path = Path(name_or_path)
     if not path.suffix:

@@ -28,7 +28,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from ..camera import normalize_inputs
+from ..camera import normalize_inputs, rotate_rows, view_rotation
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, normalized_inputs, training_poses
 from ..data.synthesis import PoseStream
 from ..metrics import mpjpe
@@ -43,9 +43,12 @@ LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "s
 
 def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
                    input_norm: str = "screen") -> dict[str, np.ndarray]:
-    """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
+    """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres (in
+    the lifter's frame: the camera's, or for ``crop`` the virtual camera's)."""
     v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
-    return {"x": normalized_inputs(v, input_norm).astype(np.float32), "y": v["p3d"],
+    q = view_rotation(v["k2d"], v["wh"], input_norm, f=v["f"], c=v["c"])
+    return {"x": normalized_inputs(v, input_norm).astype(np.float32),
+            "y": rotate_rows(v["p3d"], np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
             "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
 
 
@@ -73,15 +76,18 @@ def mixed_stream(config: Config, data: str | Path, bandai: str | Path | None, ca
 
 
 def stream_batch(stream: PoseStream, config: Config, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
-    """One batch of the mixed stream: normalised 2D (n, 17, 2), 3D targets (n, 17, 3) and
+    """One batch of the mixed stream: normalised 2D (n, 17, 2), 3D targets (n, 17, 3, in the
+    lifter's frame) and
     visibility (n, 17): the stream's (outside the image, flagged detector errors) with joint
     dropout on top, never hiding more than ``train.hide_max_joints`` joints."""
     tc = config.train
     s = stream.sample(rng, n)
     dropped = s.visible & hide_joints(rng, n, config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
     visible = np.where(((~dropped).sum(1) > tc.hide_max_joints)[:, None], s.visible, dropped)
-    x = normalize_inputs(s.k2d, s.wh, config.model.input_norm, visible, s.f, s.c)
-    return x.astype(np.float32), s.p3d.astype(np.float32), visible
+    mode = config.model.input_norm
+    x = normalize_inputs(s.k2d, s.wh, mode, visible, s.f, s.c)
+    y = rotate_rows(s.p3d, np.swapaxes(view_rotation(s.k2d, s.wh, mode, visible, s.f, s.c), 1, 2))
+    return x.astype(np.float32), y.astype(np.float32), visible
 
 
 def prepare_image_arrays(config: Config, data: str | Path) -> tuple[dict[str, np.ndarray], list]:
@@ -201,14 +207,16 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
 def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_steps: int | None = None, init: str | Path | None = None,
-          backbone_weights: str | Path | None = None, bandai: str | Path | None = None) -> Lifter:
+          backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
+          stream: PoseStream | None = None) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
     ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone;
-    ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``).
+    ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``);
+    ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``arrays``, for tests).
     """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -227,7 +235,8 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         arrays, image_frames = prepare_image_arrays(config, data)
     elif arrays is None:
         arrays = prepare_arrays(data, cache_dir=cache_dir, input_norm=config.model.input_norm)
-    stream = mixed_stream(config, data, bandai, cache_dir) if tc.data == "mixed" else None
+    if stream is None and tc.data == "mixed":
+        stream = mixed_stream(config, data, bandai, cache_dir)
     train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
     # An image model validates on the crops of the same rows (they follow the train split's).
     val_frames = None
