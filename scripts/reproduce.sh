@@ -9,6 +9,9 @@ set -euo pipefail
 DATA=${DATA:-../shared/data}
 export OMP_NUM_THREADS=1
 W=snappose3d/weights
+# Sections A and B score the Human3.6M-only model `cpu_visibility` (the README's "Results of
+# the Human3.6M models"); G scores the default, `general`.
+OLD="--checkpoint $W/snappose3d_cpu_visibility.safetensors --twin $W/snappose3d_cpu_twin.safetensors"
 if [ "${TRAIN:-0}" = 1 ]; then
   snappose3d train --config cpu --data "$DATA/h36m" --out runs/cpu &
   snappose3d train --config cpu_twin --data "$DATA/h36m" --out runs/cpu_twin
@@ -20,20 +23,45 @@ if [ "${TRAIN:-0}" = 1 ]; then
   cp runs/cpu_visibility/best.safetensors $W/snappose3d_cpu_visibility.safetensors
   snappose3d export --onnx $W/snappose3d_cpu_visibility.onnx
 fi
+# G: generalization (GEN=1): MediaPipe's 2D error (the noise model's fit), the Pose2Sim
+# reference, the held-out sets, the input-normalisation comparison (short runs), the shipped
+# `general` model and its twin side by side on one thread each (about 75 and 50 min), and the
+# generalization table (docs/generalization.md).
+if [ "${GEN:-0}" = 1 ]; then
+  P2S=${P2S:-../shared/samples/pose2sim_multiperson}
+  python scripts/pose2sim_reference.py --videos "$P2S/videos" --calibration "$P2S/calibration/Calib.qca.txt" \
+    --out runs/pose2sim/reference.npz
+  python scripts/measure_detector_noise.py --out docs/results/detector_noise
+  python scripts/make_generalization_sets.py --data "$DATA" --out runs/sets
+  snappose3d train --config general --data "$DATA/h36m" --out runs/general > runs/general.log 2>&1 &
+  snappose3d train --config general_twin --data "$DATA/h36m" --out runs/general_twin > runs/general_twin.log 2>&1
+  scripts/compare_input_norms.sh runs/compare2
+  wait
+  cp runs/general/last.safetensors $W/snappose3d_general.safetensors
+  cp runs/general_twin/last.safetensors $W/snappose3d_general_twin.safetensors
+  snappose3d export --onnx $W/snappose3d_general.onnx --checkpoint $W/snappose3d_general.safetensors
+  python scripts/generalization_table.py --out docs/results/generalization \
+    --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors \
+    --model cpu_visibility=$W/snappose3d_cpu_visibility.safetensors,$W/snappose3d_cpu_twin.safetensors \
+    --noise-model person_noisy=runs/compare2/person/last.safetensors \
+    --noise-model person_clean2d=runs/compare2/person_clean2d/last.safetensors
+  snappose3d evaluate --dataset npz --data runs/sets/bandai_heldout.npz --out docs/results/generalization/bandai_sweeps \
+    -K 2 --sweeps --sweep-frames 200
+fi
 # A: Human3.6M S9/S11, all 4 cameras, every 100th frame, H = K = 20 (the paper's protocol); H36MA.
 {
-  snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m --stride 100
-  snappose3d evaluate --dataset h36ma --data "$DATA/h36m" --out docs/results/h36ma --stride 4
+  snappose3d evaluate $OLD --dataset h36m --data "$DATA/h36m" --out docs/results/h36m --stride 100
+  snappose3d evaluate $OLD --dataset h36ma --data "$DATA/h36m" --out docs/results/h36ma --stride 4
 } &
 # B: hidden joints (K = 2, the inference default), the sweeps over H and K, 3DHP's real frames,
 # the demo and the predict picture.
 {
-  snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_hidden --stride 100 -K 2 \
-    --hidden-joints 1,2,3,6 --hidden-baseline $W/snappose3d_cpu.safetensors --twin $W/snappose3d_cpu_twin.safetensors
-  snappose3d evaluate --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_sweeps --stride 500 \
+  snappose3d evaluate $OLD --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_hidden --stride 100 -K 2 \
+    --hidden-joints 1,2,3,6 --hidden-baseline $W/snappose3d_cpu.safetensors
+  snappose3d evaluate $OLD --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_sweeps --stride 500 \
     --sweeps --sweep-frames 200
   python scripts/make_3dhp_sample.py "$DATA/3dhp/real_frames/test_3dhp_test.npz" runs/3dhp_real_frames_test.npz
-  snappose3d evaluate --dataset 3dhp --data runs/3dhp_real_frames_test.npz --out docs/results/3dhp_real_frames
+  snappose3d evaluate $OLD --dataset 3dhp --data runs/3dhp_real_frames_test.npz --out docs/results/3dhp_real_frames
   snappose3d demo --out docs/demo
   snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out docs/predict
 }

@@ -201,3 +201,31 @@ def test_cli_demo_same_seed_same_json(tiny_ckpt, tmp_path):
         assert res.exit_code == 0, res.output
         docs.append(json.loads((tmp_path / run / "demo.json").read_text()))
     assert docs[0] == docs[1]
+
+
+def test_crop_model_lifts_into_the_real_camera_frame(tmp_path, sample):
+    """A "crop" model lifts in a virtual camera turned to the person; lift() hands back its
+    hypotheses turned into the real camera's frame, with the given intrinsics or, without
+    them, the assumed field of view."""
+    from snappose3d.camera import assumed_intrinsics, normalize_inputs, rotate_rows, view_rotation
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
+                      input_norm="crop", visibility=True)
+    path = tmp_path / "crop.safetensors"
+    save_weights(Lifter(Config("crop", cfg)), path)
+    model = SnapPose3D.load(path)
+    k2d = sample["keypoints_2d"][:2].astype(np.float64) + [300.0, -150.0]  # off the image centre
+    wh = (1000, 1000)
+    f, c = np.array([1100.0, 1090.0]), np.array([510.0, 495.0])
+    out = model.lift(k2d, wh, hypotheses=3, steps=2, seed=4, intrinsics=(f, c))
+    x = normalize_inputs(k2d, wh, "crop", f=f, c=c).astype(np.float32)
+    q = view_rotation(k2d, wh, "crop", f=f, c=c)
+    assert np.degrees(np.arccos(np.clip(q[:, 2, 2], -1, 1))).min() > 10  # really turned
+    expect = rotate_rows(load_lifter(path).sample_numpy(x, 3, 2, seed=4), q)
+    np.testing.assert_allclose(out.hypotheses, expect, atol=1e-5)
+    fa, ca = assumed_intrinsics(np.array(wh, float))
+    np.testing.assert_allclose(model.lift(k2d, wh, 3, 2, seed=4).hypotheses,
+                               model.lift(k2d, wh, 3, 2, seed=4, intrinsics=(fa, ca)).hypotheses)
+    with pytest.raises(ValueError, match="intrinsics"):
+        model.lift(k2d, wh, 3, 2, intrinsics=((0.0, 1000.0), (500.0, 500.0)))

@@ -14,11 +14,11 @@ from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_visibility.safetensors"
+DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
 # The same model exported by `snappose3d export` (tests check that the two agree): ONNX
 # Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
 DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
-DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_cpu_twin.safetensors"
+DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
 # size: beyond it the input is almost surely in another unit (normalised, or another image).
 FAR_OUTSIDE = 0.5

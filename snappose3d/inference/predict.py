@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..camera import ASSUMED_FOV_DEG
 from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .api import SnapPose3D
@@ -141,7 +142,10 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     summary = Summary()
     header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
               "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": hypotheses,
-              "steps": steps, "seed": seed, "aggregation": aggregation, "visibility_threshold": min_visibility}
+              "steps": steps, "seed": seed, "aggregation": aggregation, "visibility_threshold": min_visibility,
+              "input_norm": model.input_norm,
+              # No intrinsics are given: models that use them assume this field of view (degrees, longer side).
+              "assumed_fov_deg": ASSUMED_FOV_DEG if model.input_norm in ("rays", "crop") else None}
     video = media.kind == "video"
     stream = writer = None
     if video:
