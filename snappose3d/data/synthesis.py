@@ -25,13 +25,20 @@ REDRAWS = 8
 @dataclass(frozen=True)
 class SynthesisConfig:
     """Mixing weights of the motion pools (normalised), the share of real cameras, and the
-    body, camera and noise models (``[train.synthesis.*]`` tables of a config file)."""
+    body, camera and noise models (the ``[synthesis]`` table of a config file and its
+    ``[synthesis.bodies]``, ``[synthesis.cameras]`` and ``[synthesis.noise]``)."""
 
     pools: dict[str, float] = field(default_factory=lambda: {"h36m": 0.7, "bandai": 0.3})
     real_camera_fraction: float = 0.2
     bodies: BodyModel = BodyModel()
     cameras: CameraModel = CameraModel()
     noise: DetectorNoise = DetectorNoise()
+
+    def __post_init__(self) -> None:
+        if any(w < 0 for w in self.pools.values()) or sum(self.pools.values()) <= 0:
+            raise ValueError(f"synthesis.pools must be non-negative weights with a positive sum, got {self.pools}")
+        if not 0.0 <= self.real_camera_fraction <= 1.0:
+            raise ValueError(f"synthesis.real_camera_fraction must be in [0, 1], got {self.real_camera_fraction}")
 
     @classmethod
     def from_dict(cls, d: dict) -> "SynthesisConfig":
