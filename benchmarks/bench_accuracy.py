@@ -28,7 +28,7 @@ def main() -> None:
     torch.set_num_threads(opts.threads)
     from snappose3d.aggregation import median
     from snappose3d.camera import rotate_rows
-    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
+    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, rows_inputs
     from snappose3d.inference.api import DEFAULT_WEIGHTS
     from snappose3d.inference.onnx import OnnxLifter, export_onnx
     from snappose3d.metrics import mpjpe
@@ -37,8 +37,7 @@ def main() -> None:
     rows = H36MMocap(opts.data, subjects=TEST_SUBJECTS, cache_dir=opts.cache_dir).views(TEST_SUBJECTS, stride=opts.stride)
     torch_lifter = load_lifter(DEFAULT_WEIGHTS)
     mode = torch_lifter.config.model.input_norm
-    x = normalized_inputs(rows, mode).astype(np.float32)
-    rot = rows_rotation(rows, mode)  # the lifter's frame -> the camera's
+    x, rot = rows_inputs(rows, mode)  # rot: the lifter's frame -> the camera's
     gt = rows["p3d"] * 1000
     with tempfile.TemporaryDirectory() as folder:
         onnx_lifter = OnnxLifter(export_onnx(torch_lifter, Path(folder) / "m.onnx"), threads=opts.threads)

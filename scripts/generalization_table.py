@@ -19,10 +19,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from snappose3d.camera import rotate_rows
-from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
-from snappose3d.evaluation.core import sample_all
+from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap
 from snappose3d.evaluation.runner import evaluate, load_rows
+from snappose3d.evaluation.sweeps import lift_rows
 from snappose3d.aggregation import median
 from snappose3d.metrics import mpjpe
 from snappose3d.models.checkpoint import load_lifter
@@ -57,9 +56,7 @@ def noise_sweep(models: dict, data: str, hypotheses: int, steps: int) -> dict:
         errs = []
         for sigma in NOISE_PX:
             noisy = {**rows, "k2d": rows["k2d"] + np.random.default_rng(0).normal(0, sigma, rows["k2d"].shape)}
-            x = normalized_inputs(noisy, lifter.config.model.input_norm).astype(np.float32)
-            rot = rows_rotation(noisy, lifter.config.model.input_norm)
-            hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, 0, desc=f"{name} {sigma:g}px"), rot) * 1000
+            hyps = lift_rows(lifter, noisy, hypotheses, steps, 0, desc=f"{name} {sigma:g}px") * 1000
             errs.append(float(np.mean(mpjpe(median(hyps), gt))))
         out[name] = errs
     return out

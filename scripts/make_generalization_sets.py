@@ -36,7 +36,7 @@ def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
     synth = load_config("general").synthesis
     mocap = H36MMocap(data / "h36m", subjects=TRAIN_SUBJECTS)
     # The same mapping as training's (trainer.mixed_stream): fitted on the training clips.
-    reference = training_poses(mocap, TRAIN_SUBJECTS, exclude=is_validation)[::10]
+    reference = training_poses(mocap, TRAIN_SUBJECTS, exclude=lambda seq: is_validation(seq.subject, seq.name))[::10]
     train_clips, held = split_clips(load_bandai(data / "bandai_motion_1"))
     poses, seq = [], []
     for clip in held:

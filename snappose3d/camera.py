@@ -176,13 +176,14 @@ def view_rotation(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarra
     return rotation_between(d, np.broadcast_to([0.0, 0.0, 1.0], (n, 3)))
 
 
-def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
-                     f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
-    """(N, J, 2) px -> (N, J, 2) lifter input by ``mode`` (``INPUT_NORMS``).
+def lifter_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+                  f: np.ndarray | None = None, c: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(N, J, 2) px -> the (N, J, 2) lifter input by ``mode`` (``INPUT_NORMS``) and the
+    (N, 3, 3) :func:`view_rotation` Q of the lifter's frame, computed once for both.
 
     ``wh`` (N, 2) image sizes; ``visible`` (N, J) bool (hidden joints take no part in the
     person box and come out as 0); ``f``, ``c`` (N, 2) px intrinsics for ``rays`` and
-    ``crop`` (None: :func:`assumed_intrinsics`). Returns a new float64 array.
+    ``crop`` (None: :func:`assumed_intrinsics`). Returns new float64 arrays.
     """
     if mode not in INPUT_NORMS:
         raise ValueError(f"unknown input normalisation {mode!r}; known: {', '.join(INPUT_NORMS)}")
@@ -190,17 +191,24 @@ def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.nda
     wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (len(k2d), 2))
     vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
     k = np.where(vis[..., None], k2d, 0.0)
+    q = view_rotation(k, wh, mode, vis, f, c)
     if mode == "screen":
         out = normalize_screen(k, wh[:, None, 0], wh[:, None, 1])
     elif mode == "rays":
         out = _rays(k, *_intrinsics(wh, f, c))[..., :2]
     else:
         if mode == "crop":  # the rays seen by the virtual camera, on its image plane at z = 1
-            rays = _rays(k, *_intrinsics(wh, f, c)) @ np.swapaxes(view_rotation(k, wh, mode, vis, f, c), 1, 2)
+            rays = _rays(k, *_intrinsics(wh, f, c)) @ np.swapaxes(q, 1, 2)
             k = rays[..., :2] / rays[..., 2:]
         centre, half = _person_box(k, vis)
         out = (k - centre[:, None]) / half[:, None, None]
-    return np.where(vis[..., None], out, 0.0)
+    return np.where(vis[..., None], out, 0.0), q
+
+
+def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+                     f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
+    """The lifter input of :func:`lifter_inputs` alone, (N, J, 2)."""
+    return lifter_inputs(k2d, wh, mode, visible, f, c)[0]
 
 
 def rotate_rows(points: np.ndarray, rotation: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ..camera import Camera, load_h36m_cameras, normalize_inputs, view_rotation
+from ..camera import Camera, lifter_inputs, load_h36m_cameras
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
 TEST_SUBJECTS = ("S9", "S11")
@@ -341,15 +341,12 @@ class H36MMocap:
                 "camera": np.full(n, camera_id), "frame": frames, "seq": np.full(n, seq.name)}
 
 
-def normalized_inputs(rows: dict[str, np.ndarray], mode: str = "screen") -> np.ndarray:
-    """The lifter input (N, 17, 2) of :meth:`H36MMocap.views` rows, by ``mode``
-    (``camera.INPUT_NORMS``), with the rows' own intrinsics and visibility where they have them."""
-    return normalize_inputs(rows["k2d"], rows["wh"], mode, rows.get("visible"), f=rows.get("f"), c=rows.get("c"))
-
-
-def rows_rotation(rows: dict[str, np.ndarray], mode: str = "screen") -> np.ndarray:
-    """(N, 3, 3) ``camera.view_rotation`` of rows as :func:`normalized_inputs` reads them."""
-    return view_rotation(rows["k2d"], rows["wh"], mode, rows.get("visible"), f=rows.get("f"), c=rows.get("c"))
+def rows_inputs(rows: dict[str, np.ndarray], mode: str = "screen") -> tuple[np.ndarray, np.ndarray]:
+    """``camera.lifter_inputs`` of :meth:`H36MMocap.views`-like rows (``k2d``, ``wh``; ``f``,
+    ``c`` and ``visible`` where they have them): float32 input (N, 17, 2) and the rotation
+    (N, 3, 3) that takes the lifter's frame back into the camera's (``rotate_rows(Y, Q)``)."""
+    x, q = lifter_inputs(rows["k2d"], rows["wh"], mode, rows.get("visible"), f=rows.get("f"), c=rows.get("c"))
+    return x.astype(np.float32), q
 
 
 def training_poses(mocap: H36MMocap, subjects: Iterable[str], exclude=lambda seq: False) -> np.ndarray:

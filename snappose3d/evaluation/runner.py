@@ -15,7 +15,7 @@ import torch
 
 from .. import aggregation as agg
 from ..camera import rotate_rows
-from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, normalized_inputs, rows_rotation
+from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
 from ..inference.figures import save_panels
 from ..models.lifter import Lifter
 from ..skeleton import impute_from_ancestors
@@ -101,8 +101,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
     for pose-only models, and the twin is pose-only."""
     visible = rows.get("visible")
-    x = normalized_inputs(rows, lifter.config.model.input_norm).astype(np.float32)
-    rot = rows_rotation(rows, lifter.config.model.input_norm)  # the lifter's frame -> the camera's
+    x, rot = rows_inputs(rows, lifter.config.model.input_norm)  # rot: the lifter's frame -> the camera's
     gt = rows["p3d"].astype(np.float64) * 1000
     metrics = METRICS[dataset]
     image_model = lifter.config.model.uses_image
@@ -126,9 +125,9 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
         if visible is not None and not twin.config.model.visibility:  # a twin without a mask: naive imputation
             twin_rows = {**rows, "k2d": impute_from_ancestors(rows["k2d"], visible), "visible": None}
             twin_vis = None
-        x_twin = normalized_inputs(twin_rows, twin.config.model.input_norm).astype(np.float32)
+        x_twin, rot_twin = rows_inputs(twin_rows, twin.config.model.input_norm)
         pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0]
-        pose = rotate_rows(pose, rows_rotation(twin_rows, twin.config.model.input_norm)) * 1000
+        pose = rotate_rows(pose, rot_twin) * 1000
         twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
         for m in metrics:
             res[m]["twin"] = twin_res[m]["average"]

@@ -7,7 +7,7 @@ import numpy as np
 
 from .. import aggregation as agg
 from ..camera import rotate_rows
-from ..data.h36m import normalized_inputs, rows_rotation
+from ..data.h36m import rows_inputs
 from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter
 from ..skeleton import hide_random_joints, impute_from_ancestors
@@ -47,11 +47,8 @@ def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, h
 def lift_rows(lifter: Lifter, rows: dict, hypotheses: int, steps: int, seed: int, desc: str) -> np.ndarray:
     """(N, H, 17, 3) camera-frame metres for rows (``k2d`` px, ``wh``, optional ``f``, ``c``,
     ``visible``), normalised as the lifter's config says and turned back from its frame."""
-    mode = lifter.config.model.input_norm
-    x = normalized_inputs(rows, mode).astype(np.float32)
-    visible = rows.get("visible")
-    hyps = sample_all(lifter, x, hypotheses, steps, seed, desc=desc, visible=visible)
-    return rotate_rows(hyps, rows_rotation(rows, mode))
+    x, rot = rows_inputs(rows, lifter.config.model.input_norm)
+    return rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, desc=desc, visible=rows.get("visible")), rot)
 
 
 def sweep_hidden(lifter: Lifter, rows: dict, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import aggregation as agg
-from ..camera import normalize_inputs, rotate_rows, view_rotation
+from ..camera import lifter_inputs, rotate_rows
 from ..models.checkpoint import load_lifter
 from ..models.lifter import Lifter
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
@@ -110,8 +110,7 @@ class SnapPose3D:
         if intrinsics is not None:
             f, c = self._check_intrinsics(intrinsics)
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
-        x = normalize_inputs(k2d, (w, h), self.input_norm, vis, f, c)
-        rot = view_rotation(k2d, (w, h), self.input_norm, vis, f, c)  # the lifter's frame -> the camera's
+        x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
         hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
                                         visible=None if vis.all() else vis, **crops)

@@ -28,8 +28,8 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from ..camera import normalize_inputs, rotate_rows, view_rotation
-from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, normalized_inputs, training_poses
+from ..camera import lifter_inputs, rotate_rows
+from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.synthesis import PoseStream
 from ..metrics import mpjpe
 from ..models.checkpoint import load_training_state, save_training_state, save_weights
@@ -46,22 +46,22 @@ def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
     """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres (in
     the lifter's frame: the camera's, or for ``crop`` the virtual camera's)."""
     v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
-    q = view_rotation(v["k2d"], v["wh"], input_norm, f=v["f"], c=v["c"])
-    return {"x": normalized_inputs(v, input_norm).astype(np.float32),
-            "y": rotate_rows(v["p3d"], np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
+    x, q = rows_inputs(v, input_norm)
+    return {"x": x, "y": rotate_rows(v["p3d"], np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
             "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
 
 
-def is_validation(seq) -> bool:
-    """S8's subaction-2 sequences are held out for validation."""
-    return seq.subject == VAL_SUBJECT and not seq.name.endswith(" 1")
+def is_validation(subject, name):
+    """S8's subaction-2 sequences (names not ending ' 1') are held out for validation: a bool
+    for one sequence, an array for arrays of subjects and sequence names."""
+    return (np.asarray(subject) == VAL_SUBJECT) & ~np.char.endswith(np.asarray(name).astype(str), " 1")
 
 
 def mixed_stream(config: Config, data: str | Path, bandai: str | Path | None, cache_dir=None) -> PoseStream:
     """The ``mixed`` training stream: the Human3.6M training subjects' poses (validation
     sequences left out) and the Bandai training clips, through the synthesis of config."""
     mocap = H36MMocap(data, subjects=TRAIN_SUBJECTS, cache_dir=cache_dir, progress=True)
-    pools = {"h36m": training_poses(mocap, TRAIN_SUBJECTS, exclude=is_validation)}
+    pools = {"h36m": training_poses(mocap, TRAIN_SUBJECTS, exclude=lambda seq: is_validation(seq.subject, seq.name))}
     if config.synthesis.pools.get("bandai", 0) > 0:
         from ..data.bandai import load_bandai, split_clips, to_h36m
 
@@ -84,9 +84,8 @@ def stream_batch(stream: PoseStream, config: Config, rng: np.random.Generator, n
     s = stream.sample(rng, n)
     dropped = s.visible & hide_joints(rng, n, config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
     visible = np.where(((~dropped).sum(1) > tc.hide_max_joints)[:, None], s.visible, dropped)
-    mode = config.model.input_norm
-    x = normalize_inputs(s.k2d, s.wh, mode, visible, s.f, s.c)
-    y = rotate_rows(s.p3d, np.swapaxes(view_rotation(s.k2d, s.wh, mode, visible, s.f, s.c), 1, 2))
+    x, q = lifter_inputs(s.k2d, s.wh, config.model.input_norm, visible, s.f, s.c)
+    y = rotate_rows(s.p3d, np.swapaxes(q, 1, 2))
     return x.astype(np.float32), y.astype(np.float32), visible
 
 
@@ -117,7 +116,7 @@ def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) 
         val_idx = np.flatnonzero(held)
         val_idx = np.sort(np.random.default_rng(seed).choice(val_idx, size=min(val_frames, len(val_idx)), replace=False))
         return np.flatnonzero(~held), val_idx
-    held = (arrays["subject"] == VAL_SUBJECT) & ~np.char.endswith(arrays["seq"].astype(str), " 1")  # is_validation
+    held = is_validation(arrays["subject"], arrays["seq"])
     val_idx = np.flatnonzero(held)
     if len(val_idx) == 0:  # e.g. a run without S8: hold out a random slice instead
         val_idx = np.random.default_rng(seed).choice(len(held), size=min(val_frames, len(held) // 10), replace=False)
