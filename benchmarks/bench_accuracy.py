@@ -30,7 +30,8 @@ def main() -> None:
     from snappose3d.camera import rotate_rows
     from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, rows_inputs
     from snappose3d.inference.api import DEFAULT_WEIGHTS
-    from snappose3d.inference.onnx import OnnxLifter, export_onnx
+    from snappose3d.inference.onnx import OnnxLifter
+    from snappose3d.models.export import export_onnx
     from snappose3d.metrics import mpjpe
     from snappose3d.models.checkpoint import load_lifter
 

@@ -41,17 +41,16 @@ else:
     lifter = load_lifter(DEFAULT_WEIGHTS)
 
 def naive():
-    # The reference loop: context recomputed at every step, one hypothesis at a time.
-    d, diff = lifter.denoiser, lifter.diffusion
+    # The reference: context recomputed at every step, one hypothesis at a time (the shared loop).
+    from snappose3d.diffusion.ddim import sample_loop
+    d = lifter.denoiser
     p = torch.from_numpy(x)
     g = torch.Generator().manual_seed(0)
+    sched = lifter.config.model.sampler(K)
     with torch.no_grad():
         for _ in range(H):
-            xt = torch.randn((1, 17, 3), generator=g)
-            sched = diff.sampling_scheduler(K)
-            for t in sched.timesteps:
-                pred = d(d.encode_context(p), xt, t.expand(1))
-                xt = sched.step(pred, t, xt, eta=0.0).prev_sample
+            sample_loop(lambda xt, t: d(d.encode_context(p), xt, torch.full((1,), t)),
+                        torch.randn((1, 17, 3), generator=g), sched)
 
 def with_image():
     # One frame: a 256 x 192 crop and its joints (the crop's content does not change the cost).
@@ -104,7 +103,7 @@ def run_all(opts: argparse.Namespace, tmp: Path) -> None:
 
     from snappose3d.camera import normalize_inputs
     from snappose3d.inference.api import DEFAULT_WEIGHTS
-    from snappose3d.inference.onnx import export_onnx
+    from snappose3d.models.export import export_onnx
     from snappose3d.models.checkpoint import load_lifter
 
     demo = np.load(Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "demo_h36m.npz")

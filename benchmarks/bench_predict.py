@@ -1,18 +1,27 @@
-"""The practitioner's path, image to 3D, on 640 x 480 frames: frames per second of
-detection (MediaPipe, several people), lifting and drawing, measured in one run.
+"""The practitioner's path, image to 3D: cold start, memory, frames per second and lifting
+throughput, the current runtime beside the previous one, measured in one run.
 
-    python benchmarks/bench_predict.py [--frames 30] [--video PATH] [--threads 2]
+    python benchmarks/bench_predict.py [--frames 60] [--video PATH] [--threads 2]
 
-Frames come from the bundled two-person photo (or ``--video``), letterboxed to 640 x 480.
-Lifting is timed with the shipped model through torch and ONNX Runtime, at K = 20 and at
-small K; the ratios are printed. Also timed: detection limited to one person a frame
-(``--max-people 1``: one MediaPipe pass instead of people + 1), and the image branch of the
-``paper_image`` config (random weights: the crop, HRNet-W32 at 256 x 192, DCE and sampling,
-per person found).
+Current: BlazePose run by LiteRT (every person in one detector pass) and the shipped ONNX
+export run without torch. Previous: MediaPipe's own Pose, which finds one person a call
+(each person found is blanked out and the image searched again: people + 1 passes), and
+torch's own ONNX export of the encoder layers; its cold start also imports torch, as its
+``SnapPose3D.load()`` did. Needs the ``[train,test]`` extras (torch for the previous export,
+mediapipe for the previous detector).
+
+Frames: the Pose2Sim two-person video (``--video``, default the shared sample's cam03) or the
+bundled photo, letterboxed to 640 x 480; the one-person frames are the same frames with
+everything left of the midpoint between the two people blanked out. Lifting: K = 2, H = 20,
+aggregation median, records as ``predict`` writes them; drawing off.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,36 +29,122 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+PHOTO = ROOT / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
+VIDEO = ROOT.parent / "shared" / "samples" / "pose2sim_multiperson" / "videos" / "cam03.mp4"
+SIZE = (640, 480)
+H, K = 20, 2
+TARGETS = {"cold_s": 2.5, "rss_mb": 400, "fps_1": 15, "fps_2": 10, "poses_per_s": 150}
+
+# The previous cold start: torch imported with the API, MediaPipe's blank-and-search detector.
+PREVIOUS_PREDICT = """
+import sys, torch
+from snappose3d.inference.api import SnapPose3D
+from snappose3d.inference.detect import person_from
+from snappose3d.inference.media import Media
+from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+from snappose3d.inference.predict import predict
+det = MediaPipeLandmarks()
+def detector(image, index, name):
+    h, w = image.shape[:2]
+    people = [person_from(p.image, p.visibility, "mediapipe", (w, h)) for p in det(image)]
+    return sorted((p for p in people if p is not None), key=lambda p: p.box[0])
+predict(Media(sys.argv[1]), sys.argv[2], SnapPose3D.load(), detector, progress=False)
+"""
 
 
-def frames_640x480(n: int, video: Path | None) -> list[np.ndarray]:
+def run_measured(cmd: list[str]) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MB) of one fresh process."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(cmd[:3])} failed: {proc.stderr.read().decode()[-2000:]}")
+    return wall, usage.ru_maxrss / 1024  # Linux reports kB
+
+
+def cold_start(out: Path) -> dict[str, tuple[float, float]]:
+    current = [sys.executable, "-c", "from snappose3d.cli import main; main()", "predict", str(PHOTO),
+               "--out", str(out / "current")]
+    previous = [sys.executable, "-c", PREVIOUS_PREDICT, str(PHOTO), str(out / "previous")]
+    run_measured(current)  # the first run of a fresh checkout fills the disk cache
+    return {"previous": run_measured(previous), "current": run_measured(current)}
+
+
+def letterbox(rgb: np.ndarray) -> np.ndarray:
     import cv2
 
-    if video is not None:
-        cap, out = cv2.VideoCapture(str(video)), []
-        while len(out) < n:
+    h, w = rgb.shape[:2]
+    s = min(SIZE[0] / w, SIZE[1] / h)
+    small = cv2.resize(rgb, (int(w * s), int(h * s)), interpolation=cv2.INTER_AREA)
+    canvas = np.zeros((SIZE[1], SIZE[0], 3), np.uint8)
+    y0, x0 = (SIZE[1] - small.shape[0]) // 2, (SIZE[0] - small.shape[1]) // 2
+    canvas[y0:y0 + small.shape[0], x0:x0 + small.shape[1]] = small
+    return canvas
+
+
+def read_frames(n: int, video: Path | None) -> list[np.ndarray]:
+    import cv2
+
+    frames = []
+    if video is not None and video.is_file():
+        cap = cv2.VideoCapture(str(video))
+        while len(frames) < n:
             ok, bgr = cap.read()
             if not ok:
                 break
-            out.append(bgr)
-    else:
-        out = [cv2.imread(str(ROOT / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"))] * n
-    boxed = []
-    for bgr in out:
-        h, w = bgr.shape[:2]
-        s = min(640 / w, 480 / h)
-        small = cv2.resize(bgr, (int(w * s), int(h * s)), interpolation=cv2.INTER_AREA)
-        canvas = np.zeros((480, 640, 3), np.uint8)
-        y0, x0 = (480 - small.shape[0]) // 2, (640 - small.shape[1]) // 2
-        canvas[y0:y0 + small.shape[0], x0:x0 + small.shape[1]] = small
-        boxed.append(cv2.cvtColor(canvas, cv2.COLOR_BGR2RGB))
-    return boxed
+            frames.append(letterbox(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)))
+        cap.release()
+    if not frames:
+        frames = [letterbox(cv2.cvtColor(cv2.imread(str(PHOTO)), cv2.COLOR_BGR2RGB))] * n
+    return frames
+
+
+def one_person(frames: list[np.ndarray], split_x: float) -> list[np.ndarray]:
+    out = []
+    for f in frames:
+        g = f.copy()
+        g[:, :int(split_x)] = 0
+        out.append(g)
+    return out
+
+
+def stage_times(detector, model, frames: list[np.ndarray]) -> dict[str, float]:
+    """Seconds a frame in detection, lifting (with the records) and JSON encoding."""
+    from snappose3d.inference.predict import lift_people
+
+    lift_people(model, detector(frames[0], 0, "b:0"), SIZE, H, K, 0)  # warm-up
+    t = {"detect": 0.0, "lift": 0.0, "json": 0.0}
+    people = 0
+    for i, f in enumerate(frames):
+        t0 = time.perf_counter()
+        found = detector(f, i, f"b:{i}")
+        t1 = time.perf_counter()
+        records = lift_people(model, found, SIZE, H, K, 0)
+        t2 = time.perf_counter()
+        json.dumps({"index": i, "people": records})
+        t3 = time.perf_counter()
+        t["detect"] += t1 - t0
+        t["lift"] += t2 - t1
+        t["json"] += t3 - t2
+        people += len(found)
+    out = {k: v / len(frames) for k, v in t.items()}
+    out["people"] = people / len(frames)
+    return out
+
+
+def lift_throughput(model, keypoints: np.ndarray, visible: np.ndarray, batch: int = 256) -> float:
+    k2d, vis = np.resize(keypoints, (batch, 17, 2)), np.resize(visible, (batch, 17))
+    model.lift(k2d[:4], SIZE, H, K, visible=vis[:4])
+    t0 = time.perf_counter()
+    model.lift(k2d, SIZE, H, K, visible=vis)
+    return batch / (time.perf_counter() - t0)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", type=int, default=30)
-    ap.add_argument("--video", type=Path, default=None)
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--video", type=Path, default=VIDEO)
     ap.add_argument("--threads", type=int, default=2)
     opts = ap.parse_args()
 
@@ -57,95 +152,64 @@ def main() -> None:
 
     torch.set_num_threads(opts.threads)
     from snappose3d.inference.api import DEFAULT_WEIGHTS, SnapPose3D
-    from snappose3d.inference.detect import MediaPipeDetector
-    from snappose3d.inference.figures import render_people
-    from snappose3d.inference.onnx import export_onnx
-    from snappose3d.inference.predict import lift_people
+    from snappose3d.inference.detect import BlazePoseDetector, person_from
+    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
     from snappose3d.models.checkpoint import load_lifter
+    from snappose3d.models.export import export_onnx
 
-    frames = frames_640x480(opts.frames, opts.video)
     folder = tempfile.TemporaryDirectory()
-    onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), Path(folder.name) / "m.onnx")
-    models = {"torch": SnapPose3D.load(DEFAULT_WEIGHTS), "onnx": SnapPose3D.load(onnx, threads=opts.threads)}
-    with MediaPipeDetector() as det:
-        det(frames[0])  # warm-up
-        t0 = time.perf_counter()
-        found = [det(f) for f in frames]
-        t_det = (time.perf_counter() - t0) / len(frames)
-    with MediaPipeDetector(max_people=1) as det1:
-        det1(frames[0])
-        t0 = time.perf_counter()
-        found1 = [det1(f) for f in frames]
-        t_det1 = (time.perf_counter() - t0) / len(frames)
-    people = sum(len(p) for p in found)
-    if people == 0:
-        raise SystemExit("no person found in these frames: nothing to lift")
-    print(f"{len(frames)} frames of 640 x 480, threads {opts.threads}, {people / len(frames):.1f} people a frame")
-    print(f"detection (MediaPipe, blank-and-search for several people): {t_det * 1000:7.1f} ms/frame")
-    print(f"detection, --max-people 1 (one pass):                      {t_det1 * 1000:7.1f} ms/frame")
-    lift = {}
-    for name, model in models.items():
-        for k in (20, 5, 2):
-            lift_people(model, next(ps for ps in found if ps), (640, 480), 20, k, 0)  # warm-up
-            t0 = time.perf_counter()
-            for ps in found:
-                lift_people(model, ps, (640, 480), 20, k, 0)
-            lift[(name, k)] = (time.perf_counter() - t0) / len(frames)
-            print(f"lifting, {name:5s} H = 20, K = {k:2d}: {lift[(name, k)] * 1000:7.1f} ms/frame")
-    one = {}
-    for k in (20, 2):
-        t0 = time.perf_counter()
-        for ps in found1:
-            lift_people(models["onnx"], ps, (640, 480), 20, k, 0)
-        one[k] = (time.perf_counter() - t0) / len(frames)
-        print(f"lifting one person, onnx H = 20, K = {k:2d}: {one[k] * 1000:7.1f} ms/frame")
-    image = image_branch_seconds(frames[:3], found[:3])  # d = 128 is slow: 3 frames are enough
-    recs = lift_people(models["torch"], next(ps for ps in found if ps), (640, 480), 20, 20, 0)
-    t0 = time.perf_counter()
-    for f in frames[:5]:
-        render_people(f, recs)
-    t_draw = (time.perf_counter() - t0) / 5
-    print(f"drawing (matplotlib, optional):              {t_draw * 1000:7.1f} ms/frame")
-    print("\nimage to 3D, without drawing (frames/s):")
-    for (name, k), t in lift.items():
-        print(f"  {name:5s} K = {k:2d}: {1 / (t_det + t):5.1f} FPS")
-    for k, t in one.items():
-        print(f"  one person (--max-people 1), onnx K = {k:2d}: {1 / (t_det1 + t):5.1f} FPS")
-    for k, t in image.items():
-        print(f"  paper_image (image branch), K = {k:2d}: {1 / (t_det + t):5.1f} FPS  (lifting {t * 1000:.0f} ms/frame)")
-    base = t_det + lift[("torch", 20)]
-    best = min(lift.items(), key=lambda kv: kv[1])
-    print(f"\nspeed-up, {best[0][0]} K = {best[0][1]} over torch K = 20: x{base / (t_det + best[1]):.2f}; "
-          f"target 10 FPS {'reached' if 1 / (t_det + best[1]) >= 10 else 'NOT reached'} "
-          f"(at K = 20: {1 / base:.1f} FPS); one person a frame at K = 2: {1 / (t_det1 + one[2]):.1f} FPS, "
-          f"{'reached' if 1 / (t_det1 + one[2]) >= 10 else 'NOT reached'}")
+    tmp = Path(folder.name)
+    cold = cold_start(tmp)
+    print(f"cold `snappose3d predict` of the bundled photo ({PHOTO.name}), fresh process:")
+    for name, (wall, rss) in cold.items():
+        print(f"  {name:8s}: {wall:5.2f} s wall, {rss:6.0f} MB peak RSS")
+    print(f"  ratio previous / current: x{cold['previous'][0] / cold['current'][0]:.2f} wall, "
+          f"x{cold['previous'][1] / cold['current'][1]:.2f} RSS")
+
+    old_onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), tmp / "previous.onnx", rewrite_attention=False)
+    models = {"previous": SnapPose3D.load(old_onnx, threads=opts.threads),
+              "current": SnapPose3D.load(threads=opts.threads)}
+    mp = MediaPipeLandmarks()
+
+    def previous_detector(image, index, name):
+        h, w = image.shape[:2]
+        people = [person_from(p.image, p.visibility, "mediapipe", (w, h)) for p in mp(image)]
+        return sorted((p for p in people if p is not None), key=lambda p: p.box[0])
+    detectors = {"previous": previous_detector, "current": BlazePoseDetector(threads=opts.threads)}
+
+    two = read_frames(opts.frames, opts.video)
+    first = sorted(detectors["current"](two[0], 0, "probe"), key=lambda p: p.box[0])
+    if len(first) < 2:
+        raise SystemExit("the first frame does not show two people: pass another --video")
+    single = one_person(two, (first[0].box[2] + first[1].box[0]) / 2)
+    print(f"\n{len(two)} frames of {SIZE[0]} x {SIZE[1]}, threads {opts.threads}, H = {H}, K = {K}, drawing off "
+          f"(ms a frame):")
+    print(f"  {'':20s} {'people':>6s} {'detect':>7s} {'lift':>7s} {'json':>6s} {'FPS':>6s}")
+    fps = {}
+    for label, frames in (("1 person", single), ("2 people", two)):
+        for name in ("previous", "current"):
+            t = stage_times(detectors[name], models[name], frames)
+            total = t["detect"] + t["lift"] + t["json"]
+            fps[(label, name)] = 1 / total
+            print(f"  {label + ', ' + name:20s} {t['people']:6.2f} {t['detect'] * 1e3:7.1f} {t['lift'] * 1e3:7.1f} "
+                  f"{t['json'] * 1e3:6.1f} {1 / total:6.1f}")
+        print(f"  {label}: x{fps[(label, 'current')] / fps[(label, 'previous')]:.2f} FPS")
+
+    person = first[1]
+    vis = person.scores >= 0.5
+    rate = {name: lift_throughput(m, person.keypoints, vis) for name, m in models.items()}
+    print(f"\nlifter alone, batches of 256 poses, H = {H}, K = {K}: previous {rate['previous']:.0f} poses/s, "
+          f"current {rate['current']:.0f} poses/s (x{rate['current'] / rate['previous']:.2f})")
+
+    got = {"cold_s": cold["current"][0], "rss_mb": cold["current"][1], "fps_1": fps[("1 person", "current")],
+           "fps_2": fps[("2 people", "current")], "poses_per_s": rate["current"]}
+    print("\ntargets:")
+    for key, target in TARGETS.items():
+        ok = got[key] <= target if key in ("cold_s", "rss_mb") else got[key] >= target
+        print(f"  {key:12s} {got[key]:8.1f} (target {'<=' if key in ('cold_s', 'rss_mb') else '>='} {target}): "
+              f"{'reached' if ok else 'NOT reached'}")
+    mp.close()
     folder.cleanup()
-
-
-def image_branch_seconds(frames: list[np.ndarray], found: list) -> dict[int, float]:
-    """Seconds a frame of the paper_image lifter (random weights) on each person found:
-    crop, normalise, HRNet-W32 + DCE once per person, then H = 20 hypotheses."""
-    import torch
-
-    from snappose3d.camera import normalize_screen
-    from snappose3d.data.crops import branch_inputs
-    from snappose3d.models.config import load_config
-    from snappose3d.models.lifter import Lifter
-
-    torch.manual_seed(0)
-    lifter = Lifter(load_config("paper_image")).eval()
-    size = lifter.config.model.image_size
-    out = {}
-    for k in (20, 2):
-        t0 = time.perf_counter()
-        for frame, people in zip(frames, found):  # frames are RGB already
-            for person in people:
-                crop, joints = branch_inputs(frame, person.keypoints, size)
-                x = normalize_screen(person.keypoints, 640, 480)
-                lifter.sample(torch.tensor(x[None], dtype=torch.float32), 20, k, torch.Generator().manual_seed(0),
-                              images=torch.from_numpy(crop)[None], crop_joints=torch.from_numpy(joints)[None])
-        out[k] = (time.perf_counter() - t0) / len(frames)
-    return out
 
 
 if __name__ == "__main__":

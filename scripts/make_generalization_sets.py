@@ -99,7 +99,8 @@ def real_frames(data: Path, out: Path) -> None:
 def real_frames_mediapipe(data: Path, out: Path) -> None:
     """(b') The same real frames with MediaPipe's 2D as the input (hidden below a score of 0.5)
     and MediaPipe's world landmarks as a baseline; 3D scored on the 14 joints both define alike."""
-    from snappose3d.data.pose2sim import MAX_HIDDEN, MIN_SCORE, SHARED_JOINTS, MediaPipeLandmarks
+    from snappose3d.data.pose2sim import MAX_HIDDEN, MIN_SCORE, SHARED_JOINTS
+    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
     from snappose3d.data.images import read_image
     from snappose3d.skeleton import convert_scores
 

@@ -36,7 +36,7 @@ def image_samples(data: Path) -> dict[str, list[tuple[np.ndarray, np.ndarray, np
     """{source: [(mp (17, 2), mp scores (17,), true (17, 2) NaN where not labelled), ...]}."""
     import cv2
 
-    from snappose3d.data.pose2sim import MediaPipeLandmarks
+    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
 
     det = MediaPipeLandmarks(max_people=2)
     out: dict[str, list] = {"h36m": [], "3dhp": []}

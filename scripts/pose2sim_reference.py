@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d.camera import Camera
-from snappose3d.data.pose2sim import (MediaPipeLandmarks, load_qca_calibration, project_points,
+from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+from snappose3d.data.pose2sim import (load_qca_calibration, project_points,
                                       reprojection_errors, shifted, triangulate, triangulate_robust)
 
 MAX_DET = 4  # detections kept per view and frame

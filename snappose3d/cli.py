@@ -204,7 +204,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 def export(onnx_path: Path, checkpoint: Path | None) -> None:
     """Export a diffusion lifter to ONNX; `SnapPose3D.load(PATH)` and `predict --checkpoint PATH` run it."""
     from .inference.api import DEFAULT_WEIGHTS
-    from .inference.onnx import export_onnx
+    from .models.export import export_onnx
     from .models.checkpoint import load_lifter
 
     try:
@@ -236,7 +236,7 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
             min_visibility: float, pictures: bool) -> None:
     """3D poses of the people in SOURCE: an image, a folder of images or a video."""
     from .inference.api import SnapPose3D
-    from .inference.detect import KeypointFile, MediaPipeDetector
+    from .inference.detect import BlazePoseDetector, KeypointFile
     from .inference.media import Media
     from .inference.predict import predict as run
 
@@ -245,13 +245,13 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
     try:
         media = Media(source)
         model = SnapPose3D.load(checkpoint)
-        detector = KeypointFile(keypoints, layout) if keypoints else MediaPipeDetector(max_people)
+        detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
         try:
             summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
                           min_visibility=min_visibility)
         finally:
             detector.close()
-    except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; MediaPipe raises RuntimeError
+    except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; LiteRT raises RuntimeError
         raise click.ClickException(str(exc)) from exc
     click.echo(f"{summary.frames} frame(s), {summary.people} people found, {summary.lifted} lifted")
     for path in summary.written[:10]:

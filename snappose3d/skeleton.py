@@ -141,6 +141,11 @@ def flip_joints(points: np.ndarray) -> np.ndarray:
     return out
 
 
+def root_relative(poses):
+    """(..., J, 3) numpy or torch -> the same with the root at the origin (as the training targets)."""
+    return poses - poses[..., ROOT:ROOT + 1, :]
+
+
 def bone_lengths(points: np.ndarray) -> np.ndarray:
     """(..., 17, 3) -> (..., 16) lengths of ``BONES`` in the input's unit."""
     p = np.asarray(points)

@@ -415,7 +415,7 @@ def test_training_with_images(tmp_path):
 def test_api_feeds_an_image_model_the_crop_around_each_person(tmp_path, monkeypatch):
     images, parts, _, _ = _real(H36M_FRAMES, "test_h36m_body3d.npz")
     from snappose3d.inference.api import SnapPose3D
-    from snappose3d.inference.onnx import export_onnx
+    from snappose3d.models.export import export_onnx
     from snappose3d.models.checkpoint import save_weights
 
     torch.manual_seed(0)

@@ -6,7 +6,8 @@ from click.testing import CliRunner
 
 from snappose3d import SnapPose3D
 from snappose3d.cli import main
-from snappose3d.inference.onnx import OnnxLifter, export_onnx
+from snappose3d.inference.onnx import OnnxLifter
+from snappose3d.models.export import export_onnx
 from snappose3d.models.checkpoint import save_weights
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.models.lifter import Lifter

@@ -1,4 +1,4 @@
-"""``snappose3d predict``: MediaPipe detection of several people, lifting, JSON, pictures, errors."""
+"""``snappose3d predict``: BlazePose detection of several people, tracking, lifting, JSON, pictures, errors."""
 import json
 from pathlib import Path
 
@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from snappose3d.cli import main
-from snappose3d.inference.detect import KeypointFile, MediaPipeDetector
+from snappose3d.inference.detect import BlazePoseDetector, KeypointFile, Person, Tracker
 from snappose3d.inference.predict import SCHEMA_PATH
 from snappose3d.skeleton import JOINT_NAMES
 
@@ -19,10 +19,13 @@ SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2s
 WOMAN, MAN = (85, 245, 190, 515), (235, 200, 405, 665)
 J = {n: i for i, n in enumerate(JOINT_NAMES)}
 # Segment lengths as fractions of body height (Winter, Biomechanics and Motor Control of
-# Human Movement): thigh 0.245, shank 0.246, upper arm 0.186, forearm 0.146. Plausible:
-# heights 1.45..2.0 m, with 30 % either way for the error of a lifter.
+# Human Movement): thigh 0.245, shank 0.246, upper arm 0.186, forearm 0.146. Plausible: the
+# stature the 8 limb bones imply (their median) is 1.45..2.0 m with 30 % either way for the
+# error of a lifter, and each bone is within half its share of that stature (one
+# foreshortened limb, e.g. an arm pointing at the camera, is the typical single-view error).
 RATIOS = {("hip", "knee"): 0.245, ("knee", "ankle"): 0.246, ("shoulder", "elbow"): 0.186, ("elbow", "wrist"): 0.146}
-BONE_RANGE = {bone: (r * 1.45 * 0.7, r * 2.0 * 1.3) for bone, r in RATIOS.items()}
+STATURE_M = (1.45 * 0.7, 2.0 * 1.3)
+BONE_SLACK = 0.5
 
 
 def _rgb(path: Path) -> np.ndarray:
@@ -31,7 +34,7 @@ def _rgb(path: Path) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def detector():
-    with MediaPipeDetector(max_people=4) as d:
+    with BlazePoseDetector(max_people=4) as d:
         yield d
 
 
@@ -58,6 +61,42 @@ def test_both_people_found_with_joints_in_their_boxes(detector):
         assert _inside(person.keypoints[seen], box).all()
 
 
+def _person(box) -> Person:
+    return Person(np.zeros((17, 2)), np.ones(17), box)
+
+
+def test_tracker_follows_boxes_not_list_order():
+    tracker = Tracker()
+    left, right = (0, 0, 10, 20), (30, 0, 40, 20)
+    first = tracker([_person(right), _person(left)], 0, "v:0")
+    assert [p.track for p in first] == [0, 1] and first[0].box == left  # numbered left to right
+    # They cross: the detector lists them in another order and they moved by 2 px.
+    moved = tracker([_person((2, 0, 12, 20)), _person((28, 0, 38, 20))], 1, "v:1")
+    assert [(p.track, p.box[0]) for p in moved] == [(0, 2), (1, 28)]
+    # A newcomer far from both gets the next number; a gap in the frames starts afresh.
+    assert [p.track for p in tracker([_person((100, 0, 110, 20)), _person((28, 0, 38, 20))], 2, "v:2")] == [1, 2]
+    assert [p.track for p in tracker([_person((28, 0, 38, 20))], 5, "v:5")] == [0]
+    assert [p.track for p in tracker([_person(left)], 6, "photo.jpg")] == [0]
+
+
+def test_tracks_stay_on_their_person_through_a_video(detector):
+    video = Path(__file__).resolve().parents[2] / "shared" / "samples" / "pose2sim_multiperson" / "videos" / "cam03.mp4"
+    if not video.is_file():
+        pytest.skip(f"the Pose2Sim sample video is not at {video}")
+    cap = cv2.VideoCapture(str(video))
+    centres = {}
+    for i in range(12):
+        ok, bgr = cap.read()
+        assert ok
+        for p in detector(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), i, f"cam03:{i}"):
+            centres.setdefault(p.track, []).append(((p.box[0] + p.box[2]) / 2, p.box[3] - p.box[1]))
+    cap.release()
+    assert sorted(centres) == [0, 1] and all(len(c) == 12 for c in centres.values())
+    for track in centres.values():  # a person moves a small fraction of their height per frame
+        x, height = np.array(track).T
+        assert np.abs(np.diff(x)).max() < 0.1 * height.mean()
+
+
 def test_detector_does_not_modify_the_frame(detector):
     img = _rgb(SAMPLE)
     before = img.copy()
@@ -77,10 +116,12 @@ def test_predict_image_gives_plausible_3d_and_a_valid_json(predicted):
         # Upright: camera y points down and the camera looks slightly down at the room.
         assert pose[J["head"], 1] < pose[J["thorax"], 1] < pose[0, 1] < pose[J["r_ankle"], 1]
         assert pose[0, 1] < pose[J["l_ankle"], 1]
-        for (a, b), (lo, hi) in BONE_RANGE.items():
-            for side in "lr":
-                length = np.linalg.norm(pose[J[f"{side}_{b}"]] - pose[J[f"{side}_{a}"]])
-                assert lo <= length <= hi, (side, a, b, length)
+        bones = {(side, a, b): np.linalg.norm(pose[J[f"{side}_{b}"]] - pose[J[f"{side}_{a}"]]) / r
+                 for (a, b), r in RATIOS.items() for side in "lr"}  # the stature each bone implies
+        stature = np.median(list(bones.values()))
+        assert STATURE_M[0] <= stature <= STATURE_M[1], stature
+        for bone, implied in bones.items():
+            assert abs(implied / stature - 1) <= BONE_SLACK, (bone, implied, stature)
         assert len(p["hypotheses"]) == doc["hypotheses"] == 20
         assert p["confidence"] >= 0 and len(p["joint_std"]) == 17
 

@@ -20,6 +20,16 @@ IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], np.float32)
 
 
+def read_image(path) -> np.ndarray:
+    """An RGB uint8 (H, W, 3) image; a missing or unreadable file is an error naming it."""
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None or img.size == 0:
+        raise FileNotFoundError(f"cannot read image: {path}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
 def pose_box(joints_px: np.ndarray, crop_size: tuple[int, int] = CROP_SIZE,
              visible: np.ndarray | None = None, padding: float = BOX_PADDING) -> tuple[np.ndarray, np.ndarray]:
     """(J, 2) pixels -> (centre (2,), size (2,) width, height) of the crop box in pixels."""

@@ -33,13 +33,12 @@ import pickle
 from pathlib import Path
 from typing import Sequence
 
-import cv2
 import numpy as np
 import torch
 
 from ..camera import normalize_screen
 from ..skeleton import LAYOUTS, convert, flip_joints
-from .crops import CROP_SIZE, branch_inputs
+from .crops import CROP_SIZE, branch_inputs, read_image
 
 
 def annotation_path(root: str | Path, split: str) -> Path:
@@ -61,14 +60,6 @@ def image_size(path: str | Path) -> tuple[int, int]:
             return im.size
     except (OSError, ValueError) as exc:
         raise FileNotFoundError(f"cannot read image: {path} ({exc})") from exc
-
-
-def read_image(path: str | Path) -> np.ndarray:
-    """An RGB uint8 (H, W, 3) image; a missing or unreadable file is an error naming it."""
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None or img.size == 0:
-        raise FileNotFoundError(f"cannot read image: {path}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str, np.ndarray]:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import warnings
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -197,73 +196,6 @@ def triangulate_robust(cams: list[Camera], uv: np.ndarray, weights: np.ndarray,
         w[best_view[accept], idx[accept]] = 0.0
         x[idx[accept]] = best_x[accept]
     return x, (w > 0) & np.isfinite(x).all(-1)[None]
-
-
-# ----------------------------------------------------------------------------- MediaPipe
-@dataclass(frozen=True)
-class Landmarks:
-    """One person as MediaPipe Pose gives them."""
-
-    image: np.ndarray  # (33, 2) px
-    visibility: np.ndarray  # (33,) in [0, 1]
-    world: np.ndarray  # (33, 3) m, MediaPipe's hip-centred frame (pose_world_landmarks)
-
-
-class MediaPipeLandmarks:
-    """MediaPipe's legacy Pose (full model, static images), several people per image.
-
-    Like :class:`snappose3d.inference.detect.MediaPipeDetector` (each person found is
-    blanked out with their dilated segmentation mask and the image is searched again),
-    but it keeps the 33 raw landmarks, their visibility and the world landmarks.
-    """
-
-    def __init__(self, max_people: int = 4, min_confidence: float = 0.5):
-        from ..inference.detect import MEDIAPIPE_COMPLEXITY, _quiet
-
-        self._quiet = _quiet
-        with _quiet(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import mediapipe as mp
-
-            self._pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=MEDIAPIPE_COMPLEXITY,
-                                                enable_segmentation=True, min_detection_confidence=min_confidence)
-            self._pose.process(np.zeros((64, 64, 3), np.uint8))
-        self.max_people = max_people
-
-    def __call__(self, image_rgb: np.ndarray) -> list[Landmarks]:
-        import cv2
-
-        from ..inference.detect import BLANK_GREY, MASK_DILATION_PX
-
-        img = np.ascontiguousarray(image_rgb)
-        h, w = img.shape[:2]
-        kernel = np.ones((2 * MASK_DILATION_PX + 1,) * 2, np.uint8)
-        people: list[Landmarks] = []
-        with self._quiet(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            for _ in range(self.max_people):
-                res = self._pose.process(img)
-                if res.pose_landmarks is None:
-                    break
-                lm = np.array([[p.x * w, p.y * h, p.visibility] for p in res.pose_landmarks.landmark])
-                wl = np.array([[p.x, p.y, p.z] for p in res.pose_world_landmarks.landmark])
-                person = Landmarks(lm[:, :2], lm[:, 2], wl)
-                # Blanking failed to remove them (same hips found again): stop.
-                size = max(np.ptp(lm[:, 1]), 1.0)
-                if any(np.linalg.norm(person.image[23:25].mean(0) - q.image[23:25].mean(0)) < 0.1 * size
-                       for q in people):
-                    break
-                people.append(person)
-                if res.segmentation_mask is None:
-                    break
-                mask = cv2.dilate((res.segmentation_mask > 0.5).astype(np.uint8), kernel) > 0
-                img = img.copy()
-                img[mask] = BLANK_GREY
-        return people
-
-    def close(self) -> None:
-        with self._quiet():
-            self._pose.close()
 
 
 # ----------------------------------------------------------------------------- reference

@@ -1,5 +1,5 @@
-"""Diffusion over 3D poses with diffusers' schedulers: DDPM noising for training,
-DDIM for sampling H hypotheses in K steps.
+"""Diffusion over 3D poses: DDPM noising for training (diffusers' scheduler), DDIM for
+sampling H hypotheses in K steps (:mod:`.ddim`, shared with the ONNX Runtime lifter).
 
 The H hypotheses of a frame form one batch with the frame's context repeated, so the
 context (the expensive part once images are in) is computed once per frame and reused
@@ -8,13 +8,16 @@ its starting noise: the seeded generator makes sampling reproducible.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
-from diffusers import DDIMScheduler, DDPMScheduler
+from diffusers import DDPMScheduler
 
-from ..models.config import ModelConfig
-from ..models.denoiser import Denoiser
+from .ddim import DDIM, sample_loop
 
-CLIP_M = 1.5
+if TYPE_CHECKING:
+    from ..models.config import ModelConfig
+    from ..models.denoiser import Denoiser
 
 
 class PoseDiffusion:
@@ -26,16 +29,8 @@ class PoseDiffusion:
                                              beta_schedule=cfg.beta_schedule, clip_sample=False,
                                              prediction_type=cfg.prediction_type)
 
-    def sampling_scheduler(self, steps: int) -> DDIMScheduler:
-        # A fresh scheduler per call: set_timesteps mutates it, and callers may interleave.
-        # The clean-pose estimate is clipped to +-CLIP_M metres (no joint lies farther from the
-        # pelvis): at the noisiest steps alpha_bar is tiny and an unclipped estimate can explode.
-        sched = DDIMScheduler(num_train_timesteps=self.cfg.train_timesteps, beta_schedule=self.cfg.beta_schedule,
-                              clip_sample=True, clip_sample_range=CLIP_M * self.cfg.pose_scale,
-                              set_alpha_to_one=True, timestep_spacing="trailing",
-                              prediction_type=self.cfg.prediction_type)
-        sched.set_timesteps(steps)
-        return sched
+    def sampling_scheduler(self, steps: int) -> DDIM:
+        return self.cfg.sampler(steps)
 
     def loss(self, model: Denoiser, context: torch.Tensor, pose_3d: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:
@@ -50,8 +45,10 @@ class PoseDiffusion:
 
     @torch.no_grad()
     def sample(self, model: Denoiser, context: torch.Tensor, hypotheses: int, steps: int,
-               generator: torch.Generator | None = None, return_trajectory: bool = False):
-        """context (B, C, J, d) -> hypotheses (B, H, J, 3) in metres.
+               generator: torch.Generator | None = None, return_trajectory: bool = False,
+               noise: torch.Tensor | None = None):
+        """context (B, C, J, d) -> hypotheses (B, H, J, 3) in metres, from ``noise`` (B, H, J, 3)
+        or, without it, from noise drawn with ``generator``.
 
         With ``return_trajectory`` also returns the predicted clean pose after every
         step, (K, B, H, J, 3).
@@ -60,16 +57,14 @@ class PoseDiffusion:
             raise ValueError(f"hypotheses and steps must be >= 1, got {hypotheses} and {steps}")
         b, _, j, _ = context.shape
         ctx = context.repeat_interleave(hypotheses, dim=0)
-        x = torch.randn((b * hypotheses, j, 3), generator=generator, dtype=context.dtype).to(context.device)
-        sched = self.sampling_scheduler(steps)
-        trajectory = []
-        for t in sched.timesteps:
-            pred = model(ctx, x, t.expand(b * hypotheses).to(context.device))
-            out = sched.step(pred, t, x, eta=0.0)
-            x = out.prev_sample
-            if return_trajectory:
-                trajectory.append(out.pred_original_sample.reshape(b, hypotheses, j, 3) / self.cfg.pose_scale)
+        if noise is None:
+            noise = torch.randn((b, hypotheses, j, 3), generator=generator, dtype=context.dtype)
+        x = noise.reshape(b * hypotheses, j, 3).to(device=context.device, dtype=context.dtype)
+        steps_x0: list[torch.Tensor] = []
+        x = sample_loop(lambda x_t, t: model(ctx, x_t, torch.full((b * hypotheses,), t, device=context.device)),
+                        x, self.sampling_scheduler(steps), steps_x0 if return_trajectory else None)
         poses = x.reshape(b, hypotheses, j, 3) / self.cfg.pose_scale
         if return_trajectory:
-            return poses, torch.stack(trajectory)
+            return poses, torch.stack(steps_x0).reshape(len(steps_x0), b, hypotheses, j, 3) / self.cfg.pose_scale
         return poses
+

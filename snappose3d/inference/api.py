@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from .. import aggregation as agg
 from ..camera import lifter_inputs, rotate_rows
-from ..models.checkpoint import load_lifter
-from ..models.lifter import Lifter
+from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
 
@@ -36,10 +36,27 @@ class LiftResult:
     joint_names: tuple[str, ...] = JOINT_NAMES
 
 
+class LifterRuntime(Protocol):
+    """What the API needs of a lifter: the torch ``models.lifter.Lifter`` and the ONNX
+    Runtime ``inference.onnx.OnnxLifter`` both have it."""
+
+    config: Config
+
+    def eval(self) -> "LifterRuntime": ...
+
+    def sample_numpy(self, pose_2d: np.ndarray, hypotheses: int, steps: int, seed: int = 0, batch_size: int = 64,
+                     progress: str | None = None, visible: np.ndarray | None = None) -> np.ndarray: ...
+
+
+TORCH_MISSING = ("{path}: a torch checkpoint needs torch, which the base install leaves out; "
+                 "install the training extra (pip install torch==2.14.1 torchvision==0.29.1 'snappose3d[train]'), "
+                 "or load an ONNX export (snappose3d export --onnx FILE)")
+
+
 class SnapPose3D:
     """A loaded lifter with input checking, batching, aggregation and confidence."""
 
-    def __init__(self, lifter: Lifter):  # or an onnx.OnnxLifter: the same sample_numpy and config
+    def __init__(self, lifter: LifterRuntime):
         self.lifter = lifter.eval()
 
     @classmethod
@@ -54,11 +71,17 @@ class SnapPose3D:
             from .onnx import OnnxLifter
 
             return cls(OnnxLifter(path, threads))
+        try:
+            from ..models.checkpoint import load_lifter
+        except ImportError as exc:
+            if exc.name not in ("torch", "safetensors", "diffusers", "timm", "torchvision"):
+                raise
+            raise ImportError(TORCH_MISSING.format(path=path), name=exc.name) from exc
         return cls(load_lifter(path))
 
     @property
     def is_diffusion(self) -> bool:
-        return self.lifter.diffusion is not None
+        return self.lifter.config.model.objective == "diffusion"
 
     @property
     def max_hidden_joints(self) -> int:

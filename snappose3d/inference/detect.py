@@ -1,4 +1,4 @@
-"""2D people detectors: MediaPipe Pose for several people per image, or keypoints from a file.
+"""2D people detectors: YOLOX and BlazePose for every person of a frame, or keypoints from a file.
 
 A detector is called with one RGB frame (H, W, 3 uint8), its 0-based index and its name
 and returns one :class:`Person` per person found, in the Human3.6M 17-joint order
@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import json
 import os
 import sys
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,13 +21,10 @@ import numpy as np
 
 from ..skeleton import LAYOUTS, convert, convert_scores
 
-# MediaPipe's legacy Pose ships only its "full" landmark model (complexity 1) in the wheel;
-# the lite (0) and heavy (2) ones are downloaded on first use, which fails offline.
-MEDIAPIPE_COMPLEXITY = 1
-# Segmentation masks are dilated by this many pixels before a found person is blanked out
-# (filled with mid grey), so that a fringe of them left in the image is not found again.
-MASK_DILATION_PX = 9
-BLANK_GREY = 127
+# People of consecutive video frames are the same person when their boxes overlap this much.
+TRACK_MIN_IOU = 0.3
+# Two detections are one person when their pelvises lie within this fraction of the box height.
+SAME_PERSON = 0.1
 # The keypoint layout of a file that names none, by its number of keypoints.
 DEFAULT_FILE_LAYOUTS = {17: "coco", 33: "mediapipe"}
 
@@ -37,6 +34,7 @@ class Person:
     keypoints: np.ndarray  # (17, 2) px, H36M order; NaN where the source has no position
     scores: np.ndarray  # (17,) visibility in [0, 1]; derived joints take their sources' minimum
     box: tuple[float, float, float, float]  # x0, y0, x1, y1 px around the keypoints scoring > 0
+    track: int | None = None  # the same number for the same person across a video's frames
 
 
 class Detector(Protocol):
@@ -62,77 +60,94 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
     return Person(k, np.clip(s, 0.0, 1.0), (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])))
 
 
-class MediaPipeDetector:
-    """MediaPipe Pose (BlazePose, full model), several people per image.
+class BlazePoseDetector:
+    """Every person of a frame: YOLOX-Nano finds them in one pass (:mod:`.yolox`), then for
+    each box BlazePose (MediaPipe's detector and full landmark model, run by LiteRT; see
+    :mod:`.blazepose`) aligns the person and gives their landmarks. A box in which BlazePose
+    finds no hip centre is aligned upright on the box. People whose landmark model pose flag
+    is not above ``min_confidence`` are dropped, as MediaPipe drops them.
 
-    MediaPipe's legacy Pose returns one person per call. To find the others, each person
-    found is blanked out of the image with their (dilated) segmentation mask and the image
-    is searched again, until no one is found or ``max_people`` are. Frames are independent
-    (static image mode): no tracking, as the single-frame lifter intends. People who
-    overlap a lot may be found as one.
+    Each frame's landmarks come from that frame alone (no smoothing), as the single-frame
+    lifter intends; within a video, people keep their ``track`` number (:class:`Tracker`).
     """
 
-    def __init__(self, max_people: int = 4, min_confidence: float = 0.5):
+    def __init__(self, max_people: int = 4, min_confidence: float = 0.5, threads: int = 0):
+        from .blazepose import BlazePose
+        from .yolox import PersonBoxes
+
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
-        with _quiet(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # protobuf deprecation notices on import
-            import mediapipe as mp
-
-            self._pose = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=MEDIAPIPE_COMPLEXITY,
-                                                enable_segmentation=True, min_detection_confidence=min_confidence)
-            # The graph loads its models in its own threads; one call on a blank image waits
-            # for that, so that their notices land here, silenced.
-            self._pose.process(np.zeros((64, 64, 3), np.uint8))
-        self.max_people = max_people
+        with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
+            self._pose = BlazePose(1, min_confidence, threads)
+        self._boxes = PersonBoxes(threads)
+        self.max_people, self.min_confidence = max_people, min_confidence
+        self._tracks = Tracker()
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
-        # TFLite prints notices on stderr (from its own threads) as it sets up each graph;
-        # errors still raise.
-        with _quiet(), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return self._detect(image_rgb)
+        from .blazepose import ROI_SCALE, Roi
 
-    def _detect(self, image_rgb: np.ndarray) -> list[Person]:
-        import cv2
-
-        img = np.ascontiguousarray(image_rgb)
-        h, w = img.shape[:2]
-        kernel = np.ones((2 * MASK_DILATION_PX + 1,) * 2, np.uint8)
+        h, w = image_rgb.shape[:2]
         people: list[Person] = []
-        for _ in range(self.max_people):
-            res = self._pose.process(img)
-            if res.pose_landmarks is None:
+        for x0, y0, x1, y1, _ in self._boxes(image_rgb):
+            if len(people) == self.max_people:
                 break
-            lm = np.array([[p.x * w, p.y * h, p.visibility] for p in res.pose_landmarks.landmark])
-            person = person_from(lm[:, :2], lm[:, 2], "mediapipe", (w, h))
-            if person is None or any(_same_person(person, q) for q in people):
-                break  # the blanking did not remove them: stop rather than report them twice
-            people.append(person)
-            if res.segmentation_mask is not None:
-                mask = cv2.dilate((res.segmentation_mask > 0.5).astype(np.uint8), kernel) > 0
-            else:
-                x0, y0, x1, y1 = (int(round(v)) for v in person.box)
-                mask = np.zeros((h, w), bool)
-                mask[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)] = True
-            img = img.copy()  # never write into the caller's frame
-            img[mask] = BLANK_GREY
-        return sorted(people, key=lambda p: p.box[0])  # left to right, for a stable order
+            roi = self._pose.align(image_rgb, np.array([x0, y0, x1, y1]))
+            if roi is None:
+                roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
+            landmarks, flag = self._pose.landmarks(image_rgb, roi)
+            if flag <= self.min_confidence:
+                continue
+            person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
+            if person is not None and not any(_same_person(person, q) for q in people):
+                people.append(person)
+        return self._tracks(people, index, name)
 
     def close(self) -> None:
-        with _quiet():
-            self._pose.close()
+        pass
 
-    def __enter__(self) -> "MediaPipeDetector":
+    def __enter__(self) -> "BlazePoseDetector":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
 
+class Tracker:
+    """Track numbers for the people of a video's frames (named ``<stem>:<index>``).
+
+    Each person is matched to the previous frame's person whose box overlaps theirs most
+    (greedily, IoU >= TRACK_MIN_IOU) and takes their number; the others get new numbers,
+    left to right. A frame that does not follow the previous one of the same video (or an
+    image) starts afresh. People are returned sorted by number.
+    """
+
+    def __init__(self):
+        self._previous: list[Person] = []
+        self._last: tuple[str, int] | None = None
+        self._next = 0
+
+    def __call__(self, people: list[Person], index: int, name: str) -> list[Person]:
+        video = name.rpartition(":")[0] if ":" in name else None
+        follows = video is not None and self._last == (video, index - 1)
+        previous = self._previous if follows else []
+        if not follows:
+            self._next = 0
+        iou = np.array([[_iou(p.box, q.box) for q in previous] for p in people]).reshape(len(people), len(previous))
+        tracks: dict[int, int] = {}
+        while iou.size and iou.max() >= TRACK_MIN_IOU:  # the best-overlapping pair first
+            i, j = np.unravel_index(np.argmax(iou), iou.shape)
+            tracks[int(i)] = previous[j].track
+            iou[i, :], iou[:, j] = -1.0, -1.0
+        for i in sorted(set(range(len(people))) - set(tracks), key=lambda i: people[i].box[0]):
+            tracks[i], self._next = self._next, self._next + 1
+        tracked = sorted((dataclasses.replace(p, track=tracks[i]) for i, p in enumerate(people)), key=lambda p: p.track)
+        self._previous, self._last = tracked, (video, index) if video is not None else None
+        return tracked
+
+
 @contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """Silence file descriptor 2 (MediaPipe's C++ logging bypasses Python) for a moment."""
+def quiet_stderr() -> Iterator[None]:
+    """Silence file descriptor 2 for a moment (TFLite's C++ logging bypasses Python)."""
     sys.stderr.flush()
     saved = os.dup(2)
     devnull = os.open(os.devnull, os.O_WRONLY)
@@ -147,9 +162,15 @@ def _quiet() -> Iterator[None]:
 
 
 def _same_person(a: Person, b: Person) -> bool:
-    """Two detections of one person: their pelvises lie within a tenth of a's box height."""
+    """Two detections of one person: their pelvises lie close (SAME_PERSON of a's box height)."""
     size = max(a.box[3] - a.box[1], 1.0)
-    return bool(np.linalg.norm(a.keypoints[0] - b.keypoints[0]) < 0.1 * size)
+    return bool(np.linalg.norm(a.keypoints[0] - b.keypoints[0]) < SAME_PERSON * size)
+
+
+def _iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
 
 
 class KeypointFile:

@@ -105,7 +105,7 @@ class Media:
 
 def _read_image(path: Path) -> np.ndarray | None:
     """The RGB image, or None where OpenCV cannot read it (the caller says why)."""
-    from ..data.images import read_image
+    from ..data.crops import read_image
 
     try:
         return read_image(path)

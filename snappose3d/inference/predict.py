@@ -27,7 +27,8 @@ from .media import Frame, Media, VideoWriter
 FORMAT = "snappose3d.predict/1"
 FALLBACK_FPS = 25.0  # for the mp4 of a video whose container does not say
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
-UNITS = {"keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
+UNITS = {"track": "id, the same for the same person across a video's frames (null: keypoints from a file)",
+         "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
          "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
          "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)"}
 
@@ -60,7 +61,8 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     records, liftable = [], []
     for p in people:
         visible = (p.scores >= min_visibility) & (p.scores > 0)
-        rec = {"box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
+        rec = {"track": p.track,
+               "box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
                "visible": visible.tolist(), "pose_3d": None, "hypotheses": None, "joint_std": None,
                "confidence": None, "note": None}
         hidden = int((~visible).sum())

@@ -14,8 +14,13 @@ else:  # pragma: no cover
 from ..camera import INPUT_NORMS
 from ..data.crops import CROP_SIZE
 from ..data.synthesis import SynthesisConfig
+from ..diffusion.ddim import DDIM
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+# DDIM clips its clean-pose estimate to +-CLIP_M metres (no joint lies farther from the
+# pelvis): at the noisiest steps alpha_bar is tiny and an unclipped estimate can explode.
+CLIP_M = 1.5
+ONNX_CONFIG_KEY = "snappose3d_config"  # the metadata entry of an ONNX export that holds its config
 IMAGE_LEVELS = 4  # HRNet strides 4, 8, 16, 32: the paper's L
 CONTEXT_CHANNELS = {"pose": 1, "image": IMAGE_LEVELS, "both": 1 + IMAGE_LEVELS}
 
@@ -88,6 +93,10 @@ class ModelConfig:
     @property
     def uses_pose(self) -> bool:
         return self.context != "image"
+
+    def sampler(self, steps: int) -> DDIM:
+        """The DDIM sampler of this (diffusion) model with K = ``steps``, in model units."""
+        return DDIM(self.train_timesteps, self.beta_schedule, self.prediction_type, CLIP_M * self.pose_scale, steps)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..diffusion.ddim import sample_batched
 from ..diffusion.sampler import PoseDiffusion
+from ..skeleton import root_relative
 from .config import Config
 from .context import ImageContext
 from .denoiser import Denoiser
@@ -55,15 +57,16 @@ class Lifter(nn.Module):
     def sample(self, pose_2d: torch.Tensor, hypotheses: int = 20, steps: int = 20,
                generator: torch.Generator | None = None, return_trajectory: bool = False,
                visible: torch.Tensor | None = None, images: torch.Tensor | None = None,
-               crop_joints: torch.Tensor | None = None):
-        """(B, J, 2) screen-normalised 2D [, (B, J) bool visibility] [, crops and their
-        joints, see :meth:`encode`] -> (B, H, J, 3) root-relative camera-frame metres. The
-        context (the backbone included) is computed once per frame, for every step."""
+               crop_joints: torch.Tensor | None = None, noise: torch.Tensor | None = None):
+        """(B, J, 2) normalised 2D [, (B, J) bool visibility] [, crops and their joints, see
+        :meth:`encode`] -> (B, H, J, 3) root-relative camera-frame metres, from ``noise``
+        (B, H, J, 3) or noise drawn with ``generator``. The context (the backbone included)
+        is computed once per frame, for every step."""
         ctx = self.encode(pose_2d, visible, images, crop_joints)
         if self.diffusion is None:
             pose = root_relative((self.denoiser(ctx) / self.config.model.pose_scale)[:, None])
             return (pose, pose[None]) if return_trajectory else pose
-        out = self.diffusion.sample(self.denoiser, ctx, hypotheses, steps, generator, return_trajectory)
+        out = self.diffusion.sample(self.denoiser, ctx, hypotheses, steps, generator, return_trajectory, noise)
         if return_trajectory:
             return root_relative(out[0]), root_relative(out[1])
         return root_relative(out)
@@ -73,27 +76,17 @@ class Lifter(nn.Module):
                      visible: np.ndarray | None = None, images: np.ndarray | None = None,
                      crop_joints: np.ndarray | None = None) -> np.ndarray:
         """:meth:`sample` over a (N, J, 2) array [and (N, J) bool visibility; for an image
-        model (N, 3, H, W) normalised crops and (N, J, 2) grid joints] in batches of
-        ``batch_size`` frames, one generator seeded with ``seed`` for the whole pass:
+        model (N, 3, H, W) normalised crops and (N, J, 2) grid joints] in batches
+        (:func:`~snappose3d.diffusion.ddim.sample_batched`, seeded with ``seed``):
         (N, H, J, 3) float64 metres. ``progress`` labels a progress bar (None: no bar)."""
-        from tqdm import tqdm
+        def rows(a, sl):
+            return None if a is None else torch.as_tensor(np.asarray(a[sl], dtype=np.float32))
 
-        gen = torch.Generator().manual_seed(int(seed))
-        starts = range(0, len(pose_2d), batch_size)
-        if progress is not None:
-            starts = tqdm(starts, desc=progress, unit="batch", leave=False)
-        x = np.asarray(pose_2d, dtype=np.float32)
-        vis = None if visible is None else torch.from_numpy(np.asarray(visible, dtype=bool))
-
-        def rows(a, i):
-            return None if a is None else torch.as_tensor(np.asarray(a[i:i + batch_size], dtype=np.float32))
-        out = [self.sample(torch.from_numpy(x[i:i + batch_size]), hypotheses, steps, gen,
-                           visible=None if vis is None else vis[i:i + batch_size], images=rows(images, i),
-                           crop_joints=rows(crop_joints, i)).float().numpy() for i in starts]
-        j = self.config.model.num_joints
-        return np.concatenate(out).astype(np.float64) if out else np.zeros((0, hypotheses, j, 3))
-
-
-def root_relative(poses: torch.Tensor) -> torch.Tensor:
-    """The training targets have the root at the origin; make the outputs exactly so."""
-    return poses - poses[..., :1, :]
+        def run(sl: slice, noise: np.ndarray) -> np.ndarray:
+            x = torch.as_tensor(np.asarray(pose_2d[sl], dtype=np.float32))
+            vis = None if visible is None else torch.as_tensor(np.asarray(visible[sl], dtype=bool))
+            return self.sample(x, noise.shape[1], steps, visible=vis, images=rows(images, sl),
+                               crop_joints=rows(crop_joints, sl), noise=torch.from_numpy(noise)).float().numpy()
+        # The twin gives one pose whatever the noise: it is drawn only to keep one code path.
+        h = hypotheses if self.diffusion is not None else 1
+        return sample_batched(run, len(pose_2d), h, self.config.model.num_joints, seed, batch_size, progress)
