@@ -52,23 +52,29 @@ predict(Media(sys.argv[1]), sys.argv[2], SnapPose3D.load(), detector, progress=F
 """
 
 
-def run_measured(cmd: list[str]) -> tuple[float, float]:
-    """Wall seconds and peak RSS (MB) of one fresh process."""
+# The child writes its own peak RSS at exit (VmHWM: this process's memory since exec; the
+# rusage of a forked child also counts the parent's pages it held before exec).
+REPORT_PEAK = ("import atexit, os\n"
+               "atexit.register(lambda: open(os.environ['BENCH_PEAK_FILE'], 'w').write("
+               "next(l for l in open('/proc/self/status') if l.startswith('VmHWM'))))\n")
+
+
+def run_measured(code: str, args: list[str], peak_file: Path) -> tuple[float, float]:
+    """Wall seconds and peak RSS (MB) of ``python -c code args`` in a fresh process."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    res = subprocess.run([sys.executable, "-c", REPORT_PEAK + code, *args], capture_output=True, text=True,
+                         env=dict(os.environ, BENCH_PEAK_FILE=str(peak_file)))
     wall = time.perf_counter() - t0
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{' '.join(cmd[:3])} failed: {proc.stderr.read().decode()[-2000:]}")
-    return wall, usage.ru_maxrss / 1024  # Linux reports kB
+    if res.returncode != 0:
+        raise SystemExit(f"cold start failed: {res.stderr[-2000:]}")
+    return wall, int(peak_file.read_text().split()[1]) / 1024  # "VmHWM:  123456 kB"
 
 
 def cold_start(out: Path) -> dict[str, tuple[float, float]]:
-    current = [sys.executable, "-c", "from snappose3d.cli import main; main()", "predict", str(PHOTO),
-               "--out", str(out / "current")]
-    previous = [sys.executable, "-c", PREVIOUS_PREDICT, str(PHOTO), str(out / "previous")]
-    run_measured(current)  # the first run of a fresh checkout fills the disk cache
-    return {"previous": run_measured(previous), "current": run_measured(current)}
+    current = ("from snappose3d.cli import main; main()", ["predict", str(PHOTO), "--out", str(out / "current")])
+    previous = (PREVIOUS_PREDICT, [str(PHOTO), str(out / "previous")])
+    run_measured(*current, out / "peak")  # the first run of a fresh checkout fills the disk cache
+    return {"previous": run_measured(*previous, out / "peak"), "current": run_measured(*current, out / "peak")}
 
 
 def letterbox(rgb: np.ndarray) -> np.ndarray:
@@ -148,15 +154,6 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     opts = ap.parse_args()
 
-    import torch
-
-    torch.set_num_threads(opts.threads)
-    from snappose3d.inference.api import DEFAULT_WEIGHTS, SnapPose3D
-    from snappose3d.inference.detect import BlazePoseDetector, person_from
-    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
-    from snappose3d.models.checkpoint import load_lifter
-    from snappose3d.models.export import export_onnx
-
     folder = tempfile.TemporaryDirectory()
     tmp = Path(folder.name)
     cold = cold_start(tmp)
@@ -165,6 +162,15 @@ def main() -> None:
         print(f"  {name:8s}: {wall:5.2f} s wall, {rss:6.0f} MB peak RSS")
     print(f"  ratio previous / current: x{cold['previous'][0] / cold['current'][0]:.2f} wall, "
           f"x{cold['previous'][1] / cold['current'][1]:.2f} RSS")
+
+    import torch
+
+    torch.set_num_threads(opts.threads)
+    from snappose3d.inference.api import DEFAULT_WEIGHTS, SnapPose3D
+    from snappose3d.inference.detect import BlazePoseDetector, person_from
+    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+    from snappose3d.models.checkpoint import load_lifter
+    from snappose3d.models.export import export_onnx
 
     old_onnx = export_onnx(load_lifter(DEFAULT_WEIGHTS), tmp / "previous.onnx", rewrite_attention=False)
     models = {"previous": SnapPose3D.load(old_onnx, threads=opts.threads),

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import checks
+
 AGGREGATIONS = ("average", "median", "random", "best_pose", "best_joint", "reprojection")
 SHORT_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
                "reprojection": "Reproj"}
@@ -67,8 +69,8 @@ def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
     :func:`estimate_translation`, then for each joint keep the hypothesis whose joint
     projects closest to the 2D input ``uv`` (N, J, 2) pixels; ``f``, ``c`` pixels, (2,) or (N, 2).
     A joint hidden by ``visible`` (N, J) has no 2D to match: it takes the median."""
-    f = np.broadcast_to(np.asarray(f, dtype=np.float64), (h.shape[0], 2))[:, None]
-    c = np.broadcast_to(np.asarray(c, dtype=np.float64), (h.shape[0], 2))[:, None]
+    f, c = checks.intrinsics(f, c, h.shape[0])  # f = 0 or NaN would make every error NaN: hypothesis 0
+    f, c = f[:, None], c[:, None]
     t = estimate_translation(h.mean(1), uv, f, c, visible)  # (N, 3)
     placed = h + t[:, None, None, :]
     proj = placed[..., :2] / placed[..., 2:3] * f[:, None] + c[:, None]  # (N, H, J, 2)

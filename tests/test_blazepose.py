@@ -197,3 +197,23 @@ def test_bad_input_raises(model):
         model.landmarks(np.zeros((8, 8, 3), np.uint8), Roi((4.0, 4.0), 0.0, 0.0))
     with pytest.raises(ValueError, match="max_people"):
         BlazePose(max_people=0)
+
+
+def test_heatmap_refinement_by_hand():
+    from snappose3d.inference.blazepose import _refine
+
+    heatmap = np.full((64, 64, 3), -20.0, np.float32)  # sigmoid ~ 0 everywhere
+    heatmap[9:12, 19:22, 0] = 20.0  # a confident 3 x 3 block centred on row 10, col 20
+    heatmap[0:2, 0:2, 1] = 20.0  # a block in the corner: the kernel is cut at the edge
+    heatmap[30, 30, 2] = 0.0  # one cell of confidence sigmoid(0) = 0.5, the threshold
+    xy = np.array([[20.6 / 64, 9.2 / 64], [1.0 / 64, 1.0 / 64], [31.5 / 64, 30.2 / 64]])
+    out = _refine(xy, heatmap)
+    # The symmetric block's weighted mean is its centre cell; the corner block's is its own
+    # centre (0.5, 0.5) in cells; the third peak (confidence 0.5 at cell 30, 30, the rest ~0)
+    # pulls its landmark onto that cell.
+    np.testing.assert_allclose(out[0], [20 / 64, 10 / 64], atol=1e-6)
+    np.testing.assert_allclose(out[1], [0.5 / 64, 0.5 / 64], atol=1e-6)
+    np.testing.assert_allclose(out[2], [30 / 64, 30 / 64], atol=1e-6)
+    weak = heatmap.copy()
+    weak[30, 30, 2] = -0.1  # below 0.5 confidence: the landmark stays where the model put it
+    assert np.array_equal(_refine(xy, weak)[2], xy[2])

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..skeleton import convert, convert_scores
 
 
@@ -30,10 +31,10 @@ def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
     n = len(k2d)
     if len(p3d) != n:
         raise ValueError(f"{path}: k2d has {n} frames, p3d {len(p3d)}")
-    if "visible" not in z and not np.isfinite(k2d).all():
-        raise ValueError(f"{path}: k2d holds NaN or infinite values (the lifter needs every 2D joint; "
-                         "or give a visible mask)")
-    wh = np.broadcast_to(np.asarray(z["wh"], dtype=np.float32), (n, 2)).copy()
+    try:
+        wh = checks.image_sizes(z["wh"], n, "wh").astype(np.float32)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
     root = p3d[:, :1]
     if np.isnan(root).any():
         raise ValueError(f"{path}: p3d lacks the pelvis (joint 0) in some frames; poses are scored root-relative")
@@ -49,8 +50,9 @@ def load_generic_npz(path: str | Path) -> dict[str, np.ndarray]:
         rows["baseline_3d"] = base - base[:, :1]
     if ("f" in z) != ("c" in z):
         raise ValueError(f"{path}: give both f and c (the intrinsics) or neither")
-    for key in ("f", "c") if "f" in z else ():
-        rows[key] = np.broadcast_to(np.asarray(z[key], dtype=np.float64), (n, 2)).copy()
-        if not np.isfinite(rows[key]).all() or (key == "f" and (rows[key] <= 0).any()):
-            raise ValueError(f"{path}: {key} must be finite" + (" and positive" if key == "f" else ""))
+    if "f" in z:
+        try:
+            rows["f"], rows["c"] = checks.intrinsics(z["f"], z["c"], n)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
     return rows

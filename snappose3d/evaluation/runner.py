@@ -14,8 +14,10 @@ import numpy as np
 import torch
 
 from .. import aggregation as agg
+from .. import checks
 from ..camera import rotate_rows
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
+from ..files import AtomicFile, make_folder, write_atomic
 from ..inference.figures import save_panels
 from ..models.lifter import Lifter
 from ..skeleton import impute_from_ancestors
@@ -87,6 +89,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
         raise ValueError(f"unknown dataset {dataset!r}; known: {', '.join(DATASETS)}")
     if len(rows["k2d"]) == 0:
         raise ValueError(f"{data}: no frames to evaluate")
+    checks.rows(rows, f"{dataset} {data}")  # the checks lift makes, for scoring alike
     report["frames"] = int(len(rows["k2d"]))
     return rows, report
 
@@ -159,17 +162,21 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
 
 
 def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: Path, frames=None, rot=None) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    figures.plot_confidence(results["confidence"], out / "confidence.png")
+    make_folder(out)  # each figure is drawn to a temporary name and renamed when complete (AtomicFile)
+    with AtomicFile(out / "confidence.png") as tmp:
+        figures.plot_confidence(results["confidence"], tmp)
     if "sweep_hypotheses" in results:
-        figures.plot_h_sweep(results["sweep_hypotheses"], out / "sweep_hypotheses.png")
-        figures.plot_k_sweep(results["sweep_steps"], out / "sweep_steps.png")
+        with AtomicFile(out / "sweep_hypotheses.png") as tmp:
+            figures.plot_h_sweep(results["sweep_hypotheses"], tmp)
+        with AtomicFile(out / "sweep_steps.png") as tmp:
+            figures.plot_k_sweep(results["sweep_steps"], tmp)
     order = np.argsort(agg.confidence(hyps))
     picks = [order[0], order[len(order) // 2], order[-1]]  # most, median and least confident
     labels = [f"{lab} confident: {rows['group'][i]} frame {rows['frame'][i]}"
               for lab, i in zip(("most", "median", "least"), picks)]
-    save_panels(out / "qualitative.png", rows["k2d"][picks], rows["wh"][picks], np.median(hyps[picks], axis=1),
-                hyps[picks], gt[picks], labels)
+    with AtomicFile(out / "qualitative.png") as tmp:
+        save_panels(tmp, rows["k2d"][picks], rows["wh"][picks], np.median(hyps[picks], axis=1), hyps[picks],
+                    gt[picks], labels)
     inputs = {}
     if frames is not None and lifter.config.model.uses_image:
         from .images import frame_inputs
@@ -181,7 +188,8 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
     _, traj = lifter.sample(torch.from_numpy(x[p:p + 1]), hypotheses, steps,
                             torch.Generator().manual_seed(seed), return_trajectory=True, **inputs)
     traj = traj[:, 0].numpy() @ (np.eye(3) if rot is None else rot[p])  # back to the camera frame
-    figures.plot_ddim_steps(traj, gt[p], out / "ddim_steps.png")
+    with AtomicFile(out / "ddim_steps.png") as tmp:
+        figures.plot_ddim_steps(traj, gt[p], tmp)
 
 
 def markdown(results: dict, report: dict) -> str:
@@ -235,7 +243,7 @@ def markdown(results: dict, report: dict) -> str:
 
 
 def write(results: dict, report: dict, out: str | Path) -> None:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps({"report": report, **results}, indent=2, default=str))
-    (out / "results.md").write_text(markdown(results, report))
+    """``results.json`` and ``results.md``, each renamed into place when complete (write_atomic)."""
+    out = make_folder(out)
+    write_atomic(out / "results.json", json.dumps({"report": report, **results}, indent=2, default=str))
+    write_atomic(out / "results.md", markdown(results, report))

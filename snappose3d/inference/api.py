@@ -8,6 +8,7 @@ from typing import Protocol
 import numpy as np
 
 from .. import aggregation as agg
+from .. import checks
 from ..camera import lifter_inputs, rotate_rows
 from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
@@ -19,9 +20,6 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
 # Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
 DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
 DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
-# Keypoints may leave the image (a cropped limb) but not by more than this fraction of its
-# size: beyond it the input is almost surely in another unit (normalised, or another image).
-FAR_OUTSIDE = 0.5
 
 
 @dataclass(frozen=True)
@@ -104,22 +102,19 @@ class SnapPose3D:
         or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it. The same
         seed gives the same hypotheses on the same machine.
         """
-        vis = self._check_visible(visible, keypoints_2d, layout)
-        k2d = self._check_keypoints(keypoints_2d, layout, vis)
-        w, h = self._check_size(image_size)
-        far = (k2d[..., 0] < -w * FAR_OUTSIDE) | (k2d[..., 0] > w * (1 + FAR_OUTSIDE)) | \
-              (k2d[..., 1] < -h * FAR_OUTSIDE) | (k2d[..., 1] > h * (1 + FAR_OUTSIDE))
-        far &= vis
-        if far.any():
-            i, j = np.argwhere(far)[0]
-            raise ValueError(f"keypoint far outside the {w:g} x {h:g} image (frame {i}, joint {JOINT_NAMES[j]}: "
-                             f"{k2d[i, j].round(1).tolist()} px); are the coordinates in pixels?")
-        if aggregation not in agg.AGGREGATIONS or aggregation in ("best_pose", "best_joint"):
+        hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
+        seed, batch_size = checks.count("seed", seed, 0), checks.count("batch_size", batch_size)
+        if not isinstance(layout, str) or layout not in LAYOUTS:
+            raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+        if not isinstance(aggregation, str) or aggregation not in agg.AGGREGATIONS or \
+                aggregation in ("best_pose", "best_joint"):
             raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
         if aggregation == "reprojection" and intrinsics is None:
             raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
-        if int(hypotheses) < 1 or int(steps) < 1:
-            raise ValueError(f"hypotheses and steps must be >= 1, got {hypotheses} and {steps}")
+        vis = self._check_visible(visible, keypoints_2d, layout)
+        k2d = self._check_keypoints(keypoints_2d, layout)
+        w, h = checks.image_sizes(image_size, 1)[0]
+        checks.keypoints(k2d, np.broadcast_to([w, h], (len(k2d), 2)), vis)
         hidden_count = (~vis).sum(1)
         if hidden_count.max(initial=0) > self.max_hidden_joints:
             i = int(np.argmax(hidden_count))
@@ -135,7 +130,7 @@ class SnapPose3D:
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
-        hyps = self.lifter.sample_numpy(x, int(hypotheses), int(steps), int(seed), batch_size,
+        hyps = self.lifter.sample_numpy(x, hypotheses, steps, seed, batch_size,
                                         visible=None if vis.all() else vis, **crops)
         hyps = rotate_rows(hyps, rot)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
@@ -150,12 +145,14 @@ class SnapPose3D:
     @staticmethod
     def _check_intrinsics(intrinsics) -> tuple[np.ndarray, np.ndarray]:
         try:
-            f, c = (np.asarray(v, dtype=np.float64).reshape(2) for v in intrinsics)
+            f, c = intrinsics
         except (TypeError, ValueError) as exc:
             raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px, got {intrinsics!r}") from exc
-        if not (np.isfinite(f).all() and np.isfinite(c).all() and (f > 0).all()):
-            raise ValueError(f"intrinsics must be finite with positive focal lengths, got {intrinsics!r}")
-        return f, c
+        try:
+            f, c = checks.intrinsics(f, c, 1)
+        except ValueError as exc:
+            raise ValueError(f"intrinsics: {exc}") from exc
+        return f[0], c[0]
 
     @property
     def uses_image(self) -> bool:
@@ -217,25 +214,9 @@ class SnapPose3D:
         return convert_scores(v, layout) >= VISIBLE_THRESHOLD
 
     @classmethod
-    def _check_keypoints(cls, keypoints_2d: np.ndarray, layout: str, visible: np.ndarray) -> np.ndarray:
+    def _check_keypoints(cls, keypoints_2d: np.ndarray, layout: str) -> np.ndarray:
         k = cls._as_keypoints(keypoints_2d, layout)
         spec = LAYOUTS[layout]
         if spec.missing:
             raise ValueError(f"layout {layout!r} lacks joints the lifter needs: {', '.join(spec.missing)}")
-        k17 = convert(k, layout)
-        bad = ~np.isfinite(k17).all(-1) & visible
-        if bad.any():
-            i, j = np.argwhere(bad)[0]
-            raise ValueError(f"keypoints_2d holds NaN or infinite values at a visible joint (first at frame {i}, "
-                             f"joint {JOINT_NAMES[j]}); hide it with visible= or give its position")
-        return k17
-
-    @staticmethod
-    def _check_size(image_size) -> tuple[float, float]:
-        try:
-            w, h = (float(v) for v in image_size)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"image_size must be (width, height), got {image_size!r}") from exc
-        if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
-            raise ValueError(f"image_size must be two positive numbers, got {image_size!r}")
-        return w, h
+        return convert(k, layout)

@@ -93,6 +93,9 @@ class BlazePose:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
         self.max_people = max_people
         self.min_confidence = min_confidence
+        for model in (DETECTOR_MODEL, LANDMARK_MODEL):
+            if not model.is_file():
+                raise FileNotFoundError(f"a BlazePose model is missing: {model} (reinstall snappose3d)")
         self._detector = Interpreter(model_path=str(DETECTOR_MODEL), num_threads=threads or None)
         self._landmarker = Interpreter(model_path=str(LANDMARK_MODEL), num_threads=threads or None)
         for it in (self._detector, self._landmarker):
@@ -127,16 +130,18 @@ class BlazePose:
         keep = (scores >= self.min_confidence) & (half >= 0).all(1)  # NaN or negative sizes dropped
         people = []
         for _, points, score in _weighted_nms(rects[keep], kps[keep], scores[keep])[:self.max_people]:
-            hip, scale = _project(points[[HIP_CENTRE, BODY_SCALE_POINT]], frame)
-            up = scale - hip
-            rotation = _normalize_angle(ROI_TARGET_ANGLE - np.arctan2(-up[1], up[0]))
-            size = 2 * float(np.hypot(*up)) * ROI_SCALE
-            people.append((Roi((float(hip[0]), float(hip[1])), size, rotation), score))
+            people.append((_roi_from(*_project(points[[HIP_CENTRE, BODY_SCALE_POINT]], frame)), score))
         return people
 
     def landmarks(self, image_rgb: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
         """(33, 5) landmarks of the person in ``roi``: x px, y px, z (px, the scale of x; depth
         from the hips, smaller is nearer), visibility, presence; and the pose flag score."""
+        out, flag, _ = self.landmarks_and_roi(image_rgb, roi)
+        return out, flag
+
+    def landmarks_and_roi(self, image_rgb: np.ndarray, roi: Roi) -> tuple[np.ndarray, float, Roi]:
+        """:meth:`landmarks` and the ROI of the same person in the next video frame, from the
+        two auxiliary landmarks (hip centre, scale point) as MediaPipe's video mode tracks."""
         image = _checked(image_rgb)
         if not roi.size > 0:
             raise ValueError(f"roi size must be > 0, got {roi.size}")
@@ -148,7 +153,8 @@ class BlazePose:
         out[:, :2] = _project(xy[:NUM_BODY_LANDMARKS], roi)
         out[:, 2] = lm[:NUM_BODY_LANDMARKS, 2] / LANDMARK_SIZE * roi.size
         out[:, 3:] = _sigmoid(lm[:NUM_BODY_LANDMARKS, 3:])
-        return out, flag
+        hip, scale = _project(xy[[NUM_BODY_LANDMARKS + HIP_CENTRE, NUM_BODY_LANDMARKS + BODY_SCALE_POINT]], roi)
+        return out, flag, _roi_from(hip, scale)
 
     def align(self, image_rgb: np.ndarray, box: np.ndarray) -> Roi | None:
         """The landmark ROI of the person in ``box`` (x0, y0, x1, y1 px, from another person
@@ -265,28 +271,41 @@ def _refine(xy: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     its position becomes the sigmoid-weighted mean cell of a kernel around it.
 
     As MediaPipe: the kernel is cut at the heatmap's edges, the cell index is truncated, the
-    mean is of cell indices (top-left corners, not centres) over the heatmap size."""
+    mean is of cell indices (top-left corners, not centres) over the heatmap size. All
+    landmarks at once: a cell outside the heatmap weighs nothing."""
     rows, cols = heatmap.shape[:2]
-    out = xy.copy()
     half = (HEATMAP_KERNEL - 1) // 2
-    for i, (x, y) in enumerate(xy):
-        if not (np.isfinite(x) and np.isfinite(y)):
-            continue
-        col, row = int(x * cols), int(y * rows)  # C++ float -> int truncates towards zero
-        if not (0 <= col < cols and 0 <= row < rows):
-            continue
-        r0, c0 = max(0, row - half), max(0, col - half)
-        window = heatmap[r0:row + half + 1, c0:col + half + 1, i].astype(np.float64)
-        conf = _sigmoid(window)
-        total = conf.sum()
-        if conf.max() >= HEATMAP_MIN_CONFIDENCE and total > 0:
-            r, c = np.mgrid[r0:r0 + conf.shape[0], c0:c0 + conf.shape[1]]
-            out[i] = (c * conf).sum() / cols / total, (r * conf).sum() / rows / total
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(xy).all(1)
+        col = np.where(ok, xy[:, 0] * cols, -1.0).astype(int)  # C++ float -> int truncates towards zero
+        row = np.where(ok, xy[:, 1] * rows, -1.0).astype(int)
+    ok &= (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+    offsets = np.arange(-half, half + 1)
+    r = row[:, None, None] + offsets[None, :, None]  # (N, k, 1)
+    c = col[:, None, None] + offsets[None, None, :]  # (N, 1, k)
+    inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+    logits = heatmap[r.clip(0, rows - 1), c.clip(0, cols - 1), np.arange(len(xy))[:, None, None]]
+    conf = np.where(inside, _sigmoid(logits.astype(np.float64)), 0.0)  # (N, k, k)
+    total = conf.sum((1, 2))
+    refine = ok & (conf.max((1, 2)) >= HEATMAP_MIN_CONFIDENCE) & (total > 0)
+    out = xy.copy()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_col = (conf * c).sum((1, 2)) / total / cols
+        mean_row = (conf * r).sum((1, 2)) / total / rows
+    out[refine] = np.stack([mean_col, mean_row], axis=1)[refine]
     return out
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1 + np.tanh(0.5 * x))  # = 1 / (1 + exp(-x)), without overflow warnings
+
+
+def _roi_from(hip: np.ndarray, scale: np.ndarray) -> Roi:
+    """The landmark ROI from a hip centre and a scale point (px): AlignmentPointsRects then
+    RectTransformation (pose_detection_to_roi, pose_landmarks_to_roi)."""
+    up = scale - hip
+    rotation = _normalize_angle(ROI_TARGET_ANGLE - np.arctan2(-up[1], up[0]))
+    return Roi((float(hip[0]), float(hip[1])), 2 * float(np.hypot(*up)) * ROI_SCALE, rotation)
 
 
 def _normalize_angle(angle: float) -> float:

@@ -15,11 +15,15 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
+
+if TYPE_CHECKING:
+    from .blazepose import Roi
 
 # People of consecutive video frames are the same person when their boxes overlap this much.
 TRACK_MIN_IOU = 0.3
@@ -61,14 +65,17 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
 
 
 class BlazePoseDetector:
-    """Every person of a frame: YOLOX-Nano finds them in one pass (:mod:`.yolox`), then for
-    each box BlazePose (MediaPipe's detector and full landmark model, run by LiteRT; see
-    :mod:`.blazepose`) aligns the person and gives their landmarks. A box in which BlazePose
-    finds no hip centre is aligned upright on the box. People whose landmark model pose flag
-    is not above ``min_confidence`` are dropped, as MediaPipe drops them.
+    """Every person of a frame: YOLOX-Nano finds them in one pass (:mod:`.yolox`), then
+    BlazePose (MediaPipe's detector and full landmark model, run by LiteRT; see
+    :mod:`.blazepose`) gives each person's landmarks in a rotated square around them.
 
-    Each frame's landmarks come from that frame alone (no smoothing), as the single-frame
-    lifter intends; within a video, people keep their ``track`` number (:class:`Tracker`).
+    The square comes, as in MediaPipe's video mode, from the person's own landmarks in the
+    previous frame of a video when their box there overlaps this one (IoU >= TRACK_MIN_IOU);
+    otherwise BlazePose's detector aligns the person in the region around their box (or, if
+    it finds no hip centre there, the square is upright on the box). People whose landmark
+    model pose flag is not above ``min_confidence`` are dropped, as MediaPipe drops them.
+    People keep their ``track`` number across a video's frames (:class:`Tracker`). There is
+    no smoothing: each frame's landmarks are the model's for that frame.
     """
 
     def __init__(self, max_people: int = 4, min_confidence: float = 0.5, threads: int = 0):
@@ -82,24 +89,31 @@ class BlazePoseDetector:
         self._boxes = PersonBoxes(threads)
         self.max_people, self.min_confidence = max_people, min_confidence
         self._tracks = Tracker()
+        self._rois: list[tuple[tuple[float, ...], Roi]] = []  # the last frame's (box, next ROI)
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
-        from .blazepose import ROI_SCALE, Roi
+        from .blazepose import ROI_SCALE, Roi  # noqa: F811 (the runtime import of the name typed above)
 
         h, w = image_rgb.shape[:2]
+        previous = self._rois if self._tracks.follows(index, name) else []
         people: list[Person] = []
-        for x0, y0, x1, y1, _ in self._boxes(image_rgb):
-            if len(people) == self.max_people:
-                break
-            roi = self._pose.align(image_rgb, np.array([x0, y0, x1, y1]))
-            if roi is None:
-                roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
-            landmarks, flag = self._pose.landmarks(image_rgb, roi)
+        self._rois = []
+        for x0, y0, x1, y1, _ in self._boxes(image_rgb)[:self.max_people]:
+            box = (x0, y0, x1, y1)
+            overlap = [_iou(box, b) for b, _ in previous]
+            if overlap and max(overlap) >= TRACK_MIN_IOU:
+                roi = previous.pop(int(np.argmax(overlap)))[1]
+            else:
+                roi = self._pose.align(image_rgb, np.array(box))
+                if roi is None:
+                    roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
+            landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
             if flag <= self.min_confidence:
                 continue
             person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
             if person is not None and not any(_same_person(person, q) for q in people):
                 people.append(person)
+                self._rois.append((box, next_roi))
         return self._tracks(people, index, name)
 
     def close(self) -> None:
@@ -126,9 +140,14 @@ class Tracker:
         self._last: tuple[str, int] | None = None
         self._next = 0
 
+    def follows(self, index: int, name: str) -> bool:
+        """Whether frame ``index`` named ``name`` is the next frame of the last one's video."""
+        video = name.rpartition(":")[0] if ":" in name else None
+        return video is not None and self._last == (video, index - 1)
+
     def __call__(self, people: list[Person], index: int, name: str) -> list[Person]:
         video = name.rpartition(":")[0] if ":" in name else None
-        follows = video is not None and self._last == (video, index - 1)
+        follows = self.follows(index, name)
         previous = self._previous if follows else []
         if not follows:
             self._next = 0
@@ -193,8 +212,10 @@ class KeypointFile:
 
     def __init__(self, path: str | Path, layout: str | None = None):
         path = Path(path)
-        if not path.is_file():
+        if not path.exists():
             raise FileNotFoundError(f"keypoints file not found: {path}")
+        if not path.is_file():
+            raise ValueError(f"{path}: not a regular file (a folder, FIFO or device is not read as keypoints)")
         self.by_name: dict[str, list[Person]] = {}
         self.by_index: dict[int, list[Person]] = {}
         if path.suffix.lower() == ".json":
@@ -237,15 +258,22 @@ class KeypointFile:
             except (KeyError, TypeError, ValueError) as exc:
                 raise ValueError(f"{path}: annotation {n} needs 'image_id' and 'keypoints' [x, y, v, ...] ({exc})") from exc
             lay = self._layout(len(kp), layout, path)
+            if names:
+                if not isinstance(image_id, (int, str)) or image_id not in names:
+                    raise ValueError(f"{path}: annotation {n} refers to image_id {image_id!r}, which 'images' lacks")
+            else:
+                try:
+                    image_id = checks.count("image_id", image_id, 0)
+                except ValueError as exc:
+                    raise ValueError(f"{path}: annotation {n}: without 'images', {exc} (the 0-based frame index)") \
+                        from exc
             person = person_from(kp[:, :2], np.where(kp[:, 2] >= 1, 1.0, kp[:, 2]), lay)
             if person is None:
                 continue
             if names:
-                if image_id not in names:
-                    raise ValueError(f"{path}: annotation {n} refers to image_id {image_id}, which 'images' lacks")
                 self.by_name.setdefault(names[image_id], []).append(person)
             else:
-                self.by_index.setdefault(int(image_id), []).append(person)
+                self.by_index.setdefault(image_id, []).append(person)
 
     def _read_npz(self, path: Path, layout: str | None) -> None:
         try:

@@ -10,7 +10,6 @@ confidence. Pictures: ``<name>.png`` per image, ``<name>.mp4`` for a video.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import ASSUMED_FOV_DEG
+from ..files import AtomicFile, FolderLock, write_atomic
 from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .api import SnapPose3D
@@ -43,11 +43,11 @@ class Summary:
 
 
 def _round(a, decimals: int):
-    """Nested lists for JSON, NaN as null."""
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 0:
-        return None if not np.isfinite(a) else round(float(a), decimals)
-    return [_round(v, decimals) for v in a]
+    """Nested lists for JSON, NaN (and infinities) as null."""
+    a = np.round(np.asarray(a, dtype=float), decimals)
+    if np.isfinite(a).all():
+        return a.tolist()  # one C pass: the hypotheses are most of a frame's record
+    return np.where(np.isfinite(a), a, None).tolist()
 
 
 def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
@@ -97,12 +97,14 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
 
 
 class _JsonStream:
-    """One JSON document written frame by frame (constant memory); it lands under its
-    name only when complete, a ``.partial`` file holding what an interrupted run wrote."""
+    """One JSON document written frame by frame (constant memory) to ``<name>.partial``,
+    renamed to its name only when complete (:class:`AtomicFile`); an interrupted run
+    leaves an earlier ``<name>`` as it was and the ``.partial`` holding what it lifted."""
 
     def __init__(self, path: Path, header: dict):
-        self.path, self.tmp, self.n = path, path.with_name(path.name + ".partial"), 0
-        self.fh = self.tmp.open("w")
+        self.path, self.n = path, 0
+        self.file = AtomicFile(path, path.with_name(path.name + ".partial"))
+        self.fh = self.file.temporary.open("w")
         self.fh.write(json.dumps(header)[:-1] + ', "frames": [\n')
 
     def add(self, frame: dict) -> None:
@@ -112,7 +114,11 @@ class _JsonStream:
     def close(self) -> None:
         self.fh.write("\n]}\n")
         self.fh.close()
-        os.replace(self.tmp, self.path)
+        self.file.commit()
+
+    def abandon(self) -> None:
+        """Stop, keeping the ``.partial`` (what was lifted is not lost)."""
+        self.fh.close()
 
 
 def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
@@ -132,15 +138,23 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
     the same seed and batch size give the same output). A frame without a person is
-    recorded with an empty ``people`` list."""
+    recorded with an empty ``people`` list. Every file lands whole (through a temporary
+    name, or ``<name>.json.partial`` for a video's JSON) and ``out`` is locked for the run
+    (:class:`snappose3d.files.FolderLock`)."""
+    if batch_frames < 1:
+        raise ValueError(f"batch_frames must be >= 1, got {batch_frames}")
+    out = Path(out)
+    with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
+        return _predict(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
+                        progress, min_visibility)
+
+
+def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hypotheses: int, steps: int, seed: int,
+             aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float) -> Summary:
     from tqdm import tqdm
 
     from .figures import render_people
 
-    if batch_frames < 1:
-        raise ValueError(f"batch_frames must be >= 1, got {batch_frames}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     summary = Summary()
     header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
               "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": hypotheses,
@@ -175,28 +189,26 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
                 else:
                     stem = media.output_stem(f)
                     doc = dict(header, frames=[frame])
-                    path = out / f"{stem}.json"
-                    path.write_text(json.dumps(doc))
-                    summary.written.append(path)
+                    summary.written.append(write_atomic(out / f"{stem}.json", json.dumps(doc)))
                     if pictures:
                         import matplotlib.pyplot as plt
 
-                        png = out / f"{stem}.png"
-                        plt.imsave(png, render_people(f.image, people))
-                        summary.written.append(png)
+                        with AtomicFile(out / f"{stem}.png") as tmp:
+                            plt.imsave(tmp, render_people(f.image, people), format="png")
+                        summary.written.append(out / f"{stem}.png")
                 bar.update(1)
-    except BaseException:
+    except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
         if stream is not None:
-            stream.fh.close()  # keep the .partial JSON: what was lifted is not lost
+            stream.abandon()
+        if writer is not None:
+            writer.discard()
         raise
     finally:
         bar.close()
-        if writer is not None:
-            writer.close()
     if stream is not None:
         stream.close()
         summary.written.insert(0, stream.path)
-        if writer is not None:
-            summary.written.append(writer.path)
+    if writer is not None and writer.close():
+        summary.written.append(writer.path)
     summary.skipped = list(media.skipped)
     return summary

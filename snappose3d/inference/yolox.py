@@ -28,6 +28,8 @@ class PersonBoxes:
     def __init__(self, threads: int = 0, min_score: float = MIN_SCORE):
         import onnxruntime as ort
 
+        if not MODEL.is_file():
+            raise FileNotFoundError(f"the person detector's model is missing: {MODEL} (reinstall snappose3d)")
         opts = ort.SessionOptions()
         if threads > 0:
             opts.intra_op_num_threads = threads

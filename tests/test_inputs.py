@@ -1,0 +1,232 @@
+"""Bad and unusual input at every entry point: a clean error naming the problem, or a correct
+result; never a traceback, a hang or a silently wrong result."""
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from snappose3d import SnapPose3D, aggregation, checks
+from snappose3d.cli import main
+from snappose3d.evaluation.runner import load_rows
+from snappose3d.inference.detect import KeypointFile
+from snappose3d.inference.media import Media, MediaError
+
+ROOT = Path(__file__).resolve().parents[1]
+PHOTO = ROOT / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
+DEMO = np.load(ROOT / "snappose3d" / "assets" / "demo_h36m.npz")
+K2D, WH = DEMO["keypoints_2d"].astype(float), (1000, 1002)
+P3D = DEMO["pose_3d"].astype(float)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return SnapPose3D.load()
+
+
+@pytest.mark.parametrize("value, ok", [(3, 3), (2.0, 2), (None, None), (1.5, None), (0, None), (True, None),
+                                       ("3", None), (-1, None)])
+def test_count(value, ok):
+    if ok is None:
+        with pytest.raises(ValueError, match=r"hypotheses must be an integer >= 1, got"):
+            checks.count("hypotheses", value)
+    else:
+        assert checks.count("hypotheses", value) == ok
+
+
+@pytest.mark.parametrize("option, value", [("hypotheses", None), ("seed", None), ("seed", -2), ("layout", ["coco"]),
+                                           ("batch_size", 1.5), ("batch_size", -1), ("steps", 0),
+                                           ("aggregation", ["median"])])
+def test_api_options_are_checked(model, option, value):
+    name = "layout" if option == "layout" else option
+    with pytest.raises(ValueError, match=name):
+        model.lift(K2D, WH, **{option: value})
+
+
+def test_normalised_keypoints_are_refused(model):
+    with pytest.raises(ValueError, match="normalised"):
+        model.lift(K2D / np.array(WH), WH)
+    # The same keypoints in pixels lift.
+    assert model.lift(K2D, WH, hypotheses=2).pose_3d.shape == (4, 17, 3)
+
+
+def test_bad_intrinsics_for_reprojection_are_refused():
+    rng = np.random.default_rng(0)
+    h = rng.normal(size=(2, 4, 17, 3))
+    h[..., 2] += 5.0
+    for f in ([0.0, 1000.0], [np.nan, 1000.0]):
+        with pytest.raises(ValueError, match="focal length f must be"):
+            aggregation.aggregate(h, "reprojection", uv=np.zeros((2, 17, 2)), f=f, c=[500.0, 500.0])
+
+
+def test_lift_memory_is_bounded_for_many_hypotheses():
+    # 4 frames x 5000 hypotheses are 20,000 rows; sent at once they took about 1.2 GB above
+    # the loaded model. Chunked (diffusion.ddim.MAX_ROWS) the rise stays far below that.
+    code = """
+import numpy as np, resource
+from snappose3d import SnapPose3D
+m = SnapPose3D.load(threads=1)
+k = np.load(%r)["keypoints_2d"]
+m.lift(k[:1], (1000, 1002), hypotheses=2, steps=1)
+def rss():
+    return int(next(l for l in open('/proc/self/status') if l.startswith('VmRSS')).split()[1]) // 1024
+before = rss()
+out = m.lift(k, (1000, 1002), hypotheses=5000, steps=1)
+peak = int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM')).split()[1]) // 1024
+print(out.hypotheses.shape, peak - before)
+""" % str(ROOT / "snappose3d" / "assets" / "demo_h36m.npz")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    shape, rise = res.stdout.strip().rsplit(" ", 1)
+    assert shape == "(4, 5000, 17, 3)"
+    # The outputs alone: 4 x 5000 x 51 float64 is 8 MB, times a few copies for aggregation.
+    assert int(rise) < 500, rise
+
+
+def _npz(tmp_path: Path, **arrays) -> Path:
+    base = {"k2d": K2D, "p3d": P3D * 1000, "wh": np.array(WH)}
+    base.update(arrays)
+    path = tmp_path / "rows.npz"
+    np.savez(path, **{k: v for k, v in base.items() if v is not None})
+    return path
+
+
+@pytest.mark.parametrize("arrays, message", [
+    ({"wh": np.array([0, 1000])}, "wh must be positive finite pixels"),
+    ({"k2d": K2D / 1000}, "normalised"),
+    ({"k2d": K2D + 5000}, "far outside"),
+    ({"seq": np.array(["a", "b"])}, "seq has 2 rows, k2d 4"),
+    ({"k2d": np.concatenate([K2D, np.ones((4, 17, 1))], -1)}, r"k2d must have shape \(N, 17, 2\)"),
+    ({"f": np.array([0.0, 1000.0]), "c": np.array([500.0, 500.0])}, "focal length f must be positive"),
+])
+def test_evaluate_npz_makes_the_checks_lift_makes(tmp_path, arrays, message):
+    path = _npz(tmp_path, **arrays)
+    with pytest.raises(ValueError, match=message):
+        load_rows("npz", path)
+
+
+def test_evaluate_cli_reports_bad_rows_as_an_error(tmp_path):
+    path = _npz(tmp_path, wh=np.array([0, 1000]))
+    res = CliRunner().invoke(main, ["evaluate", "--dataset", "npz", "--data", str(path), "--out", str(tmp_path / "o"),
+                                    "-H", "2", "-K", "1"])
+    assert res.exit_code == 1 and "Error:" in res.output and "wh must be positive" in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+
+
+@pytest.mark.parametrize("image_id", [None, [0], -1, 1.5, "0"])
+def test_coco_results_with_a_bad_image_id(tmp_path, image_id):
+    path = tmp_path / "kp.json"
+    path.write_text(json.dumps([{"image_id": image_id, "keypoints": [10.0, 20.0, 1.0] * 17}]))
+    with pytest.raises(ValueError, match="annotation 0"):
+        KeypointFile(path)
+
+
+def test_predict_keypoint_file_in_normalised_units_is_not_lifted(tmp_path):
+    kp = tmp_path / "kp.npz"
+    np.savez(kp, keypoints=(K2D[:1] / 1000.0)[:, None], layout="h36m")
+    res = CliRunner().invoke(main, ["predict", str(PHOTO), "--out", str(tmp_path / "o"), "--keypoints", str(kp),
+                                    "--no-pictures", "-H", "2"])
+    assert res.exit_code == 0, res.output
+    (person,) = json.loads((tmp_path / "o" / f"{PHOTO.stem}.json").read_text())["frames"][0]["people"]
+    assert person["pose_3d"] is None and "normalised" in person["note"]
+
+
+def test_a_fifo_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "f.jpg"
+    os.mkfifo(fifo)
+    result = {}
+
+    def open_it():
+        try:
+            Media(fifo)
+        except MediaError as exc:
+            result["error"] = str(exc)
+    thread = threading.Thread(target=open_it, daemon=True)
+    thread.start()
+    thread.join(10)
+    assert not thread.is_alive(), "Media() blocked on a FIFO"
+    assert "not a regular file" in result["error"]
+
+
+def test_folder_skips_what_is_not_a_regular_file(tmp_path):
+    (tmp_path / "a.jpg").write_bytes(PHOTO.read_bytes())
+    (tmp_path / "b.jpg").mkdir()
+    media = Media(tmp_path)
+    assert [f.name for f in media] == ["a.jpg"]
+    assert media.skipped == [("b.jpg", "not a regular file")]
+
+
+def test_truncated_image_is_reported(tmp_path):
+    data = PHOTO.read_bytes()
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes(data[:len(data) * 6 // 10])
+    media = Media(cut)
+    (frame,) = list(media)
+    assert frame.truncated and media.truncated[0][0] == "cut.jpg"
+    whole = Media(PHOTO)
+    assert not next(iter(whole)).truncated and whole.truncated == []
+
+
+# ------------------------------------------------------------------ fuzz, one per entry point
+FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32), st.integers(-10 ** 6, 10 ** 6))
+OPTION_NAMES = ("keypoints_2d", "image_size", "hypotheses", "steps", "seed", "batch_size", "visible", "layout",
+                "aggregation", "intrinsics", "joint", "frame", "image", "keypoint")
+
+
+@FUZZ
+@given(scale=st.sampled_from([1e-3, 1.0, 1e4]), shift=numbers, wh=st.tuples(numbers, numbers),
+       hyp=st.one_of(st.none(), st.integers(-2, 4), st.floats(0, 3)), drop=st.integers(0, 17),
+       layout=st.sampled_from(["h36m", "coco", "nope", 3]))
+def test_fuzz_api(model, scale, shift, wh, hyp, drop, layout):
+    k = K2D[:2] * scale + (shift if np.isfinite(shift) else 0)
+    visible = np.ones((2, 17), bool)
+    visible[:, :drop] = False
+    try:
+        out = model.lift(k, wh, hypotheses=hyp, steps=1, visible=visible, layout=layout)
+    except ValueError as exc:
+        assert any(name in str(exc) for name in OPTION_NAMES), str(exc)
+        return
+    assert np.isfinite(out.pose_3d).all() and out.pose_3d.shape == (2, 17, 3)
+
+
+@FUZZ
+@given(doc=st.recursive(st.one_of(st.none(), st.booleans(), numbers, st.text(max_size=3)),
+                        lambda inner: st.one_of(st.lists(inner, max_size=4),
+                                                st.dictionaries(st.sampled_from(["images", "annotations", "image_id",
+                                                                                 "keypoints", "id", "file_name"]),
+                                                                inner, max_size=4)),
+                        max_leaves=20))
+def test_fuzz_keypoint_json(tmp_path, doc):
+    path = tmp_path / "kp.json"
+    path.write_text(json.dumps(doc))
+    try:
+        KeypointFile(path)
+    except ValueError as exc:
+        assert str(path) in str(exc)
+
+
+@FUZZ
+@given(n=st.integers(0, 3), wh=st.tuples(numbers, numbers), k_scale=st.sampled_from([1e-3, 1.0, 100.0]),
+       seq_len=st.integers(0, 4), extra=st.sampled_from([None, "f", "visible"]))
+def test_fuzz_evaluate_npz(tmp_path, n, wh, k_scale, seq_len, extra):
+    arrays = {"k2d": K2D[:n] * k_scale, "p3d": P3D[:n] * 1000, "wh": np.array(wh, float),
+              "seq": np.array(["s"] * seq_len)}
+    if extra == "f":
+        arrays.update(f=np.array([wh[0], 0.0]), c=np.array([1.0, 1.0]))
+    elif extra == "visible":
+        arrays["visible"] = np.ones((n, 17))
+    path = _npz(tmp_path, **arrays)
+    try:
+        rows, _ = load_rows("npz", path)
+    except ValueError as exc:
+        assert str(path) in str(exc)
+        return
+    assert len(rows["k2d"]) == n > 0
