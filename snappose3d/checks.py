@@ -42,20 +42,25 @@ def array(name: str, value, shape: tuple, dtype=np.float64) -> np.ndarray:
     return a
 
 
+def pairs(name: str, value, frames: int, unit: str = "(x, y) px") -> np.ndarray:
+    """One pair of numbers for every frame, or one per frame: (2,) or (N, 2) -> (N, 2) float64."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be {unit} or one per frame, got {value!r}") from exc
+    if a.shape not in ((2,), (frames, 2)):
+        raise ValueError(f"{name} must be {unit} or ({frames}, 2), got shape {a.shape}")
+    return np.broadcast_to(a, (frames, 2)).copy()
+
+
 def image_sizes(wh, frames: int, name: str = "image_size") -> np.ndarray:
     """(w, h) or (N, 2) image sizes in pixels -> (N, 2) float64, every one finite and positive."""
-    try:
-        a = np.asarray(wh, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be (width, height) px or one per frame, got {wh!r}") from exc
-    if a.shape not in ((2,), (frames, 2)):
-        raise ValueError(f"{name} must be (width, height) px or ({frames}, 2), got shape {a.shape}")
-    a = np.broadcast_to(a, (frames, 2))
+    a = pairs(name, wh, frames, "(width, height) px")
     bad = ~(np.isfinite(a) & (a > 0)).all(1)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(f"{name} must be positive finite pixels, got {a[i].tolist()} (frame {i})")
-    return a.copy()
+    return a
 
 
 def keypoints(k2d: np.ndarray, wh: np.ndarray, visible: np.ndarray) -> None:
@@ -89,13 +94,7 @@ def intrinsics(f, c, frames: int) -> tuple[np.ndarray, np.ndarray]:
     """Focal lengths and principal points, (2,) or (N, 2) px each -> (N, 2), (N, 2); f > 0."""
     out = []
     for name, v in (("focal length f", f), ("principal point c", c)):
-        try:
-            a = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name} must be (x, y) px, got {v!r}") from exc
-        if a.shape not in ((2,), (frames, 2)):
-            raise ValueError(f"{name} must be (x, y) px or ({frames}, 2), got shape {a.shape}")
-        a = np.broadcast_to(a, (frames, 2)).copy()
+        a = pairs(name, v, frames)
         if not np.isfinite(a).all():
             raise ValueError(f"{name} must be finite, got {a[~np.isfinite(a).all(1)][0].tolist()}")
         if name.startswith("focal") and (a <= 0).any():
