@@ -230,3 +230,24 @@ def test_fuzz_evaluate_npz(tmp_path, n, wh, k_scale, seq_len, extra):
         assert str(path) in str(exc)
         return
     assert len(rows["k2d"]) == n > 0
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(frames=st.integers(0, 2), people=st.integers(1, 2), joints=st.sampled_from([17, 33, 5]),
+       last=st.sampled_from([2, 3, 4]), scale=st.sampled_from([1e-3, 1.0, 1e5]), nan=st.booleans())
+def test_fuzz_predict_keypoint_npz(tmp_path_factory, frames, people, joints, last, scale, nan):
+    tmp = tmp_path_factory.mktemp("fuzz")
+    rng = np.random.default_rng(frames * 100 + people * 10 + joints)
+    kp = rng.uniform(0, 500, (frames, people, joints, last)) * scale
+    if nan and kp.size:
+        kp.flat[0] = np.nan
+    np.savez(tmp / "kp.npz", keypoints=kp)
+    res = CliRunner().invoke(main, ["predict", str(PHOTO), "--out", str(tmp / "o"), "--keypoints", str(tmp / "kp.npz"),
+                                    "--no-pictures", "-H", "2", "-K", "1"])
+    assert res.exit_code in (0, 1), res.output
+    if res.exit_code == 1:
+        assert res.output.startswith("Error:") and isinstance(res.exception, SystemExit), res.output
+        return
+    doc = json.loads((tmp / "o" / f"{PHOTO.stem}.json").read_text())
+    for person in doc["frames"][0]["people"]:  # lifted, or not lifted with the reason
+        assert (person["pose_3d"] is None) == (person["note"] is not None)

@@ -73,12 +73,14 @@ class Roi:
 
 
 class BlazePose:
-    """MediaPipe's BlazePose (full model), every person of an image in one detector pass.
+    """MediaPipe's BlazePose (full model): :meth:`detect` the people of an image (or of a
+    region of it, :meth:`align`), then the :meth:`landmarks` of each.
 
     The detector was trained to find the most prominent person: with a large person in
     view it often scores a smaller one below threshold (the woman of the bundled Pose2Sim
-    photo scores 0.06 beside the man, 0.97 alone), so a single pass finds everybody only
-    when people are of similar size.
+    photo scores 0.06 beside the man, 0.97 alone), so one pass over a whole image finds
+    everybody only when people are of similar size; ``detect.BlazePoseDetector`` finds
+    people with YOLOX and uses this detector only to align each of them.
 
     ``min_confidence`` is both MediaPipe thresholds: a detection's minimum score and the
     landmark model's pose flag a person needs (``min_detection_confidence`` and
