@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import checks
+from .camera import estimate_translation
 
 AGGREGATIONS = ("average", "median", "random", "best_pose", "best_joint", "reprojection")
 SHORT_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
@@ -41,26 +42,6 @@ def best_joint(h: np.ndarray, gt: np.ndarray) -> np.ndarray:
     err = np.linalg.norm(h - gt[:, None], axis=-1)  # (N, H, J)
     pick = np.argmin(np.nan_to_num(err, nan=np.inf), axis=1)  # (N, J)
     return np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
-
-
-def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
-                         visible: np.ndarray | None = None) -> np.ndarray:
-    """Camera-frame translation (N, 3) placing root-relative ``pose`` (N, J, 3) so that its
-    pinhole projection best matches pixels ``uv`` (N, J, 2), by linear least squares
-    (the constraint x + tx = a (z + tz), a = (u - cx) / fx, per joint and axis). Joints
-    that ``visible`` (N, J) hides take no part (their ``uv`` may be NaN)."""
-    vis = np.ones(uv.shape[:2], bool) if visible is None else np.asarray(visible, bool)
-    a = np.where(vis[..., None], (np.where(vis[..., None], uv, 0.0) - c) / f, 0.0)  # (N, J, 2)
-    n, j = pose.shape[:2]
-    rows = np.zeros((n, j, 2, 3))
-    rows[..., 0, 0] = 1.0
-    rows[..., 1, 1] = 1.0
-    rows[..., :, 2] = -a
-    rows *= vis[..., None, None]
-    rhs = (a * pose[..., 2:3] - pose[..., :2]) * vis[..., None]
-    A = rows.reshape(n, 2 * j, 3)
-    b = rhs.reshape(n, 2 * j)
-    return np.linalg.solve(np.swapaxes(A, 1, 2) @ A, (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
 
 
 def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,

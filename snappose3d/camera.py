@@ -127,6 +127,43 @@ def assumed_intrinsics(wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.broadcast_to(focal, wh.shape).copy(), wh / 2
 
 
+def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
+                         visible: np.ndarray | None = None) -> np.ndarray:
+    """Camera-frame translation (N, 3) placing root-relative ``pose`` (N, J, 3) so that its
+    pinhole projection best matches pixels ``uv`` (N, J, 2), by linear least squares
+    (the constraint x + tx = a (z + tz), a = (u - cx) / fx, per joint and axis). Joints
+    that ``visible`` (N, J) hides take no part (their ``uv`` may be NaN)."""
+    vis = np.ones(uv.shape[:2], bool) if visible is None else np.asarray(visible, bool)
+    a = np.where(vis[..., None], (np.where(vis[..., None], uv, 0.0) - c) / f, 0.0)  # (N, J, 2)
+    n, j = pose.shape[:2]
+    rows = np.zeros((n, j, 2, 3))
+    rows[..., 0, 0] = 1.0
+    rows[..., 1, 1] = 1.0
+    rows[..., :, 2] = -a
+    rows *= vis[..., None, None]
+    rhs = (a * pose[..., 2:3] - pose[..., :2]) * vis[..., None]
+    A = rows.reshape(n, 2 * j, 3)
+    b = rhs.reshape(n, 2 * j)
+    return np.linalg.solve(np.swapaxes(A, 1, 2) @ A, (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
+
+
+def root_position(pose: np.ndarray, hypotheses: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
+                  visible: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Where the root is in the camera frame (m): the translation that places the lifted
+    ``pose`` (N, J, 3, root-relative) on its 2D joints ``uv`` (N, J, 2) px through the
+    intrinsics ``f``, ``c`` ((2,) or (N, 2) px), and its standard deviation (N, 3) over the
+    translations that place each of the ``hypotheses`` (N, H, J, 3) alike. Depth comes from
+    the pose's size against its 2D size, so an error in the lifted bone lengths or in the
+    focal length scales it."""
+    n, hyp, j = hypotheses.shape[:3]
+    f, c = (np.broadcast_to(np.asarray(v, dtype=np.float64), (n, 2))[:, None] for v in (f, c))
+    root = estimate_translation(pose, uv, f, c, visible)
+    rep = (np.repeat(a, hyp, axis=0) for a in (uv, f, c))
+    vis = None if visible is None else np.repeat(np.asarray(visible, bool), hyp, axis=0)
+    each = estimate_translation(hypotheses.reshape(n * hyp, j, 3), *rep, vis).reshape(n, hyp, 3)
+    return root, each.std(axis=1)
+
+
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotations taking unit vectors a (n, 3) onto b (n, 3), about a x b
     (Rodrigues; a and b must not be opposite)."""

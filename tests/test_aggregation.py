@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from snappose3d import aggregation as agg
+from snappose3d.camera import estimate_translation
 
 
 def test_average_median_hand_case():
@@ -41,7 +42,7 @@ def test_reprojection_picks_joints_that_match_the_image():
     err = np.linalg.norm(out - gt, axis=-1)
     assert np.mean(err < 1e-9) > 0.8  # most joints come from the exact hypothesis
     assert err.mean() < np.linalg.norm(agg.average(h) - gt, axis=-1).mean()
-    t = agg.estimate_translation(gt, uv, f, c)
+    t = estimate_translation(gt, uv, f, c)
     np.testing.assert_allclose(t, [[0.2, -0.1, 4.0]] * 2, atol=1e-9)
 
 

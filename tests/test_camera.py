@@ -58,3 +58,24 @@ def test_screen_normalisation():
 def test_missing_camera_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="cameras.pkl"):
         load_h36m_cameras(tmp_path / "cameras.pkl")
+
+
+def test_root_position_recovers_a_projected_pose_and_its_spread():
+    from snappose3d.camera import root_position
+
+    rng = np.random.default_rng(3)
+    pose = rng.normal(0, 0.3, (2, 17, 3))
+    pose -= pose[:, :1]
+    truth = np.array([[0.4, -0.3, 4.0], [-1.0, 0.2, 7.5]])
+    f, c = np.array([1100.0, 1090.0]), np.array([512.0, 500.0])
+    placed = pose + truth[:, None]
+    uv = placed[..., :2] / placed[..., 2:3] * f + c  # pinhole, by hand
+    same = np.repeat(pose[:, None], 4, axis=1)
+    root, spread = root_position(pose, same, uv, f, c)
+    np.testing.assert_allclose(root, truth, atol=1e-9)
+    np.testing.assert_allclose(spread, 0.0, atol=1e-9)
+    # A hypothesis 10 % larger is placed 10 % farther (depth from size): the spread of two
+    # such hypotheses in z is half their depth difference.
+    scaled = np.stack([pose, pose * 1.1], axis=1)
+    _, spread = root_position(pose, scaled, uv, f, c)
+    np.testing.assert_allclose(spread[:, 2], 0.05 * truth[:, 2], rtol=0.02)

@@ -239,7 +239,9 @@ def reference_rows(path: str | Path) -> dict[str, np.ndarray]:
     ``visible`` (N, 17), ``p3d`` (N, 17, 3) metres, the triangulated landmarks in that
     view's camera frame, root-relative, NaN outside SHARED_JOINTS; ``baseline_3d`` (N, 17, 3)
     MediaPipe's world landmarks of that view (its own metric 3D, hip-centred), NaN likewise;
-    ``wh``, ``f``, ``c`` (N, 2); ``group`` and ``seq`` the view's name."""
+    ``wh``, ``f``, ``c`` (N, 2); ``group`` and ``seq`` the view's name; ``frame`` and
+    ``person`` the indices of the row; ``root_camera`` (N, 3) metres, the triangulated
+    pelvis in that view's camera frame."""
     from ..skeleton import convert, convert_scores
 
     ref = load_reference(path)
@@ -266,4 +268,6 @@ def reference_rows(path: str | Path) -> dict[str, np.ndarray]:
             "p3d": rel[keep].astype(np.float32), "baseline_3d": base[keep],
             "wh": wh[view].astype(np.float32), "f": np.stack([cams[names[i]].f for i in view]),
             "c": np.stack([cams[names[i]].c for i in view]), "group": np.asarray(names)[view],
-            "seq": np.asarray(names)[view], "frame": np.broadcast_to(np.arange(f)[:, None, None], (f, p, v))[keep]}
+            "seq": np.asarray(names)[view], "frame": np.broadcast_to(np.arange(f)[:, None, None], (f, p, v))[keep],
+            "person": np.broadcast_to(np.arange(p)[None, :, None], (f, p, v))[keep],
+            "root_camera": p3d[..., 0, :][keep]}

@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import aggregation as agg
 from .. import checks
-from ..camera import lifter_inputs, rotate_rows
+from ..camera import assumed_intrinsics, lifter_inputs, root_position, rotate_rows
 from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
@@ -24,14 +24,23 @@ DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
 
 @dataclass(frozen=True)
 class LiftResult:
-    """Lifted poses; 3D in metres, camera frame (x right, y down, z forward), root-relative."""
+    """Lifted poses; 3D in metres, camera frame (x right, y down, z forward), root-relative,
+    and where the root is in that frame (``root_camera``, :func:`camera.root_position`, with
+    the intrinsics given or, without them, ``camera.ASSUMED_FOV_DEG``)."""
 
     pose_3d: np.ndarray  # (N, 17, 3)
     hypotheses: np.ndarray  # (N, H, 17, 3)
     joint_std: np.ndarray  # (N, 17) metres
     confidence: np.ndarray  # (N,) mean per-coordinate variance, m^2 (lower = surer)
     visible: np.ndarray  # (N, 17) bool: the joints the lifter saw
+    root_camera: np.ndarray  # (N, 3) metres: the root (pelvis) in the camera frame
+    root_camera_std: np.ndarray  # (N, 3) metres: its spread over the hypotheses
     joint_names: tuple[str, ...] = JOINT_NAMES
+
+    @property
+    def pose_3d_camera(self) -> np.ndarray:
+        """(N, 17, 3) metres: the pose placed in the camera frame."""
+        return self.pose_3d + self.root_camera[:, None]
 
 
 class LifterRuntime(Protocol):
@@ -134,8 +143,10 @@ class SnapPose3D:
                                         visible=None if vis.all() else vis, **crops)
         hyps = rotate_rows(hyps, rot)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
+        fr, cr = (f, c) if f is not None else assumed_intrinsics(np.array([w, h]))
+        root, root_std = root_position(pose, hyps, k2d, fr, cr, vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
-                          confidence=agg.confidence(hyps), visible=vis)
+                          confidence=agg.confidence(hyps), visible=vis, root_camera=root, root_camera_std=root_std)
 
     @property
     def input_norm(self) -> str:
