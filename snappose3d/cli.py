@@ -1,7 +1,9 @@
 """The ``snappose3d`` command line."""
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import click
@@ -22,10 +24,19 @@ def _sampling_options(command):
     return command
 
 
+def _terminated(signum, frame) -> None:
+    # SIGTERM unwinds like Ctrl-C: temporaries are removed and a video's .partial JSON is kept.
+    raise SystemExit(128 + signum)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="snappose3d")
-def main() -> None:
+@click.pass_context
+def main(ctx: click.Context) -> None:
     """snappose3d: single-frame 3D human pose estimation by diffusion (SnapPose3D)."""
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminated)
+        ctx.call_on_close(lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL))
 
 
 @main.command()
@@ -36,28 +47,34 @@ def main() -> None:
               help="train.data = mocap or mixed: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
                    "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
-@click.option("--resume", is_flag=True, help="Continue the run in --out from its state.pt.")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its state.pt (an error if it has none).")
+@click.option("--overwrite", is_flag=True,
+              help="Replace the run already in --out (its state, log and checkpoints); without it, or --resume, "
+                   "a folder that holds a run is an error.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Where the placed mocap is cached (default $SNAPPOSE3D_CACHE or ~/.cache/snappose3d).")
-@click.option("--max-steps", type=int, default=None, help="Stop after this many optimiser steps (smoke runs).")
+@click.option("--max-steps", type=click.IntRange(min=1), default=None,
+              help="Stop after this many optimiser steps (smoke runs).")
 @click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Fine-tune: start from this checkpoint's weights (new tensors keep their initialisation).")
 @click.option("--backbone-weights", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="Image models: an official pose-HRNet state dict (e.g. pose_hrnet_w32_256x192.pth) for the backbone.")
 @click.option("--bandai", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="train.data = mixed: the Bandai Namco motion folder (default: bandai_motion_1 beside --data).")
-def train(config_name: str, data: Path, out: Path, resume: bool, cache_dir: Path | None, max_steps: int | None,
-          init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
+def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool, cache_dir: Path | None,
+          max_steps: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
     """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
     an image dataset's train split."""
     from .models.config import load_config
     from .training.trainer import train as run
 
+    if resume and overwrite:
+        raise click.ClickException("--resume continues the run in --out, --overwrite replaces it: give one of them")
     try:
         cfg = load_config(config_name)
         run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init,
-            backbone_weights=backbone_weights, bandai=bandai)
-    except (FileNotFoundError, ValueError) as exc:
+            backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite)
+    except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
 
 
@@ -93,6 +110,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
              hidden_baseline: Path | None, cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
+    from .files import FolderLock
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
     from .models.checkpoint import load_lifter
 
@@ -104,18 +122,19 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     if any(not 1 <= k < NUM_JOINTS for k in hidden):
         raise click.BadParameter(f"each count must be between 1 and {NUM_JOINTS - 1}", param_hint="--hidden-joints")
     try:
-        if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
-            twin = DEFAULT_TWIN_WEIGHTS
-        lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
-        twin_lifter = load_lifter(twin) if twin is not None else None
-        baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
-        rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
-        frames = rows.get("frames")
-        res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
-                  baseline, frames)
-    except (FileNotFoundError, ValueError) as exc:
+        with FolderLock(out):  # one run at a time into --out, taken before the minutes of sampling
+            if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
+                twin = DEFAULT_TWIN_WEIGHTS
+            lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
+            twin_lifter = load_lifter(twin) if twin is not None else None
+            baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
+            rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
+            frames = rows.get("frames")
+            res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
+                      baseline, frames)
+            write(res, report, out)
+    except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
-    write(res, report, out)
     click.echo(markdown(res, report))
     click.echo(f"wrote {out}/results.json, results.md and figures ({res['frames']} frames, "
                f"{res['seconds_sampling']:.0f} s sampling)")
@@ -146,7 +165,7 @@ def render_synthetic(data: Path, out: Path, split: str, subjects: str, stride: i
                                  param_hint="--subjects")
     try:
         path = render_dataset(data, out, names, split, stride, scale=scale, seed=seed, cache_dir=cache_dir)
-    except (FileNotFoundError, ValueError) as exc:
+    except (OSError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     click.echo(f"wrote {path}")
 
@@ -163,34 +182,36 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 
     import numpy as np
 
+    from .files import AtomicFile, FolderLock, write_atomic
     from .inference.api import SnapPose3D
     from .inference.figures import save_panels
     from .metrics import mpjpe
 
     sample = np.load(Path(__file__).resolve().parent / "assets" / "demo_h36m.npz")
     try:
-        model = SnapPose3D.load(checkpoint)
-    except (FileNotFoundError, ValueError) as exc:
+        with FolderLock(out):
+            model = SnapPose3D.load(checkpoint)
+            k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
+            cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
+            results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed,
+                                  intrinsics=(cams[i, :2], cams[i, 2:])) for i in range(len(k2d))]
+            pose = np.concatenate([r.pose_3d for r in results])
+            hyps = np.concatenate([r.hypotheses for r in results])
+            err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)
+            frames = [{"label": labels[i], "image_size": sizes[i].tolist(), "keypoints_2d": k2d[i].tolist(),
+                       "pose_3d": pose[i].round(5).tolist(), "hypotheses": hyps[i].round(5).tolist(),
+                       "joint_std": results[i].joint_std[0].round(5).tolist(),
+                       "confidence": float(results[i].confidence[0]), "mpjpe_mm_vs_ground_truth": float(err[i])}
+                      for i in range(len(k2d))]
+            units = {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
+                     "confidence": "m^2, mean per-coordinate variance over hypotheses"}
+            doc = {"joint_names": list(results[0].joint_names), "units": units,
+                   "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
+            write_atomic(out / "demo.json", json.dumps(doc, indent=1))
+            with AtomicFile(out / "demo.png") as tmp:
+                save_panels(tmp, k2d, sizes, pose, hyps, sample["pose_3d"], labels)
+    except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
-    k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
-    cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
-    results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed,
-                          intrinsics=(cams[i, :2], cams[i, 2:])) for i in range(len(k2d))]
-    pose = np.concatenate([r.pose_3d for r in results])
-    hyps = np.concatenate([r.hypotheses for r in results])
-    err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)
-    out.mkdir(parents=True, exist_ok=True)
-    frames = [{"label": labels[i], "image_size": sizes[i].tolist(), "keypoints_2d": k2d[i].tolist(),
-               "pose_3d": pose[i].round(5).tolist(), "hypotheses": hyps[i].round(5).tolist(),
-               "joint_std": results[i].joint_std[0].round(5).tolist(),
-               "confidence": float(results[i].confidence[0]), "mpjpe_mm_vs_ground_truth": float(err[i])}
-              for i in range(len(k2d))]
-    units = {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
-             "confidence": "m^2, mean per-coordinate variance over hypotheses"}
-    doc = {"joint_names": list(results[0].joint_names), "units": units,
-           "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
-    (out / "demo.json").write_text(json.dumps(doc, indent=1))
-    save_panels(out / "demo.png", k2d, sizes, pose, hyps, sample["pose_3d"], labels)
     for f in frames:
         click.echo(f"{f['label']}: MPJPE {f['mpjpe_mm_vs_ground_truth']:.1f} mm, confidence {f['confidence']:.2e} m^2")
     click.echo(f"wrote {out / 'demo.json'} and {out / 'demo.png'}")
@@ -209,7 +230,7 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 
     try:
         path = export_onnx(load_lifter(checkpoint or DEFAULT_WEIGHTS), onnx_path)
-    except (FileNotFoundError, ValueError) as exc:
+    except (OSError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     click.echo(f"wrote {path}")
 
@@ -235,6 +256,7 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
             hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int, batch_frames: int,
             min_visibility: float, pictures: bool) -> None:
     """3D poses of the people in SOURCE: an image, a folder of images or a video."""
+    from .files import FolderLock
     from .inference.api import SnapPose3D
     from .inference.detect import BlazePoseDetector, KeypointFile
     from .inference.media import Media
@@ -244,13 +266,14 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
         raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
     try:
         media = Media(source)
-        model = SnapPose3D.load(checkpoint)
-        detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
-        try:
-            summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
-                          min_visibility=min_visibility)
-        finally:
-            detector.close()
+        with FolderLock(out):  # taken first, so that a second run into --out fails at once
+            model = SnapPose3D.load(checkpoint)
+            detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
+            try:
+                summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames,
+                              pictures, min_visibility=min_visibility)
+            finally:
+                detector.close()
     except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; LiteRT raises RuntimeError
         raise click.ClickException(str(exc)) from exc
     click.echo(f"{summary.frames} frame(s), {summary.people} people found, {summary.lifted} lifted")

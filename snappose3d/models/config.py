@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +24,16 @@ CLIP_M = 1.5
 ONNX_CONFIG_KEY = "snappose3d_config"  # the metadata entry of an ONNX export that holds its config
 IMAGE_LEVELS = 4  # HRNet strides 4, 8, 16, 32: the paper's L
 CONTEXT_CHANNELS = {"pose": 1, "image": IMAGE_LEVELS, "both": 1 + IMAGE_LEVELS}
+
+
+def _check_number(name: str, value, rule: str, ok) -> None:
+    """Config field ``name`` must be a number (not a bool) for which ``ok`` holds; ``rule`` says so in words."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not ok(value):
+        raise ValueError(f"{name} must be {rule}, not {value!r}")
+
+
+def _at_least(name: str, value, low: int) -> None:
+    _check_number(name, value, f"an integer >= {low}", lambda v: isinstance(v, numbers.Integral) and v >= low)
 
 
 @dataclass(frozen=True)
@@ -65,6 +76,11 @@ class ModelConfig:
     prediction_type: str = "epsilon"
 
     def __post_init__(self) -> None:
+        for name in ("num_joints", "dim", "p2c_layers", "p2c_heads", "j2j_layers", "j2j_heads", "train_timesteps"):
+            _at_least(f"model.{name}", getattr(self, name), 1)
+        _check_number("model.mlp_ratio", self.mlp_ratio, "> 0", lambda v: v > 0)
+        _check_number("model.dropout", self.dropout, "in [0, 1)", lambda v: 0 <= v < 1)
+        _check_number("model.pose_scale", self.pose_scale, "> 0", lambda v: v > 0)
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"model.input_norm must be one of {', '.join(INPUT_NORMS)}, not {self.input_norm!r}")
         if self.prediction_type not in ("epsilon", "sample"):
@@ -135,12 +151,18 @@ class TrainConfig:
     workers: int = 2  # data-loader processes reading and cropping images
 
     def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "frame_stride", "val_every", "val_frames", "val_hypotheses", "val_steps",
+                     "samples_per_epoch"):
+            _at_least(f"train.{name}", getattr(self, name), 1)
+        for name in ("warmup_steps", "hide_max_joints", "seed", "threads", "workers"):
+            _at_least(f"train.{name}", getattr(self, name), 0)
+        _check_number("train.lr", self.lr, "> 0", lambda v: v > 0)
+        _check_number("train.lr_decay", self.lr_decay, "in (0, 1]", lambda v: 0 < v <= 1)
+        _check_number("train.hide_fraction", self.hide_fraction, "in [0, 1]", lambda v: 0 <= v <= 1)
         if self.data not in ("mocap", "mixed", "images"):
             raise ValueError(f"train.data must be 'mocap', 'mixed' or 'images', not {self.data!r}")
         if self.samples_per_epoch < self.batch_size:
             raise ValueError("train.samples_per_epoch must be at least one batch")
-        if not 0.0 <= self.hide_fraction <= 1.0:
-            raise ValueError(f"train.hide_fraction must be in [0, 1], got {self.hide_fraction}")
         if self.hide_max_joints < 0 or (self.hide_fraction > 0) != (self.hide_max_joints > 0):
             raise ValueError("train.hide_fraction and train.hide_max_joints must both be set (> 0) or both be 0")
 
@@ -176,6 +198,11 @@ class Config:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
+        if not isinstance(d, dict):
+            raise ValueError(f"bad config: expected a table (JSON object), not a {type(d).__name__}")
+        for section in ("model", "train", "synthesis"):
+            if not isinstance(d.get(section, {}), dict):
+                raise ValueError(f"bad config: [{section}] must be a table, not a {type(d[section]).__name__}")
         try:
             return cls(name=d.get("name", "unnamed"), model=ModelConfig(**d.get("model", {})),
                        train=TrainConfig(**d.get("train", {})),

@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..files import AtomicFile, make_folder
 from .config import ONNX_CONFIG_KEY
 from .lifter import Lifter
 
@@ -81,22 +82,25 @@ def export_onnx(lifter: Lifter, path: str | Path, opset: int = 17, *, rewrite_at
     if lifter.image_context is not None:
         raise ValueError("only pose-only lifters are exported: an image model's backbone and DCE run in torch")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     j = lifter.config.model.num_joints
     visible = torch.ones(4, j, dtype=torch.bool)
     visible[0, 0] = not lifter.config.model.visibility  # trace the masked branch where the model has one
     args = (torch.zeros(4, j, 2), visible, torch.zeros(4, j, 3), torch.full((4,), 10, dtype=torch.int64))
     step = _Step(lifter, rewrite_attention).eval()
-    # Traced with grad mode on: under no_grad torch picks its fused encoder kernel, which ONNX lacks.
-    # The masked branch of encode_context is traced for visibility models; it also serves
-    # frames that hide nothing.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        torch.onnx.export(step, args, str(path), input_names=list(ONNX_INPUTS), output_names=["pred"],
-                          opset_version=opset, dynamic_axes={n: {0: "n"} for n in ONNX_INPUTS + ("pred",)},
-                          dynamo=False)
-    model = onnx.load(str(path))
-    entry = model.metadata_props.add()
-    entry.key, entry.value = ONNX_CONFIG_KEY, json.dumps(lifter.config.to_dict())
-    onnx.save(model, str(path))
+    # Written under a temporary name and renamed when complete: an earlier export at path
+    # stays whole until the new one is (AtomicFile).
+    with AtomicFile(path) as tmp:
+        # Traced with grad mode on: under no_grad torch picks its fused encoder kernel, which ONNX lacks.
+        # The masked branch of encode_context is traced for visibility models; it also serves
+        # frames that hide nothing.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            torch.onnx.export(step, args, str(tmp), input_names=list(ONNX_INPUTS), output_names=["pred"],
+                              opset_version=opset, dynamic_axes={n: {0: "n"} for n in ONNX_INPUTS + ("pred",)},
+                              dynamo=False)
+        model = onnx.load(str(tmp))
+        entry = model.metadata_props.add()
+        entry.key, entry.value = ONNX_CONFIG_KEY, json.dumps(lifter.config.to_dict())
+        onnx.save(model, str(tmp))
     return path

@@ -7,16 +7,19 @@ data-loader processes and a pose-only model reads the annotations alone.
 
 Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process takes a
 disjoint share of every batch through torch DDP (gloo: training runs on the CPU). Rank 0
-writes the run folder: ``config.json``, ``log.csv`` (one row a epoch),
+holds the run folder's lock and writes it: ``config.json``, ``log.csv`` (one row a epoch),
 ``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
-(model, optimiser, epoch, step, best) for ``--resume``. Every epoch draws its frames,
-flips and noise from generators seeded by (seed, epoch, rank), so a resumed run repeats
-what an uninterrupted one would have done.
+(model, optimiser, epoch, step, best, config) for ``--resume``, each replaced whole
+(:mod:`snappose3d.files`), the state last. Every epoch draws its frames, flips and noise
+from generators seeded by (seed, epoch, rank), so a resumed run repeats what an
+uninterrupted one would have done.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import io
 import json
 import os
 import time
@@ -31,14 +34,19 @@ from tqdm import tqdm
 from ..camera import lifter_inputs, rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.synthesis import PoseStream
+from ..files import FolderLock, write_atomic
 from ..metrics import mpjpe
-from ..models.checkpoint import load_training_state, save_training_state, save_weights
+from ..models.checkpoint import check_tensors, load_training_state, save_training_state, save_weights
 from ..models.config import Config, ModelConfig
 from ..models.lifter import Lifter
 from ..skeleton import FLIP_PERM, flip_joints, hide_random_joints
 
 VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
 LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
+# A folder holding any of these holds a run: a new run there needs overwrite.
+RUN_FILES = ("state.pt", "log.csv", "last.safetensors", "best.safetensors")
+# The settings a resumed run may change (a longer run, another machine); any other is an error.
+RESUMABLE_CHANGES = ("train.epochs", "train.threads", "train.workers")
 
 
 def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
@@ -155,9 +163,11 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     mask token) keep their initialisation and are returned. Model settings other than
     ``visibility`` must agree (a model trained for another target or scale would load
     silently wrong); shape mismatches are errors too."""
-    from ..models.checkpoint import load_state, read_metadata
+    from ..models.checkpoint import load_state, read_config
 
-    raw = json.loads(read_metadata(path)["config"]).get("model", {})
+    raw = read_config(path).get("model", {})
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: bad config: [model] must be a table, not a {type(raw).__name__}")
     try:  # through ModelConfig, so that JSON lists compare equal to tuples and old files get defaults
         theirs = {k: v for k, v in dataclasses.asdict(ModelConfig(**raw)).items() if k in raw}
     except (TypeError, ValueError) as exc:
@@ -207,9 +217,14 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_steps: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
-          stream: PoseStream | None = None) -> Lifter:
+          stream: PoseStream | None = None, overwrite: bool = False) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
+    ``resume`` continues the run in ``out`` from its state.pt (an error if there is none,
+    or if it does not fit ``config``: only ``train.epochs``, ``threads`` and ``workers``
+    may change); without it, a folder that already holds a run (a state, a log or a
+    checkpoint) is an error unless ``overwrite``, which deletes that run first. Rank 0
+    holds the folder's lock (:class:`snappose3d.files.FolderLock`) for the whole run.
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
     ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
@@ -217,18 +232,55 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``);
     ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``arrays``, for tests).
     """
+    if resume and overwrite:
+        raise ValueError("resume continues the run in the folder, overwrite replaces it: choose one")
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("gloo")  # the model and batches stay on the CPU
     rank = dist.get_rank() if world > 1 else 0
+    if resume:
+        _require_state(Path(out))  # before the lock creates the folder; checked again under it
+    with FolderLock(out) if rank == 0 else contextlib.nullcontext():
+        return _train(config, data, Path(out), resume, overwrite, cache_dir, arrays, max_steps, init,
+                      backbone_weights, bandai, stream, world, rank)
+
+
+def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, arrays, max_steps, init,
+           backbone_weights, bandai, stream, world: int, rank: int) -> Lifter:
     tc = config.train
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
-    out = Path(out)
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        for stale in out.glob(".*.tmp*"):  # a write cut by a kill: the file it was replacing is intact
-            stale.unlink()
+    state_path = out / "state.pt"
+    st = _resume_state(config, out) if resume else None
+    old_run = _old_run(out, overwrite) if not resume and rank == 0 else []
+
+    torch.manual_seed(tc.seed)
+    lifter = Lifter(config)
+    if init is not None and not resume:
+        fresh = load_initial_weights(lifter, init)
+        if rank == 0:
+            print(f"initialised from {init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
+    if backbone_weights is not None:
+        if lifter.image_context is None:
+            raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
+        from ..models.backbone import load_official_hrnet
+        load_official_hrnet(lifter.image_context.backbone, backbone_weights)
+    elif config.model.uses_image and config.model.backbone_frozen and init is None and not resume:
+        raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
+                         "or --init): frozen at its random initialisation it would give meaningless features; "
+                         "set model.backbone_frozen = false to train it from scratch")
+    opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
+    start_epoch, best, step = 0, float("inf"), 0
+    if st is not None:
+        check_tensors(st["model"], lifter.state_dict(), state_path)
+        try:
+            lifter.load_state_dict(st["model"])
+            opt.load_state_dict(st["optimizer"])
+            start_epoch, best, step = int(st["epoch"]) + 1, float(st["best"]), int(st["step"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{state_path}: the training state does not fit the config ({exc})") from exc
+
+    # The data comes after every check on the run folder and the model: those fail in seconds.
     image_frames = []
     if arrays is None and tc.data == "images":
         arrays, image_frames = prepare_image_arrays(config, data)
@@ -244,35 +296,14 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
         val_frames = image_frames[1].subset(val_idx - arrays["n_train"])
     x_all, y_all, frame = arrays["x"], arrays["y"], arrays["frame"]
 
-    torch.manual_seed(tc.seed)
-    lifter = Lifter(config)
-    if init is not None and not (resume and (out / "state.pt").is_file()):
-        fresh = load_initial_weights(lifter, init)
-        if rank == 0:
-            print(f"initialised from {init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
-    if backbone_weights is not None:
-        if lifter.image_context is None:
-            raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
-        from ..models.backbone import load_official_hrnet
-        load_official_hrnet(lifter.image_context.backbone, backbone_weights)
-    elif config.model.uses_image and config.model.backbone_frozen and init is None and not resume:
-        raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
-                         "or --init): frozen at its random initialisation it would give meaningless features; "
-                         "set model.backbone_frozen = false to train it from scratch")
-    opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
-    start_epoch, best, step = 0, float("inf"), 0
-    state_path = out / "state.pt"
-    if resume and state_path.is_file():
-        st = load_training_state(state_path)
-        lifter.load_state_dict(st["model"])
-        opt.load_state_dict(st["optimizer"])
-        start_epoch, best, step = st["epoch"] + 1, st["best"], st["step"]
-        if rank == 0:
+    if rank == 0:
+        for name in old_run:  # overwrite: deleted only now, once the new run has its data and model
+            (out / name).unlink(missing_ok=True)
+        write_atomic(out / "config.json", json.dumps(config.to_dict(), indent=2))
+        if st is not None:
             _truncate_log(out / "log.csv", start_epoch)
-    elif rank == 0:
-        (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
-        with (out / "log.csv").open("w", newline="") as fh:
-            csv.writer(fh).writerow(LOG_FIELDS)
+        else:
+            write_atomic(out / "log.csv", _csv_line(LOG_FIELDS))
     model = DistributedDataParallel(lifter) if world > 1 else lifter
     per_rank = max(1, tc.batch_size // world)
 
@@ -338,13 +369,13 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
             if val < best:
                 best = val
                 save_weights(lifter, out / "best.safetensors", meta)
+            _append_log(out / "log.csv", [f"{v:.6g}" if isinstance(v, float) else v for v in row])
+            # The state comes last: it commits the epoch. A kill before it redoes this epoch on
+            # resume, which drops the log rows past the saved state, so that the log holds every
+            # epoch once (each file itself is replaced whole, never torn).
             save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
-                                             "epoch": epoch, "best": best,
-                                             "step": step})
-            # The log row comes last: a kill before it redoes this epoch on resume, and the
-            # resume drops rows past the saved state, so the log never holds an epoch twice.
-            with (out / "log.csv").open("a", newline="") as fh:
-                csv.writer(fh).writerow([f"{v:.6g}" if isinstance(v, float) else v for v in row])
+                                             "epoch": epoch, "best": best, "step": step,
+                                             "config": config.to_dict()})
             print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
                   f"({row[5]:.0f} samples/s)", flush=True)
         if last_epoch:
@@ -355,10 +386,90 @@ def train(config: Config, data: str | Path, out: str | Path, resume: bool = Fals
     return lifter
 
 
+def _csv_line(values) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue()
+
+
+def _append_log(path: Path, values) -> None:
+    """Add one row to the log. The file is rewritten whole and renamed into place
+    (:func:`write_atomic`) rather than appended to: a kill or a full disk then leaves the
+    previous log, never a torn last line, and at one row an epoch the rewrite costs nothing."""
+    text = path.read_text() if path.is_file() else _csv_line(LOG_FIELDS)
+    write_atomic(path, text + _csv_line(values))
+
+
 def _truncate_log(path: Path, epochs_kept: int) -> None:
-    """Keep the header and the rows of the first ``epochs_kept`` epochs."""
+    """Keep the header and the rows of the first ``epochs_kept`` epochs (a header alone if
+    the log is missing)."""
     if not path.is_file():
+        write_atomic(path, _csv_line(LOG_FIELDS))
         return
     lines = path.read_text().splitlines()
-    kept = lines[:1] + [line for line in lines[1:] if line and int(line.split(",")[0]) <= epochs_kept]
-    path.write_text("\n".join(kept) + "\n")
+    kept = [_csv_line(LOG_FIELDS).rstrip("\n")]
+    for n, line in enumerate(lines[1:], start=2):
+        try:
+            epoch = int(line.split(",")[0]) if line else None
+        except ValueError:
+            raise ValueError(f"{path}: line {n} is not a row of the training log: {line[:60]!r}") from None
+        if epoch is not None and epoch <= epochs_kept:
+            kept.append(line)
+    write_atomic(path, "\n".join(kept) + "\n")
+
+
+def _require_state(out: Path) -> Path:
+    state_path = out / "state.pt"
+    if not state_path.is_file():
+        raise FileNotFoundError(f"cannot resume: {state_path} is missing (no training state in {out}); "
+                                "start a new run without --resume")
+    return state_path
+
+
+def _resume_state(config: Config, out: Path) -> dict:
+    """The run's state.pt, checked: it exists, reads, has what a resume needs, and was
+    written for ``config`` (up to RESUMABLE_CHANGES)."""
+    state_path = _require_state(out)
+    st = load_training_state(state_path)
+    lacking = [k for k in ("model", "optimizer", "epoch", "best", "step") if k not in st]
+    if lacking:
+        raise ValueError(f"{state_path}: not a training state (no {', '.join(lacking)})")
+    if "config" in st:
+        saved, source = st["config"], state_path
+    elif (out / "config.json").is_file():  # a state written before states held their config
+        source = out / "config.json"
+        try:
+            saved = json.loads(source.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{source}: not valid JSON ({exc})") from exc
+    else:
+        return st  # the tensor shapes are still checked
+    try:
+        theirs = Config.from_dict(saved).to_dict()  # defaults filled in, lists as tuples
+    except ValueError as exc:
+        raise ValueError(f"{source}: the run's config is not valid: {exc}") from exc
+    differ = _config_differences(theirs, config.to_dict())
+    if differ:
+        raise ValueError(f"{out}: this run was trained with another config (run's vs given: {'; '.join(differ)}); "
+                         "resume it with its own config, or start a new run (--overwrite replaces this one)")
+    return st
+
+
+def _config_differences(theirs: dict, ours: dict) -> list[str]:
+    """'section.key run's-value vs given-value' for the settings a resumed run may not change."""
+    differ = []
+    for section in ("model", "train", "synthesis"):
+        a, b = theirs.get(section, {}), ours.get(section, {})
+        for key in sorted(set(a) | set(b)):
+            if f"{section}.{key}" not in RESUMABLE_CHANGES and a.get(key) != b.get(key):
+                differ.append(f"{section}.{key} {a.get(key)!r} vs {b.get(key)!r}")
+    return differ
+
+
+def _old_run(out: Path, overwrite: bool) -> list[str]:
+    """A new run: the files of the run already in ``out``, to delete (an error unless ``overwrite``)."""
+    found = [name for name in RUN_FILES if (out / name).exists()]
+    if found and not overwrite:
+        raise FileExistsError(f"{out} already holds a training run ({', '.join(found)}): continue it with --resume, "
+                              "or replace it with --overwrite")
+    return found

@@ -1,0 +1,253 @@
+// The snappose3d viewer page script, inlined into each page by viewer.py. It reads the
+// document that viewer.py embeds (#snappose3d-doc: 2D in px, 3D in integer mm, camera frame
+// x right, y down, z forward) and the frames (#frame-<i>: JPEG data URIs), and draws with
+// the plain canvas API: no library, no network.
+"use strict";
+(() => {
+  const $ = (id) => document.getElementById(id);
+  const doc = JSON.parse($("snappose3d-doc").textContent);
+  const sk = doc.skeleton, N = doc.frames.length;
+  const view2d = $("view2d"), view3d = $("view3d"), slider = $("slider"), play = $("play");
+  const showHyp = $("show-hypotheses"), legend = $("legend");
+  const BG3D = "#fafafa", GRID = "#d4d4d4", AXIS = "#a8a8a8", JOINT = "#222";
+  const boneColour = sk.bones.map(([, c]) =>
+    sk.right.includes(c) ? sk.colours.right : sk.left.includes(c) ? sk.colours.left : sk.colours.centre);
+  const HEAD = sk.joint_names.indexOf("head");
+  let current = 0, timer = null;
+
+  // Frames are decoded lazily by the browser; a frame whose image arrives later is redrawn then.
+  const images = doc.frames.map((f, i) => {
+    const el = $("frame-" + i);
+    if (!el) return null;
+    const im = new Image();
+    im.onload = () => { if (i === current) draw2d(); };
+    im.src = el.textContent.trim();
+    return im;
+  });
+
+  // Spread colours: viridis without its pale yellow end, which a light background would swallow;
+  // the scale ends at a round number of mm above the document's largest spread, the same for all frames.
+  const STOPS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [173, 220, 48]];
+  const colour = (t) => {
+    const x = Math.min(1, Math.max(0, t)) * (STOPS.length - 1), i = Math.min(STOPS.length - 2, Math.floor(x));
+    const u = x - i, c = STOPS[i].map((v, k) => Math.round(v + (STOPS[i + 1][k] - v) * u));
+    return `rgb(${c[0]},${c[1]},${c[2]})`;
+  };
+  // (reduce, not Math.max(...a): a long video has more values than a call takes arguments)
+  const maximum = (a) => a.reduce((m, v) => (v > m ? v : m), 0);
+  const lifted = doc.frames.flatMap((f) => f.people.filter((p) => p.pose_3d));
+  const ROUND_MM = [10, 15, 20, 30, 50, 75, 100, 150, 200, 300, 500, 750, 1000, 2000, 5000];
+  const widest = maximum(lifted.map((p) => maximum(p.joint_std || [])));
+  const stdMax = ROUND_MM.find((m) => m >= widest) || 10000;
+  // One floor and one width for the whole document, so that a video does not jump: the floor
+  // at the median lowest joint (y down, root-relative), the grid as wide as the most people lifted.
+  const lowest = lifted.map((p) => Math.max(...p.pose_3d.map((q) => q[1]))).sort((a, b) => a - b);
+  const floorY = lowest.length ? -lowest[Math.floor(lowest.length / 2)] / 1000 : -0.9;
+  const most = maximum(doc.frames.map((f) => f.people.filter((p) => p.pose_3d).length));
+  const half = Math.max(1, 0.5 * most + 0.25);
+  const label = (p, n) => String(p.track ?? n + 1);
+
+  // The lifted people of a frame side by side 1 m apart in track order (as figures.py, which
+  // orders by box); people without a track come last, left to right in the image.
+  function placed(frame) {
+    const people = frame.people.map((p, n) => ({ p, n })).filter(({ p }) => p.pose_3d);
+    people.sort((a, b) => (a.p.track ?? 1e9) - (b.p.track ?? 1e9) || (a.p.box?.[0] ?? 0) - (b.p.box?.[0] ?? 0));
+    return people.map((e, i) => ({ ...e, shift: i - (people.length - 1) / 2 }));
+  }
+
+  // Canvases are sized in CSS px and drawn at the device's pixel ratio, so lines stay sharp.
+  function fit(canvas, w, h) {
+    const r = window.devicePixelRatio || 1;
+    canvas.style.width = `${Math.round(w)}px`;
+    canvas.style.height = `${Math.round(h)}px`;
+    canvas.width = Math.round(w * r);
+    canvas.height = Math.round(h * r);
+  }
+  function context(canvas) {
+    const ctx = canvas.getContext("2d"), r = canvas.width / parseFloat(canvas.style.width);
+    ctx.setTransform(r, 0, 0, r, 0, 0);
+    return [ctx, canvas.width / r, canvas.height / r];
+  }
+  function layout() {
+    const top = document.querySelector("header").offsetHeight;
+    const H = Math.max(240, Math.min(760, window.innerHeight - top - 60));
+    const W = Math.max(480, window.innerWidth - 40);
+    const [w, h] = doc.frames[current]?.size || [1, 1];
+    const s = Math.min(H / h, (0.5 * W) / w);
+    fit(view2d, w * s, h * s);
+    fit(view3d, Math.max(240, Math.min(W - w * s - 12, 1.5 * H)), H);
+  }
+
+  // ---- 2D: the frame (or a blank canvas) with each person's visible joints and bones.
+  function draw2d() {
+    const f = doc.frames[current];
+    if (!f) return;
+    const [ctx, W, H] = context(view2d), s = W / f.size[0], im = images[current];
+    ctx.fillStyle = "#e6e6e6";
+    ctx.fillRect(0, 0, W, H);
+    if (im && im.complete && im.naturalWidth) ctx.drawImage(im, 0, 0, W, H);
+    document.body.dataset.image = !im ? "none" : im.complete && im.naturalWidth ? "drawn" : "loading";
+    ctx.lineCap = "round";
+    f.people.forEach((p, n) => {
+      const ok = (j) => p.visible[j] && p.keypoints_2d[j] && p.keypoints_2d[j][0] !== null && p.keypoints_2d[j][1] !== null;
+      const xy = (j) => [p.keypoints_2d[j][0] * s, p.keypoints_2d[j][1] * s];
+      ctx.lineWidth = 3;
+      sk.bones.forEach(([a, b], k) => {
+        if (!ok(a) || !ok(b)) return;
+        ctx.strokeStyle = boneColour[k];
+        ctx.beginPath(); ctx.moveTo(...xy(a)); ctx.lineTo(...xy(b)); ctx.stroke();
+      });
+      ctx.fillStyle = JOINT;
+      p.keypoints_2d.forEach((_, j) => {
+        if (ok(j)) { ctx.beginPath(); ctx.arc(...xy(j), 2.5, 0, 2 * Math.PI); ctx.fill(); }
+      });
+      if (p.box) tag(ctx, label(p, n), p.box[0] * s, p.box[1] * s);
+    });
+  }
+  function tag(ctx, text, x, y) {
+    ctx.font = "bold 14px system-ui, sans-serif";
+    const w = ctx.measureText(text).width + 8;
+    ctx.fillStyle = "rgba(0,0,0,0.6)";
+    ctx.fillRect(x, y - 20, w, 20);
+    ctx.fillStyle = "#fff";
+    ctx.fillText(text, x + 4, y - 5);
+  }
+
+  // ---- 3D: an orbit camera around the group (yaw about the vertical, pitch above the
+  // horizon) with a pinhole projection; world = camera frame with y flipped up and people shifted.
+  const DEFAULT = { yaw: -0.45, pitch: 0.3, dist: 1.8 * half + 1.3 };
+  const cam = { ...DEFAULT };
+  const target = [0, floorY / 2 + 0.4, 0];
+  function projector(W, H) {
+    const cy = Math.cos(cam.yaw), sy = Math.sin(cam.yaw), cp = Math.cos(cam.pitch), sp = Math.sin(cam.pitch);
+    const f = 0.9 * Math.min(W, 1.3 * H);
+    return (X, Y, Z) => {
+      X -= target[0]; Y -= target[1]; Z -= target[2];
+      const x1 = X * cy - Z * sy, z1 = X * sy + Z * cy;
+      const y2 = Y * cp + z1 * sp, d = z1 * cp - Y * sp + cam.dist;
+      return d > 0.05 ? [W / 2 + (f * x1) / d, H / 2 - (f * y2) / d, d] : null;
+    };
+  }
+  const world = (q, shift) => [q[0] / 1000 + shift, -q[1] / 1000, q[2] / 1000];
+
+  function draw3d() {
+    const [ctx, W, H] = context(view3d), P = projector(W, H), f = doc.frames[current];
+    ctx.fillStyle = BG3D;
+    ctx.fillRect(0, 0, W, H);
+    const line = (a, b) => { if (a && b) { ctx.beginPath(); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke(); } };
+    ctx.lineWidth = 1;
+    // The floor: as wide as the people need, 2 m deep (the poses are root-relative), lines at 0.5 m.
+    const gridLine = (g, a, b) => { ctx.strokeStyle = Math.abs(g) < 1e-9 ? AXIS : GRID; line(P(...a), P(...b)); };
+    for (let g = -half; g <= half + 1e-9; g += 0.5) gridLine(g, [g, floorY, -1], [g, floorY, 1]);
+    for (let g = -1; g <= 1 + 1e-9; g += 0.5) gridLine(g, [-half, floorY, g], [half, floorY, g]);
+    if (!f) return;
+    const people = placed(f);
+    if (showHyp.checked) {
+      ctx.globalAlpha = 0.7;
+      for (const { p, shift } of people) {
+        (p.hypotheses || []).forEach((hyp) => hyp.forEach((q, j) => {
+          const s = P(...world(q, shift));
+          if (!s) return;
+          ctx.fillStyle = colour((p.joint_std?.[j] ?? 0) / stdMax);
+          ctx.beginPath(); ctx.arc(s[0], s[1], 1.8, 0, 2 * Math.PI); ctx.fill();
+        }));
+      }
+      ctx.globalAlpha = 1;
+    }
+    // Bones far to near (painter's order), then the joints and the labels on top.
+    const bones = [];
+    for (const { p, shift } of people) {
+      const pts = p.pose_3d.map((q) => P(...world(q, shift)));
+      sk.bones.forEach(([a, b], k) => { if (pts[a] && pts[b]) bones.push([pts[a], pts[b], boneColour[k]]); });
+    }
+    bones.sort((u, v) => v[0][2] + v[1][2] - u[0][2] - u[1][2]);
+    ctx.lineWidth = 3;
+    ctx.lineCap = "round";
+    for (const [a, b, c] of bones) { ctx.strokeStyle = c; line(a, b); }
+    for (const { p, n, shift } of people) {
+      ctx.fillStyle = JOINT;
+      for (const q of p.pose_3d) {
+        const s = P(...world(q, shift));
+        if (s) { ctx.beginPath(); ctx.arc(s[0], s[1], 2.5, 0, 2 * Math.PI); ctx.fill(); }
+      }
+      const h = P(...world(p.pose_3d[HEAD], shift));
+      if (h) tag(ctx, label(p, n), h[0] + 6, h[1] - 6);
+    }
+    ctx.fillStyle = "#666";
+    ctx.font = "12px system-ui, sans-serif";
+    ctx.fillText(`root-relative, y up; grid 0.5 m; ${people.length} of ${f.people.length} lifted`, 8, H - 8);
+  }
+
+  function drawLegend() {
+    const ctx = legend.getContext("2d"), W = legend.width, x0 = 8, x1 = W - 16;
+    ctx.clearRect(0, 0, W, legend.height);
+    ctx.globalAlpha = showHyp.checked ? 1 : 0.35;
+    for (let x = x0; x < x1; x++) { ctx.fillStyle = colour((x - x0) / (x1 - x0)); ctx.fillRect(x, 2, 1, 10); }
+    ctx.fillStyle = "#333";
+    ctx.font = "11px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    [0, 0.5, 1].forEach((t) => ctx.fillText(String(Math.round(t * stdMax)), x0 + t * (x1 - x0), 24));
+    ctx.fillText("joint std (mm)", (x0 + x1) / 2, 36);
+    ctx.textAlign = "left";
+    ctx.globalAlpha = 1;
+  }
+
+  function show(i) {
+    current = Math.max(0, Math.min(N - 1, i));
+    const f = doc.frames[current];
+    slider.value = String(current);
+    $("frame-index").textContent = f ? String(f.index) : "-";
+    $("frame-info").textContent = !f ? "(no frames)" : (N > 1 ? `(${current + 1} of ${N})` : "") +
+      (f.time_s !== null && f.time_s !== undefined ? ` ${f.time_s.toFixed(2)} s` : "") + ` ${f.name}`;
+    const notes = !f ? [] : f.people.length === 0 ? ["no person found"] :
+      f.people.map((p, n) => (p.note ? `${label(p, n)}: ${p.note}` : null)).filter(Boolean);
+    $("notes").textContent = notes.join("; ");
+    const [w, h] = f?.size || [1, 1];
+    if (Math.abs(view2d.width / view2d.height - w / h) > 0.01) layout();
+    draw2d();
+    draw3d();
+  }
+
+  function stop() {
+    clearInterval(timer);
+    timer = null;
+    play.textContent = "play";
+  }
+  if (doc.kind === "video" || N > 1) {
+    $("player").hidden = false;
+    slider.max = String(Math.max(0, N - 1));
+    slider.addEventListener("input", () => show(Number(slider.value)));
+    play.addEventListener("click", () => {
+      if (timer) return stop();
+      if (current === N - 1) show(0);
+      timer = setInterval(() => show((current + 1) % N), 1000 / (doc.fps || 25));
+      play.textContent = "pause";
+    });
+  }
+  showHyp.addEventListener("change", () => { drawLegend(); draw3d(); });
+
+  // Drag rotates (pointer events: mouse, pen and touch alike), the wheel zooms.
+  let drag = null;
+  view3d.addEventListener("pointerdown", (e) => { drag = [e.clientX, e.clientY]; view3d.setPointerCapture(e.pointerId); });
+  view3d.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    cam.yaw += (e.clientX - drag[0]) * 0.01;
+    cam.pitch = Math.max(-1.5, Math.min(1.5, cam.pitch + (e.clientY - drag[1]) * 0.01));
+    drag = [e.clientX, e.clientY];
+    draw3d();
+  });
+  const release = () => { drag = null; };
+  view3d.addEventListener("pointerup", release);
+  view3d.addEventListener("pointercancel", release);
+  view3d.addEventListener("wheel", (e) => {
+    e.preventDefault(); // zoom the view, not scroll the page
+    cam.dist = Math.max(0.5, Math.min(50, cam.dist * Math.exp(e.deltaY * 0.001)));
+    draw3d();
+  }, { passive: false });
+  view3d.addEventListener("dblclick", () => { Object.assign(cam, DEFAULT); draw3d(); });
+  window.addEventListener("resize", () => { layout(); draw2d(); draw3d(); });
+
+  layout();
+  drawLegend();
+  show(0);
+})();

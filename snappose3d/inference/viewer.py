@@ -1,0 +1,128 @@
+"""An interactive HTML page of a ``snappose3d predict`` document: one file, no network.
+
+Left, each frame with its 2D skeletons; right, the lifted people in 3D (drag rotates, the
+wheel zooms), with each joint's hypotheses as a point cloud coloured by its spread; a
+slider and play button for a video. The page script (``viewer.js`` beside this module) and
+the frames (JPEG data URIs) are written into the page, so that it opens from a disk, a mail
+or an archive, offline. The frames are streamed into the file: only one is encoded at a time.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from ..files import AtomicFile
+from ..skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
+
+MAX_SIDE = 640  # px, the longer side of an embedded frame: ~30-60 kB a frame at JPEG quality 80
+JPEG_QUALITY = 80
+SCRIPT_PATH = Path(__file__).with_name("viewer.js")
+# The colours of figures.py (matplotlib's tab:blue, tab:red and grey 0.3), so the page and the PNG agree.
+COLOURS = {"left": "#1f77b4", "right": "#d62728", "centre": "#4d4d4d"}
+
+_PAGE_HEAD = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{title} - snappose3d</title>
+<link rel="icon" href="data:,">
+<style>
+body {{ margin: 0; font: 14px system-ui, sans-serif; background: #fff; color: #222; }}
+header {{ display: flex; flex-wrap: wrap; align-items: center; gap: 6px 16px; padding: 8px 12px; border-bottom: 1px solid #ddd; }}
+header input[type=range] {{ width: 280px; vertical-align: middle; }}
+main {{ display: flex; gap: 12px; padding: 12px; align-items: flex-start; }}
+canvas {{ display: block; }}
+#view3d {{ cursor: grab; touch-action: none; border: 1px solid #ddd; }}
+#view3d:active {{ cursor: grabbing; }}
+.hint, footer {{ color: #666; font-size: 12px; }}
+footer {{ padding: 0 12px 12px; }}
+[hidden] {{ display: none !important; }}
+</style></head>
+<body data-image="loading">
+<header><b>{title}</b>
+<span>frame <span id="frame-index">0</span> <span id="frame-info"></span></span>
+<span id="player" hidden><button id="play" type="button">play</button>
+<input id="slider" type="range" min="0" max="0" value="0" step="1" aria-label="frame"></span>
+<label><input id="show-hypotheses" type="checkbox" checked> hypotheses</label>
+<canvas id="legend" width="240" height="40" title="per-joint spread of the hypotheses"></canvas>
+<span class="hint">3D: drag to rotate, wheel to zoom, double-click to reset</span></header>
+<main><canvas id="view2d"></canvas><canvas id="view3d"></canvas></main>
+<footer id="notes"></footer>
+"""
+
+
+def _mm(metres) -> list | None:
+    """Metres -> nested lists of integer mm (null where not finite): a third the size of the
+    JSON's 4-decimal floats, and finer than the lifter's error by far."""
+    if metres is None:
+        return None
+    a = np.round(np.asarray(metres, dtype=float) * 1000.0)
+    finite = np.isfinite(a)
+    out = np.where(finite, a, 0).astype(np.int64).astype(object)
+    out[~finite] = None
+    return out.tolist()
+
+
+def _page_data(doc: dict) -> dict:
+    """What the page script reads: the skeleton from the constants, and per frame only what it draws."""
+    if doc.get("joint_names", list(JOINT_NAMES)) != list(JOINT_NAMES):
+        raise ValueError(f"the document's joint_names are not snappose3d's: {doc.get('joint_names')}")
+    frames = [{"index": f["index"], "name": f.get("name", str(f["index"])), "time_s": f.get("time_s"),
+               "size": f["image_size"],
+               "people": [{"track": p.get("track"), "box": p.get("box"), "keypoints_2d": p["keypoints_2d"],
+                           "visible": p["visible"], "pose_3d": _mm(p.get("pose_3d")),
+                           "hypotheses": _mm(p.get("hypotheses")), "joint_std": _mm(p.get("joint_std")),
+                           "note": p.get("note")} for p in f["people"]]}
+              for f in doc["frames"]]
+    return {"source": Path(doc.get("source", "")).name, "kind": doc.get("kind", "image"), "fps": doc.get("fps"),
+            "skeleton": {"joint_names": list(JOINT_NAMES), "bones": [list(b) for b in BONES], "left": list(LEFT),
+                         "right": list(RIGHT), "colours": COLOURS},
+            "frames": frames}
+
+
+def _jpeg_uri(image: np.ndarray | None) -> str | None:
+    """An RGB uint8 frame -> a JPEG data URI, its longer side cut to MAX_SIDE (the page scales
+    the 2D from image_size to whatever size the frame is drawn at)."""
+    if image is None:
+        return None
+    import cv2
+
+    h, w = image.shape[:2]
+    scale = MAX_SIDE / max(h, w)
+    bgr = cv2.cvtColor(np.ascontiguousarray(image, dtype=np.uint8), cv2.COLOR_RGB2BGR)
+    if scale < 1:
+        bgr = cv2.resize(bgr, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise ValueError(f"could not encode a {w}x{h} frame as JPEG")
+    return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
+
+
+def _script_json(data: dict) -> str:
+    # "<" only occurs inside JSON strings, where \u003c means the same: no "</script>" can end the block early.
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
+
+
+def write_viewer(doc: dict, frames: Iterable[np.ndarray | None], path: str | Path) -> Path:
+    """Write the viewer of ``doc`` (a ``snappose3d predict`` document, as its JSON loads) to
+    ``path`` and return it. ``frames`` yields the RGB uint8 image of each of ``doc``'s frames
+    in order, or None for a frame drawn without its image (so does a frame past the end of
+    ``frames``); it is read lazily, one frame at a time. The file lands whole (AtomicFile)."""
+    path = Path(path)
+    script = SCRIPT_PATH.read_text(encoding="utf-8")
+    assert "</script" not in script.lower()  # it is inlined as is
+    images = iter(frames)
+    data = _page_data(doc)
+    with AtomicFile(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(_PAGE_HEAD.format(title=html.escape(data["source"] or "snappose3d")))
+        fh.write(f'<script id="snappose3d-doc" type="application/json">{_script_json(data)}</script>\n')
+        for i in range(len(doc["frames"])):
+            uri = _jpeg_uri(next(images, None))
+            if uri is not None:  # the page looks these up by id; a frame without one is drawn on a blank canvas
+                fh.write(f'<script id="frame-{i}" type="text/plain">{uri}</script>\n')
+        fh.write(f"<script>\n{script}</script>\n</body></html>\n")
+    return path
