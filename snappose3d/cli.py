@@ -1,6 +1,7 @@
 """The ``snappose3d`` command line."""
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
@@ -252,9 +253,19 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--min-visibility", type=click.FloatRange(0, 1), default=VISIBLE_THRESHOLD, show_default=True,
               help="Joints the detector scores below this are hidden from the lifter (0: every position inside the image).")
 @click.option("--pictures/--no-pictures", default=True, show_default=True)
+@click.option("--viewer/--no-viewer", default=True, show_default=True, help="Write <name>.html, the 3D viewer.")
+@click.option("--intrinsics", default=None, metavar="FX,FY,CX,CY|FILE",
+              help="The camera's intrinsics in px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 'matrix' "
+                   "(as Pose2Sim's calibration; its first camera). Without: a 60 degree field of view is assumed.")
+@click.option("--smooth", type=click.Choice(["offline", "online"]), is_flag=False, flag_value="offline", default=None,
+              help="Videos: smooth each person's pose and root over time, driven by the hypotheses' spread "
+                   "(--smooth: the whole video; --smooth online: causal, frame by frame).")
+@click.option("--export", "export", default="", metavar="bvh,trc,csv",
+              help="Also write each person's motion as BVH (Blender), TRC (OpenSim) and/or CSV.")
 def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None, checkpoint: Path | None,
             hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int, batch_frames: int,
-            min_visibility: float, pictures: bool) -> None:
+            min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None, smooth: str | None,
+            export: str) -> None:
     """3D poses of the people in SOURCE: an image, a folder of images or a video."""
     from .files import FolderLock
     from .inference.api import SnapPose3D
@@ -264,6 +275,8 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
 
     if layout is not None and keypoints is None:
         raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
+    camera = _intrinsics(intrinsics) if intrinsics is not None else None
+    formats = tuple(v for v in export.replace(" ", "").lower().split(",") if v)
     try:
         media = Media(source)
         with FolderLock(out):  # taken first, so that a second run into --out fails at once
@@ -271,11 +284,14 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
             try:
                 summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames,
-                              pictures, min_visibility=min_visibility)
+                              pictures, min_visibility=min_visibility, intrinsics=camera, smooth=smooth,
+                              export=formats, viewer=viewer)
             finally:
                 detector.close()
     except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; LiteRT raises RuntimeError
         raise click.ClickException(str(exc)) from exc
+    for note in summary.warnings:
+        click.echo(f"warning: {note}", err=True)
     click.echo(f"{summary.frames} frame(s), {summary.people} people found, {summary.lifted} lifted")
     for path in summary.written[:10]:
         click.echo(f"wrote {path}")
@@ -285,6 +301,50 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
         for name, why in summary.skipped:
             click.echo(f"skipped {name}: {why}", err=True)
         raise click.ClickException(f"{len(summary.skipped)} input file(s) could not be read")
+
+
+def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    """--intrinsics: "fx,fy,cx,cy" px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 matrix."""
+    import json
+
+    path = Path(value)
+    if path.is_file():
+        try:
+            if path.suffix.lower() == ".toml":
+                from .models.config import tomllib
+
+                doc = tomllib.loads(path.read_text())
+            else:
+                doc = json.loads(path.read_text())
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise click.BadParameter(f"{path}: not a readable JSON or TOML file ({exc})",
+                                     param_hint="--intrinsics") from exc
+        tables = [doc] + [v for v in doc.values() if isinstance(v, dict)] if isinstance(doc, dict) else []
+        for t in tables:
+            try:
+                if "matrix" in t:
+                    m = [[float(x) for x in row] for row in t["matrix"]]
+                    fx, fy, cx, cy = m[0][0], m[1][1], m[0][2], m[1][2]
+                elif all(k in t for k in ("fx", "fy", "cx", "cy")):
+                    fx, fy, cx, cy = (float(t[k]) for k in ("fx", "fy", "cx", "cy"))
+                else:
+                    continue
+            except (TypeError, ValueError, IndexError) as exc:
+                raise click.BadParameter(f"{path}: intrinsics are not numbers ({exc})",
+                                         param_hint="--intrinsics") from exc
+            break
+        else:
+            raise click.BadParameter(f"{path}: no fx, fy, cx, cy or 'matrix' in it", param_hint="--intrinsics")
+    else:
+        try:
+            fx, fy, cx, cy = (float(v) for v in value.split(","))
+        except ValueError as exc:
+            raise click.BadParameter(f"four numbers fx,fy,cx,cy (px) or a file, got {value!r}",
+                                     param_hint="--intrinsics") from exc
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
+        raise click.BadParameter(f"focal lengths must be positive and all four finite, got {fx}, {fy}, {cx}, {cy}",
+                                 param_hint="--intrinsics")
+    return (fx, fy), (cx, cy)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -251,3 +251,34 @@ def test_fuzz_predict_keypoint_npz(tmp_path_factory, frames, people, joints, las
     doc = json.loads((tmp / "o" / f"{PHOTO.stem}.json").read_text())
     for person in doc["frames"][0]["people"]:  # lifted, or not lifted with the reason
         assert (person["pose_3d"] is None) == (person["note"] is not None)
+
+
+def test_training_image_rows_make_the_checks_lift_makes(tmp_path):
+    # An H36M-Toolbox-layout dataset whose 2D was saved normalised: refused before training.
+    import pickle
+
+    from snappose3d.data.images import ImageFrames
+
+    (tmp_path / "annot").mkdir()
+    records = [{"image": f"{i}.jpg", "joints_2d": K2D[i] / 1000.0, "joints_3d_camera": P3D[i] * 1000,
+                "width": 1000, "height": 1002} for i in range(4)]
+    with (tmp_path / "annot" / "h36m_train.pkl").open("wb") as fh:
+        pickle.dump(records, fh)
+    with pytest.raises(ValueError, match="normalised"):
+        ImageFrames(tmp_path, "train", images=False).arrays()
+
+
+def test_onnx_config_metadata_must_be_an_object(tmp_path):
+    onnx = pytest.importorskip("onnx")
+    from snappose3d.inference.api import DEFAULT_ONNX
+    from snappose3d.inference.onnx import OnnxLifter
+    from snappose3d.models.config import ONNX_CONFIG_KEY
+
+    model = onnx.load(str(DEFAULT_ONNX))
+    for entry in model.metadata_props:
+        if entry.key == ONNX_CONFIG_KEY:
+            entry.value = "[1, 2]"
+    path = tmp_path / "bad.onnx"
+    onnx.save(model, str(path))
+    with pytest.raises(ValueError, match="must be a JSON object, not a list"):
+        OnnxLifter(path)

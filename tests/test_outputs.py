@@ -410,7 +410,7 @@ def test_two_predicts_into_one_folder(zygotes, clip, tmp_path):
     assert waited < 10  # at once: before loading the model, let alone writing
     assert first["result"][0] == 0, (tmp_path / "out.log").read_text()
     assert _new_predict_outputs(out, 0, 2) == (True, True)  # the first run's output, whole
-    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME, "clip.json", "clip.mp4"]
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME, "clip.html", "clip.json", "clip.mp4"]
 
 
 def _check_run_folder(out: Path, before: dict[str, bytes], why: str) -> None:

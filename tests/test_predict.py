@@ -261,3 +261,87 @@ def test_folder_outputs_do_not_collide(tmp_path):
     res = CliRunner().invoke(main, ["predict", str(folder), "--out", str(tmp_path / "out"), "--no-pictures"])
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in (tmp_path / "out").glob("*.json")) == ["a_jpg.json", "a_png.json"]
+
+
+@pytest.fixture(scope="module")
+def short_video(tmp_path_factory):
+    """Six frames of the bundled photo, shifted 4 px a frame: the same two people moving."""
+    path = tmp_path_factory.mktemp("video") / "walk.mp4"
+    img = cv2.imread(str(SAMPLE))
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
+    for i in range(6):
+        out.write(np.roll(img, 4 * i, axis=1))
+    out.release()
+    return path
+
+
+@pytest.mark.parametrize("mode", ["offline", "online"])
+def test_video_with_intrinsics_smoothing_exports_and_viewer(tmp_path, short_video, mode):
+    out = tmp_path / "o"
+    res = CliRunner().invoke(main, ["predict", str(short_video), "--out", str(out), "--no-pictures", "-H", "4",
+                                    "--intrinsics", "900,900,272,480", "--smooth", mode, "--export", "bvh,trc,csv"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "walk.json").read_text())
+    jsonschema.validate(doc, json.loads(SCHEMA_PATH.read_text()))
+    assert doc["intrinsics"] == {"fx": 900.0, "fy": 900.0, "cx": 272.0, "cy": 480.0} and doc["assumed_fov_deg"] is None
+    assert doc["smoothing"] == mode and doc["truncated"] is False
+    tracks = set()
+    for frame in doc["frames"]:
+        for p in frame["people"]:
+            tracks.add(p["track"])
+            placed = np.array(p["pose_3d"]) + np.array(p["root_camera"])
+            np.testing.assert_allclose(p["pose_3d_camera"], placed, atol=2e-4)
+            assert 1.0 < p["root_camera"][2] < 20.0  # in front of the camera, metres
+            assert len(p["pose_3d_smoothed"]) == 17 and len(p["root_camera_smoothed"]) == 3
+    assert tracks == {0, 1}  # the same two people throughout
+    for t in tracks:
+        for ext in ("bvh", "trc", "csv"):
+            assert (out / f"walk_track{t}.{ext}").stat().st_size > 0
+        rows = np.genfromtxt(out / f"walk_track{t}.csv", delimiter=",", names=True)
+        assert len(rows) == 6
+    assert (out / "walk.html").read_text().count("data:image/jpeg") == 6
+
+
+def test_roots_scale_with_the_focal_length(tmp_path):
+    # Depth comes from the pose's size against its 2D size: with twice the focal length the
+    # same 2D is seen from about twice as far (the crop model's input also moves a little).
+    depth = {}
+    for f in (800, 1600):
+        out = tmp_path / str(f)
+        res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(out), "--no-pictures", "--no-viewer",
+                                        "--intrinsics", f"{f},{f},272,480"])
+        assert res.exit_code == 0, res.output
+        people = json.loads((out / f"{SAMPLE.stem}.json").read_text())["frames"][0]["people"]
+        depth[f] = np.array([p["root_camera"][2] for p in people])
+    np.testing.assert_allclose(depth[1600] / depth[800], 2.0, rtol=0.15)
+
+
+def test_intrinsics_from_a_calibration_file(tmp_path):
+    calib = tmp_path / "calib.toml"
+    calib.write_text('[cam_03]\nname = "cam03"\nmatrix = [[910.0, 0.0, 270.0], [0.0, 905.0, 481.0], [0.0, 0.0, 1.0]]\n')
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path / "o"), "--no-pictures",
+                                    "--no-viewer", "--intrinsics", str(calib)])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "o" / f"{SAMPLE.stem}.json").read_text())
+    assert doc["intrinsics"] == {"fx": 910.0, "fy": 905.0, "cx": 270.0, "cy": 481.0}
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--smooth"], "needs a video"), (["--export", "fbx"], "unknown export format fbx"),
+    (["--intrinsics", "900,900,272"], "four numbers"), (["--intrinsics", "0,900,272,480"], "must be positive"),
+])
+def test_bad_predict_options(tmp_path, args, message):
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path / "o"), *args])
+    assert res.exit_code != 0 and message in res.output, res.output
+
+
+def test_truncated_image_is_flagged_and_warned(tmp_path):
+    data = SAMPLE.read_bytes()
+    cut = tmp_path / "cut.jpg"
+    cut.write_bytes(data[:len(data) * 7 // 10])
+    res = CliRunner().invoke(main, ["predict", str(cut), "--out", str(tmp_path / "o"), "--no-pictures",
+                                    "--no-viewer"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "o" / "cut.json").read_text())
+    assert doc["truncated"] is True and "ends before" in doc["warnings"][0]
+    assert "warning: cut.jpg" in res.stderr

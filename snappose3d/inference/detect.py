@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 # People of consecutive video frames are the same person when their boxes overlap this much.
 TRACK_MIN_IOU = 0.3
+# A person the detector misses keeps their track number if found again within this many frames.
+TRACK_MEMORY = 10
 # Two detections are one person when their pelvises lie within this fraction of the box height.
 SAME_PERSON = 0.1
 # The keypoint layout of a file that names none, by its number of keypoints.
@@ -129,14 +131,15 @@ class BlazePoseDetector:
 class Tracker:
     """Track numbers for the people of a video's frames (named ``<stem>:<index>``).
 
-    Each person is matched to the previous frame's person whose box overlaps theirs most
-    (greedily, IoU >= TRACK_MIN_IOU) and takes their number; the others get new numbers,
-    left to right. A frame that does not follow the previous one of the same video (or an
-    image) starts afresh. People are returned sorted by number.
+    Each person is matched to the person of the last TRACK_MEMORY frames whose last box
+    overlaps theirs most (greedily, IoU >= TRACK_MIN_IOU), so that someone the detector
+    misses for a few frames keeps their number; the others get new numbers, left to right.
+    A frame that does not follow the previous one of the same video (or an image) starts
+    afresh. People are returned sorted by number.
     """
 
     def __init__(self):
-        self._previous: list[Person] = []
+        self._known: dict[int, tuple[int, Person]] = {}  # track -> (frame index last seen, person)
         self._last: tuple[str, int] | None = None
         self._next = 0
 
@@ -147,20 +150,20 @@ class Tracker:
 
     def __call__(self, people: list[Person], index: int, name: str) -> list[Person]:
         video = name.rpartition(":")[0] if ":" in name else None
-        follows = self.follows(index, name)
-        previous = self._previous if follows else []
-        if not follows:
-            self._next = 0
-        iou = np.array([[_iou(p.box, q.box) for q in previous] for p in people]).reshape(len(people), len(previous))
+        if not self.follows(index, name):
+            self._known, self._next = {}, 0
+        recent = [(t, p) for t, (seen, p) in self._known.items() if index - seen <= TRACK_MEMORY]
+        iou = np.array([[_iou(p.box, q.box) for _, q in recent] for p in people]).reshape(len(people), len(recent))
         tracks: dict[int, int] = {}
         while iou.size and iou.max() >= TRACK_MIN_IOU:  # the best-overlapping pair first
             i, j = np.unravel_index(np.argmax(iou), iou.shape)
-            tracks[int(i)] = previous[j].track
+            tracks[int(i)] = recent[j][0]
             iou[i, :], iou[:, j] = -1.0, -1.0
         for i in sorted(set(range(len(people))) - set(tracks), key=lambda i: people[i].box[0]):
             tracks[i], self._next = self._next, self._next + 1
         tracked = sorted((dataclasses.replace(p, track=tracks[i]) for i, p in enumerate(people)), key=lambda p: p.track)
-        self._previous, self._last = tracked, (video, index) if video is not None else None
+        self._known.update({p.track: (index, p) for p in tracked})
+        self._last = (video, index) if video is not None else None
         return tracked
 
 

@@ -33,7 +33,13 @@ class OnnxLifter:
         meta = self.session.get_modelmeta().custom_metadata_map
         if ONNX_CONFIG_KEY not in meta:
             raise ValueError(f"{path}: not a snappose3d ONNX export (metadata {ONNX_CONFIG_KEY!r} missing)")
-        self.config = Config.from_dict(json.loads(meta[ONNX_CONFIG_KEY]))
+        try:
+            config = json.loads(meta[ONNX_CONFIG_KEY])
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: its config metadata is not JSON ({exc})") from exc
+        if not isinstance(config, dict):
+            raise ValueError(f"{path}: its config metadata must be a JSON object, not a {type(config).__name__}")
+        self.config = Config.from_dict(config)
         self._inputs = {i.name for i in self.session.get_inputs()}  # "visible" is pruned where unused
 
     def eval(self) -> "OnnxLifter":

@@ -1,11 +1,12 @@
 """``snappose3d predict``: an image, a folder of images or a video -> 3D poses, a JSON, pictures.
 
-Frames are lifted independently (single-frame, no temporal window, no tracking) and
-streamed: memory stays constant whatever the video's length. For each input,
-``<out>/<name>.json`` follows ``predict.schema.json`` (beside this file): per frame, per
-person, the 2D keypoints (px), their visibility, the aggregated 3D pose and the H
-hypotheses (metres, camera frame, root-relative), the per-joint spread and the
-confidence. Pictures: ``<name>.png`` per image, ``<name>.mp4`` for a video.
+Frames are lifted independently (single-frame, no temporal window) and streamed. For each
+input, ``<out>/<name>.json`` follows ``predict.schema.json`` (beside this file): per frame,
+per person, the 2D keypoints (px), their visibility, the aggregated 3D pose and the H
+hypotheses (metres, camera frame, root-relative), the per-joint spread, the confidence, and
+where the root is in the camera frame. Beside it: ``<name>.png`` per image or ``<name>.mp4``
+for a video (pictures), ``<name>.html`` (the 3D viewer), and on request the smoothed poses of
+a video (in the JSON) and each person's motion files (:mod:`snappose3d.motion`).
 """
 from __future__ import annotations
 
@@ -30,7 +31,12 @@ SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
 UNITS = {"track": "id, the same for the same person across a video's frames (null: keypoints from a file)",
          "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
          "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
-         "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)"}
+         "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)",
+         "root_camera": "m, the root (pelvis) in the camera frame", "root_camera_std": "m, its spread over the hypotheses",
+         "pose_3d_camera": "m, pose_3d placed at root_camera", "pose_3d_smoothed": "m, as pose_3d, smoothed over time",
+         "root_camera_smoothed": "m, as root_camera, smoothed over time"}
+SMOOTHING = ("offline", "online")
+EXPORTS = ("bvh", "trc", "csv")
 
 
 @dataclass
@@ -40,6 +46,7 @@ class Summary:
     people: int = 0
     lifted: int = 0
     skipped: list[tuple[str, str]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # e.g. a truncated input: also in the JSON
 
 
 def _round(a, decimals: int):
@@ -52,9 +59,10 @@ def _round(a, decimals: int):
 
 def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
                 seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD,
-                images: list[np.ndarray] | None = None) -> list[dict]:
+                images: list[np.ndarray] | None = None, intrinsics=None) -> list[dict]:
     """The JSON records of ``people`` (one frame or several of one size), lifted in one batch;
-    ``images`` (one RGB frame per person) feed a model with the image branch.
+    ``images`` (one RGB frame per person) feed a model with the image branch; ``intrinsics``
+    ((fx, fy), (cx, cy)) px place the roots (without them, an assumed field of view).
     Joints scoring below ``min_visibility``, or 0 (no position), are hidden from the lifter;
     a person hiding more joints than the model takes, or whose keypoints the lifter refuses
     (e.g. far outside the image), is recorded with ``pose_3d`` null and a note."""
@@ -64,7 +72,7 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
         rec = {"track": p.track,
                "box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
                "visible": visible.tolist(), "pose_3d": None, "hypotheses": None, "joint_std": None,
-               "confidence": None, "note": None}
+               "confidence": None, "root_camera": None, "root_camera_std": None, "pose_3d_camera": None, "note": None}
         hidden = int((~visible).sum())
         if hidden > model.max_hidden_joints:
             rec["note"] = (f"not lifted: {hidden} of 17 joints hidden (visibility < {min_visibility}); "
@@ -79,20 +87,23 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     frames = None if images is None else [images[i] for i in liftable]
     try:
         groups = [(liftable, model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis,
-                                        images=frames))]
+                                        images=frames, intrinsics=intrinsics))]
     except ValueError:
         # Someone's keypoints are refused: lift each person alone, so that the others still come out.
         groups = []
         for n, i in enumerate(liftable):
             try:
                 groups.append(([i], model.lift(k2d[n:n + 1], image_size, hypotheses, steps, aggregation, seed,
-                                               visible=vis[n:n + 1], images=None if frames is None else frames[n:n + 1])))
+                                               visible=vis[n:n + 1], images=None if frames is None else frames[n:n + 1],
+                                               intrinsics=intrinsics)))
             except ValueError as exc:
                 records[i]["note"] = f"not lifted: {exc}"
     for indices, res in groups:
         for n, i in enumerate(indices):
             records[i].update(pose_3d=_round(res.pose_3d[n], 4), hypotheses=_round(res.hypotheses[n], 4),
-                              joint_std=_round(res.joint_std[n], 4), confidence=float(res.confidence[n]))
+                              joint_std=_round(res.joint_std[n], 4), confidence=float(res.confidence[n]),
+                              root_camera=_round(res.root_camera[n], 4), root_camera_std=_round(res.root_camera_std[n], 4),
+                              pose_3d_camera=_round(res.pose_3d_camera[n], 4))
     return records
 
 
@@ -111,8 +122,9 @@ class _JsonStream:
         self.fh.write((",\n" if self.n else "") + json.dumps(frame))
         self.n += 1
 
-    def close(self) -> None:
-        self.fh.write("\n]}\n")
+    def close(self, tail: dict) -> None:
+        """End the document with the ``tail`` fields (known only at the end) and land it."""
+        self.fh.write("\n]" + "".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in tail.items()) + "}\n")
         self.fh.close()
         self.file.commit()
 
@@ -134,36 +146,54 @@ def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
 
 def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = DEFAULT_HYPOTHESES,
             steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
-            pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD) -> Summary:
+            pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, *,
+            intrinsics=None, smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
     the same seed and batch size give the same output). A frame without a person is
-    recorded with an empty ``people`` list. Every file lands whole (through a temporary
-    name, or ``<name>.json.partial`` for a video's JSON) and ``out`` is locked for the run
-    (:class:`snappose3d.files.FolderLock`)."""
+    recorded with an empty ``people`` list. ``intrinsics`` ((fx, fy), (cx, cy)) px place the
+    roots in the camera frame (without them: ``ASSUMED_FOV_DEG``). ``smooth`` ("offline" or
+    "online", videos only) adds each track's smoothed pose and root (:mod:`snappose3d.smoothing`,
+    driven by the hypotheses' spread); ``export`` (some of ``EXPORTS``) writes each person's
+    motion files; ``viewer`` writes ``<name>.html``. Every file lands whole (through a temporary
+    name, or ``<name>.json.partial`` for a video's JSON while it streams) and ``out`` is locked
+    for the run (:class:`snappose3d.files.FolderLock`)."""
     if batch_frames < 1:
         raise ValueError(f"batch_frames must be >= 1, got {batch_frames}")
+    if smooth is not None and smooth not in SMOOTHING:
+        raise ValueError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
+    if smooth is not None and media.kind != "video":
+        raise ValueError("smoothing follows people over time: it needs a video")
+    unknown = sorted(set(export) - set(EXPORTS))
+    if unknown:
+        raise ValueError(f"unknown export format {', '.join(unknown)}; known: {', '.join(EXPORTS)}")
     out = Path(out)
     with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
         return _predict(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
-                        progress, min_visibility)
+                        progress, min_visibility, intrinsics, smooth, tuple(export), viewer)
 
 
 def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hypotheses: int, steps: int, seed: int,
-             aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float) -> Summary:
+             aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float,
+             intrinsics, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
     from tqdm import tqdm
 
     from .figures import render_people
+    from .viewer import write_viewer
 
     summary = Summary()
     header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
               "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": hypotheses,
               "steps": steps, "seed": seed, "aggregation": aggregation, "visibility_threshold": min_visibility,
-              "input_norm": model.input_norm,
-              # No intrinsics are given: models that use them assume this field of view (degrees, longer side).
-              "assumed_fov_deg": ASSUMED_FOV_DEG if model.input_norm in ("rays", "crop") else None}
+              "input_norm": model.input_norm, "smoothing": smooth,
+              "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
+                                                                  map(float, [*intrinsics[0], *intrinsics[1]]))),
+              # Without intrinsics the roots (and models whose input needs them) assume this field of
+              # view (degrees, along the longer side).
+              "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
     video = media.kind == "video"
     stream = writer = None
+    online = OnlineTracks(media.fps or FALLBACK_FPS) if smooth == "online" else None
     if video:
         stream = _JsonStream(out / f"{media.name}.json", header)
         writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
@@ -174,11 +204,14 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
             # A batch is one image, or frames of one video, which share their size.
             size = (batch[0].image.shape[1], batch[0].image.shape[0])
             records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed,
-                                  aggregation, min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps])
+                                  aggregation, min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps],
+                                  intrinsics)
             for f, ps in zip(batch, found):
                 people, records = records[:len(ps)], records[len(ps):]
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
                          "image_size": [f.image.shape[1], f.image.shape[0]], "people": people}
+                if online is not None:
+                    online.add(people)
                 summary.frames += 1
                 summary.people += len(people)
                 summary.lifted += sum(p["pose_3d"] is not None for p in people)
@@ -188,7 +221,9 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                         writer.write(render_people(f.image, people))
                 else:
                     stem = media.output_stem(f)
-                    doc = dict(header, frames=[frame])
+                    notes = [f"{f.name}: {why}" for name, why in media.truncated if name == f.name]
+                    doc = dict(header, frames=[frame], truncated=f.truncated, warnings=notes)
+                    summary.warnings += notes
                     summary.written.append(write_atomic(out / f"{stem}.json", json.dumps(doc)))
                     if pictures:
                         import matplotlib.pyplot as plt
@@ -196,6 +231,9 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                         with AtomicFile(out / f"{stem}.png") as tmp:
                             plt.imsave(tmp, render_people(f.image, people), format="png")
                         summary.written.append(out / f"{stem}.png")
+                    if viewer:
+                        summary.written.append(write_viewer(doc, [f.image], out / f"{stem}.html"))
+                    summary.written += write_motion(doc, out, stem, export)
                 bar.update(1)
     except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
         if stream is not None:
@@ -206,9 +244,107 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
     finally:
         bar.close()
     if stream is not None:
-        stream.close()
+        notes = [f"{name}: {why}" for name, why in media.truncated]
+        summary.warnings += notes
+        stream.close({"truncated": bool(notes), "warnings": notes})
         summary.written.insert(0, stream.path)
+        if smooth == "offline" or viewer or export:  # these need the whole video's records
+            doc = json.loads(stream.path.read_text())
+            if smooth == "offline":
+                smooth_offline(doc, media.fps or FALLBACK_FPS)
+                write_atomic(stream.path, json.dumps(doc))
+            if viewer:
+                summary.written.append(write_viewer(doc, (f.image for f in Media(media.path)),
+                                                    out / f"{media.name}.html"))
+            summary.written += write_motion(doc, out, media.name, export)
     if writer is not None and writer.close():
         summary.written.append(writer.path)
     summary.skipped = list(media.skipped)
     return summary
+
+
+def _tracks(doc: dict) -> dict:
+    """{track: (F, 17, 3) pose_3d, (F, 17) joint_std, (F, 3) root, (F, 3) root std, [(frame, person)]}
+    over the document's frames, NaN where the track was not lifted. People without a track
+    (keypoints from a file) are tracked by their index in the frame."""
+    n = len(doc["frames"])
+    tracks: dict = {}
+    for i, frame in enumerate(doc["frames"]):
+        for k, p in enumerate(frame["people"]):
+            if p["pose_3d"] is None:
+                continue
+            t = p["track"] if p["track"] is not None else k
+            if t not in tracks:
+                tracks[t] = [np.full((n, 17, 3), np.nan), np.full((n, 17), np.nan), np.full((n, 3), np.nan),
+                             np.full((n, 3), np.nan), []]
+            pose, std, root, root_std, where = tracks[t]
+            pose[i], std[i] = p["pose_3d"], p["joint_std"]
+            root[i], root_std[i] = p["root_camera"], p["root_camera_std"]
+            where.append((i, k))
+    return tracks
+
+
+def _rms(std: np.ndarray) -> np.ndarray:
+    """(F, 3) per-axis spread -> (F, 1): one noise level for the root's three coordinates."""
+    return np.sqrt(np.mean(np.asarray(std) ** 2, axis=-1, keepdims=True))
+
+
+def smooth_offline(doc: dict, fps: float) -> None:
+    """Add ``pose_3d_smoothed`` and ``root_camera_smoothed`` to every lifted person of a video
+    document, each track smoothed over the whole video (in place: the document is ours)."""
+    from ..smoothing import smooth
+
+    for pose, std, root, root_std, where in _tracks(doc).values():
+        pose_s = smooth(pose, std, fps)
+        root_s = smooth(root[:, None], _rms(root_std), fps)[:, 0]
+        for i, k in where:
+            doc["frames"][i]["people"][k].update(pose_3d_smoothed=_round(pose_s[i], 4),
+                                                 root_camera_smoothed=_round(root_s[i], 4))
+
+
+class OnlineTracks:
+    """Causal smoothing while a video streams: one filter per track, advanced every frame
+    (a frame without the person is a missing measurement)."""
+
+    def __init__(self, fps: float):
+        self.fps, self.filters = fps, {}
+
+    def add(self, people: list[dict]) -> None:
+        from ..smoothing import OnlineSmoother
+
+        seen = {}
+        for k, p in enumerate(people):
+            if p["pose_3d"] is not None:
+                seen[p["track"] if p["track"] is not None else k] = p
+        for t in set(seen) - set(self.filters):
+            self.filters[t] = (OnlineSmoother(self.fps), OnlineSmoother(self.fps))
+        for t, (pose_f, root_f) in self.filters.items():
+            p = seen.get(t)
+            if p is None:
+                pose_f.update(np.full((17, 3), np.nan), np.full(17, np.nan))
+                root_f.update(np.full((1, 3), np.nan), np.full(1, np.nan))
+                continue
+            pose_s = pose_f.update(np.asarray(p["pose_3d"], float), np.asarray(p["joint_std"], float))
+            root_s = root_f.update(np.asarray(p["root_camera"], float)[None], _rms(p["root_camera_std"]))
+            p.update(pose_3d_smoothed=_round(pose_s, 4), root_camera_smoothed=_round(root_s[0], 4))
+
+
+def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...]) -> list[Path]:
+    """Each lifted person's motion files (``<stem>_track<k>.<ext>``, k the track or, for
+    keypoints from a file, the person's index): the smoothed pose and root where the document
+    has them, else the lifted ones, placed in the camera frame."""
+    from .. import motion
+
+    written = []
+    fps = doc["fps"] or FALLBACK_FPS
+    for t, (pose, _, root, _, where) in _tracks(doc).items() if formats else ():
+        if "pose_3d_smoothed" in doc["frames"][where[0][0]]["people"][where[0][1]]:
+            for i, k in where:
+                p = doc["frames"][i]["people"][k]
+                pose[i], root[i] = p["pose_3d_smoothed"], p["root_camera_smoothed"]
+        for ext in formats:
+            path = out / f"{stem}_track{t}.{ext}"
+            with AtomicFile(path) as tmp:
+                getattr(motion, f"write_{ext}")(tmp, pose, fps, root=root)
+            written.append(path)
+    return written

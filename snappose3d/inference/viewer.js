@@ -39,21 +39,29 @@
   const ROUND_MM = [10, 15, 20, 30, 50, 75, 100, 150, 200, 300, 500, 750, 1000, 2000, 5000];
   const widest = maximum(lifted.map((p) => maximum(p.joint_std || [])));
   const stdMax = ROUND_MM.find((m) => m >= widest) || 10000;
-  // One floor and one width for the whole document, so that a video does not jump: the floor
-  // at the median lowest joint (y down, root-relative), the grid as wide as the most people lifted.
-  const lowest = lifted.map((p) => Math.max(...p.pose_3d.map((q) => q[1]))).sort((a, b) => a - b);
-  const floorY = lowest.length ? -lowest[Math.floor(lowest.length / 2)] / 1000 : -0.9;
-  const most = maximum(doc.frames.map((f) => f.people.filter((p) => p.pose_3d).length));
-  const half = Math.max(1, 0.5 * most + 0.25);
-  const label = (p, n) => String(p.track ?? n + 1);
-
-  // The lifted people of a frame side by side 1 m apart in track order (as figures.py, which
-  // orders by box); people without a track come last, left to right in the image.
+  // People stand where the lifter put them in the camera frame (their root_camera) when every
+  // lifted person has one, else side by side 1 m apart in track order (as figures.py, which
+  // orders by box; people without a track last, left to right in the image). The view is
+  // centred on the document's median root, so that a video does not jump.
+  const cameraSpace = lifted.length > 0 && lifted.every((p) => p.root);
+  const median = (a) => { const b = [...a].sort((u, v) => u - v); return b.length ? b[Math.floor(b.length / 2)] : 0; };
+  const centre = cameraSpace ? [0, 1, 2].map((k) => median(lifted.map((p) => p.root[k]))) : [0, 0, 0];
   function placed(frame) {
     const people = frame.people.map((p, n) => ({ p, n })).filter(({ p }) => p.pose_3d);
     people.sort((a, b) => (a.p.track ?? 1e9) - (b.p.track ?? 1e9) || (a.p.box?.[0] ?? 0) - (b.p.box?.[0] ?? 0));
-    return people.map((e, i) => ({ ...e, shift: i - (people.length - 1) / 2 }));
+    return people.map((e, i) => ({ ...e, shift: cameraSpace
+      ? [(e.p.root[0] - centre[0]) / 1000, -(e.p.root[1] - centre[1]) / 1000, (e.p.root[2] - centre[2]) / 1000]
+      : [i - (people.length - 1) / 2, 0, 0] }));
   }
+  // One floor and one grid for the whole document: the floor at the median lowest joint (y
+  // down in the camera frame), the grid wide and deep enough for every person placed.
+  const shifts = doc.frames.flatMap((f) => placed(f).map((e) => e.shift));
+  const lowest = doc.frames.flatMap((f) => placed(f).map(({ p, shift }) =>
+    shift[1] - Math.max(...p.pose_3d.map((q) => q[1])) / 1000));
+  const floorY = lowest.length ? median(lowest) : -0.9;
+  const half = Math.max(1, maximum(shifts.map((v) => Math.abs(v[0]))) + 0.75);
+  const deep = Math.max(1, maximum(shifts.map((v) => Math.abs(v[2]))) + 0.75);
+  const label = (p, n) => String(p.track ?? n + 1);
 
   // Canvases are sized in CSS px and drawn at the device's pixel ratio, so lines stay sharp.
   function fit(canvas, w, h) {
@@ -128,7 +136,7 @@
       return d > 0.05 ? [W / 2 + (f * x1) / d, H / 2 - (f * y2) / d, d] : null;
     };
   }
-  const world = (q, shift) => [q[0] / 1000 + shift, -q[1] / 1000, q[2] / 1000];
+  const world = (q, shift) => [q[0] / 1000 + shift[0], -q[1] / 1000 + shift[1], q[2] / 1000 + shift[2]];
 
   function draw3d() {
     const [ctx, W, H] = context(view3d), P = projector(W, H), f = doc.frames[current];
@@ -136,10 +144,10 @@
     ctx.fillRect(0, 0, W, H);
     const line = (a, b) => { if (a && b) { ctx.beginPath(); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke(); } };
     ctx.lineWidth = 1;
-    // The floor: as wide as the people need, 2 m deep (the poses are root-relative), lines at 0.5 m.
+    // The floor under everyone placed, lines at 0.5 m.
     const gridLine = (g, a, b) => { ctx.strokeStyle = Math.abs(g) < 1e-9 ? AXIS : GRID; line(P(...a), P(...b)); };
-    for (let g = -half; g <= half + 1e-9; g += 0.5) gridLine(g, [g, floorY, -1], [g, floorY, 1]);
-    for (let g = -1; g <= 1 + 1e-9; g += 0.5) gridLine(g, [-half, floorY, g], [half, floorY, g]);
+    for (let g = -half; g <= half + 1e-9; g += 0.5) gridLine(g, [g, floorY, -deep], [g, floorY, deep]);
+    for (let g = -deep; g <= deep + 1e-9; g += 0.5) gridLine(g, [-half, floorY, g], [half, floorY, g]);
     if (!f) return;
     const people = placed(f);
     if (showHyp.checked) {
@@ -175,7 +183,8 @@
     }
     ctx.fillStyle = "#666";
     ctx.font = "12px system-ui, sans-serif";
-    ctx.fillText(`root-relative, y up; grid 0.5 m; ${people.length} of ${f.people.length} lifted`, 8, H - 8);
+    const frameName = cameraSpace ? "camera space, centred on the median root" : "root-relative, side by side";
+    ctx.fillText(`${frameName}, y up; grid 0.5 m; ${people.length} of ${f.people.length} lifted`, 8, H - 8);
   }
 
   function drawLegend() {

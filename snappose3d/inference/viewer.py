@@ -74,7 +74,7 @@ def _page_data(doc: dict) -> dict:
     frames = [{"index": f["index"], "name": f.get("name", str(f["index"])), "time_s": f.get("time_s"),
                "size": f["image_size"],
                "people": [{"track": p.get("track"), "box": p.get("box"), "keypoints_2d": p["keypoints_2d"],
-                           "visible": p["visible"], "pose_3d": _mm(p.get("pose_3d")),
+                           "visible": p["visible"], "pose_3d": _mm(p.get("pose_3d")), "root": _mm(p.get("root_camera")),
                            "hypotheses": _mm(p.get("hypotheses")), "joint_std": _mm(p.get("joint_std")),
                            "note": p.get("note")} for p in f["people"]]}
               for f in doc["frames"]]

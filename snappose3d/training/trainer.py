@@ -31,6 +31,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
+from .. import checks
 from ..camera import lifter_inputs, rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.synthesis import PoseStream
@@ -54,6 +55,7 @@ def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
     """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres (in
     the lifter's frame: the camera's, or for ``crop`` the virtual camera's)."""
     v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
+    checks.rows(v, f"h36m {data}")  # the checks lift makes, for training alike
     x, q = rows_inputs(v, input_norm)
     return {"x": x, "y": rotate_rows(v["p3d"], np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
             "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
