@@ -297,8 +297,12 @@ def test_video_with_intrinsics_smoothing_exports_and_viewer(tmp_path, short_vide
     for t in tracks:
         for ext in ("bvh", "trc", "csv"):
             assert (out / f"walk_track{t}.{ext}").stat().st_size > 0
-        rows = np.genfromtxt(out / f"walk_track{t}.csv", delimiter=",", names=True)
-        assert len(rows) == 6
+        rows = np.genfromtxt(out / f"walk_track{t}.csv", delimiter=",", skip_header=1)
+        assert rows.shape == (6, 2 + 17 * 3)
+        # The CSV holds the smoothed pose placed at the smoothed root, camera frame, to 1 mm.
+        people = [next(p for p in f["people"] if p["track"] == t) for f in doc["frames"]]
+        expect = np.array([np.array(p["pose_3d_smoothed"]) + p["root_camera_smoothed"] for p in people])
+        np.testing.assert_allclose(rows[:, 2:].reshape(6, 17, 3), expect, atol=1e-3)
     assert (out / "walk.html").read_text().count("data:image/jpeg") == 6
 
 

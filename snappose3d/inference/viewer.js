@@ -123,9 +123,11 @@
 
   // ---- 3D: an orbit camera around the group (yaw about the vertical, pitch above the
   // horizon) with a pinhole projection; world = camera frame with y flipped up and people shifted.
-  const DEFAULT = { yaw: -0.45, pitch: 0.3, dist: 1.8 * half + 1.3 };
+  // Framed on the middle of everyone placed, far enough back for the widest and deepest spread.
+  const mid = (k) => (shifts.length ? (Math.min(...shifts.map((v) => v[k])) + Math.max(...shifts.map((v) => v[k]))) / 2 : 0);
+  const DEFAULT = { yaw: cameraSpace ? -0.15 : -0.45, pitch: 0.3, dist: 1.8 * Math.max(half, deep) + 1.3 };
   const cam = { ...DEFAULT };
-  const target = [0, floorY / 2 + 0.4, 0];
+  const target = [mid(0), floorY / 2 + 0.4, mid(2)];
   function projector(W, H) {
     const cy = Math.cos(cam.yaw), sy = Math.sin(cam.yaw), cp = Math.cos(cam.pitch), sp = Math.sin(cam.pitch);
     const f = 0.9 * Math.min(W, 1.3 * H);
