@@ -282,3 +282,48 @@ def test_onnx_config_metadata_must_be_an_object(tmp_path):
     onnx.save(model, str(path))
     with pytest.raises(ValueError, match="must be a JSON object, not a list"):
         OnnxLifter(path)
+
+
+def test_truncated_video_is_reported(tmp_path):
+    import cv2
+
+    img = cv2.imread(str(PHOTO))
+    path = tmp_path / "clip.avi"  # MJPG in AVI: its header gives the frame count, so a cut is seen
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (img.shape[1], img.shape[0]))
+    for i in range(10):
+        writer.write(np.roll(img, 3 * i, axis=1))
+    writer.release()
+    whole = Media(path)
+    assert sum(1 for _ in whole) == 10 and whole.truncated == []
+    cut = tmp_path / "cut.avi"
+    data = path.read_bytes()
+    cut.write_bytes(data[:len(data) * 6 // 10])
+    media = Media(cut)
+    read = sum(1 for _ in media)
+    assert 0 < read < 10
+    assert media.truncated == [("cut.avi", f"{read} of the 10 frames its container gives could be decoded")]
+
+
+@FUZZ
+@given(section=st.sampled_from(["train", "model"]),
+       key=st.sampled_from(["batch_size", "epochs", "lr", "lr_decay", "dim", "dropout", "p2c_layers", "val_every",
+                            "hide_fraction", "pose_scale", "train_timesteps", "nonsense"]),
+       value=st.one_of(st.none(), st.booleans(), numbers, st.text(max_size=3), st.lists(st.integers(), max_size=2)))
+def test_fuzz_train_config(section, key, value):
+    from snappose3d.models.config import Config, load_config
+
+    d = load_config("cpu").to_dict()
+    d[section][key] = value
+    try:
+        Config.from_dict(d)
+    except ValueError as exc:
+        assert key in str(exc), str(exc)
+
+
+@FUZZ
+@given(data=st.binary(max_size=300), suffix=st.sampled_from([".safetensors", ".onnx"]))
+def test_fuzz_load(tmp_path, data, suffix):
+    path = tmp_path / f"model{suffix}"
+    path.write_bytes(data)
+    with pytest.raises(ValueError, match=str(path)):
+        SnapPose3D.load(path)
