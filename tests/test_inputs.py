@@ -67,8 +67,9 @@ def test_bad_intrinsics_for_reprojection_are_refused():
 
 
 def test_lift_memory_is_bounded_for_many_hypotheses():
-    # 4 frames x 5000 hypotheses are 20,000 rows; sent at once they took about 1.2 GB above
-    # the loaded model. Chunked (diffusion.ddim.MAX_ROWS) the rise stays far below that.
+    # 4 frames x 5000 hypotheses are 20,000 rows: sent to ONNX Runtime at once, the process
+    # rose about 540 MB above the loaded model (measured with max_rows unbounded); chunked by
+    # diffusion.ddim.MAX_ROWS, about 160 MB (the outputs and aggregation's copies included).
     code = """
 import numpy as np, resource
 from snappose3d import SnapPose3D
@@ -86,8 +87,7 @@ print(out.hypotheses.shape, peak - before)
     assert res.returncode == 0, res.stderr[-2000:]
     shape, rise = res.stdout.strip().rsplit(" ", 1)
     assert shape == "(4, 5000, 17, 3)"
-    # The outputs alone: 4 x 5000 x 51 float64 is 8 MB, times a few copies for aggregation.
-    assert int(rise) < 500, rise
+    assert int(rise) < 300, rise
 
 
 def _npz(tmp_path: Path, **arrays) -> Path:
