@@ -139,6 +139,36 @@ def stage_times(detector, model, frames: list[np.ndarray]) -> dict[str, float]:
     return out
 
 
+def detector_profile(detector, frames: list[np.ndarray]) -> dict[str, float]:
+    """Where the current detector's time goes, ms a frame: YOLOX, BlazePose's alignment
+    (only for people new to the track) and its landmark model (crop and refinement included)."""
+    parts = {"yolox": (detector, "_boxes"), "align": (detector._pose, "align"),
+             "landmarks": (detector._pose, "landmarks_and_roi")}
+    totals = {name: 0.0 for name in parts}
+    calls = {name: 0 for name in parts}
+    originals = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}
+
+    def timed(name):
+        def run(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = originals[name](*args, **kwargs)
+            totals[name] += time.perf_counter() - t0
+            calls[name] += 1
+            return out
+        return run
+    for name, (obj, attr) in parts.items():
+        setattr(obj, attr, timed(name))
+    try:
+        for i, f in enumerate(frames):
+            detector(f, i, f"p:{i}")
+    finally:
+        for name, (obj, attr) in parts.items():
+            setattr(obj, attr, originals[name])
+    out = {f"{name}_ms": totals[name] * 1e3 / len(frames) for name in parts}
+    out.update({f"{name}_calls": calls[name] / len(frames) for name in parts})
+    return out
+
+
 def lift_throughput(model, keypoints: np.ndarray, visible: np.ndarray, batch: int = 256) -> float:
     k2d, vis = np.resize(keypoints, (batch, 17, 2)), np.resize(visible, (batch, 17))
     model.lift(k2d[:4], SIZE, H, K, visible=vis[:4])
@@ -200,6 +230,12 @@ def main() -> None:
             print(f"  {label + ', ' + name:20s} {t['people']:6.2f} {t['detect'] * 1e3:7.1f} {t['lift'] * 1e3:7.1f} "
                   f"{t['json'] * 1e3:6.1f} {1 / total:6.1f}")
         print(f"  {label}: x{fps[(label, 'current')] / fps[(label, 'previous')]:.2f} FPS")
+
+    prof = detector_profile(detectors["current"], two)
+    print(f"  current detector, 2 people, ms a frame: YOLOX {prof['yolox_ms']:.1f}; BlazePose alignment "
+          f"{prof['align_ms']:.1f} ({prof['align_calls']:.2f} calls a frame: people new to their track); "
+          f"landmarks {prof['landmarks_ms']:.1f} ({prof['landmarks_calls']:.2f} people a frame, "
+          f"{prof['landmarks_ms'] / max(prof['landmarks_calls'], 1e-9):.1f} each)")
 
     person = first[1]
     vis = person.scores >= 0.5

@@ -144,7 +144,9 @@ def estimate_translation(pose: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.
     rhs = (a * pose[..., 2:3] - pose[..., :2]) * vis[..., None]
     A = rows.reshape(n, 2 * j, 3)
     b = rhs.reshape(n, 2 * j)
-    return np.linalg.solve(np.swapaxes(A, 1, 2) @ A, (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
+    # pinv, not solve: a frame whose visible joints cannot fix the depth (all on one ray)
+    # gets the least-norm translation instead of an error.
+    return (np.linalg.pinv(np.swapaxes(A, 1, 2) @ A) @ (np.swapaxes(A, 1, 2) @ b[..., None]))[..., 0]
 
 
 def root_position(pose: np.ndarray, hypotheses: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
@@ -165,13 +167,20 @@ def root_position(pose: np.ndarray, hypotheses: np.ndarray, uv: np.ndarray, f: n
 
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations taking unit vectors a (n, 3) onto b (n, 3), about a x b
-    (Rodrigues; a and b must not be opposite)."""
+    """(n, 3, 3) minimal rotations taking unit vectors a ((3,) or (n, 3)) onto b (n, 3), about
+    a x b (Rodrigues); opposite vectors take half a turn about an axis perpendicular to a."""
+    a = np.broadcast_to(np.asarray(a, dtype=np.float64), np.shape(b))
     v = np.cross(a, b)
     cos = (a * b).sum(-1)
     zero = np.zeros(len(a))
     k = np.stack([zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero], -1).reshape(-1, 3, 3)
-    return np.eye(3) + k + (k @ k) / (1.0 + cos)[:, None, None]
+    opposite = 1.0 + cos < 1e-10
+    r = np.eye(3) + k + (k @ k) / np.where(opposite, 1.0, 1.0 + cos)[:, None, None]
+    for i in np.flatnonzero(opposite):
+        axis = np.cross(a[i], np.eye(3)[np.argmin(np.abs(a[i]))])
+        axis /= np.linalg.norm(axis)
+        r[i] = 2.0 * np.outer(axis, axis) - np.eye(3)
+    return r
 
 
 def _person_box(k: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

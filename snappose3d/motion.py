@@ -57,7 +57,9 @@ from pathlib import Path
 
 import numpy as np
 
-from snappose3d.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS, ROOT
+from .camera import rotation_between
+from .files import write_atomic
+from .skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS, ROOT
 
 CAMERA_TO_WORLD = np.diag([1.0, -1.0, -1.0])  # camera (x right, y down, z forward) -> y up
 EULER_ORDER = "ZXY"  # BVH channel order of every joint: R = Rz @ Rx @ Ry
@@ -135,7 +137,7 @@ def write_csv(path, positions, fps, root=None) -> None:
     lines = [",".join(header)]
     for f, pose in enumerate(joints):
         lines.append(",".join([str(f), "%.6f" % (f / rate)] + _fields(pose)))
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_atomic(path, "\n".join(lines) + "\n")
 
 
 # ------------------------------------------------------------------------------- TRC
@@ -159,7 +161,7 @@ def write_trc(path, positions, fps, root=None) -> None:
         # Every field followed by a tab (as OpenSim's own writer does): OpenSim 4 keeps the
         # empty fields between tabs but drops an empty one after the last tab.
         lines.append("".join(v + "\t" for v in [str(f + 1), "%.6f" % (f / rate)] + _fields(pose)))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_atomic(path, "\n".join(lines) + "\n")
 
 
 # ------------------------------------------------------------------------------- BVH
@@ -167,24 +169,6 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     ok = n[..., 0] > _EPS
     return v / np.where(n > _EPS, n, 1.0), ok
-
-
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3,) unit ``a``, (N, 3) unit ``b`` -> (N, 3, 3) minimal rotations with R @ a = b."""
-    n = len(b)
-    a = np.broadcast_to(a, b.shape)
-    v = np.cross(a, b)
-    c = np.einsum("ni,ni->n", a, b)
-    k = np.zeros((n, 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    opposite = 1.0 + c < 1e-10
-    r = np.eye(3) + k + (k @ k) / np.where(opposite, 1.0, 1.0 + c)[:, None, None]
-    if opposite.any():  # half a turn about an axis perpendicular to a
-        e = np.eye(3)[np.argmin(np.abs(a[0]))]
-        axis, _ = _unit(np.cross(a[0], e))
-        r[opposite] = 2.0 * np.outer(axis, axis) - np.eye(3)
-    return r
 
 
 def _kabsch(rest: np.ndarray, obs: np.ndarray) -> np.ndarray:
@@ -252,7 +236,7 @@ def _solve_rotations(world: np.ndarray, off: np.ndarray) -> np.ndarray:
             in_parent = np.einsum("nji,nj->ni", parent, obs)  # parent^T @ obs
             r = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
             if rest_ok:
-                r[ok] = _rotation_between(rest, in_parent[ok])
+                r[ok] = rotation_between(rest, in_parent[ok])
             local[:, j] = r
         else:
             g = _kabsch(off[list(kids)], world[:, list(kids)] - world[:, j:j + 1])
@@ -301,4 +285,4 @@ def write_bvh(path, positions, fps, root=None) -> None:
     emit(ROOT, 0)
     out += ["MOTION", f"Frames: {len(values)}", f"Frame Time: {1.0 / rate:.10g}"]
     out += [" ".join("%.6f" % v for v in row) for row in values]
-    Path(path).write_text("\n".join(out) + "\n", encoding="utf-8")
+    write_atomic(path, "\n".join(out) + "\n")

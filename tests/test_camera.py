@@ -79,3 +79,13 @@ def test_root_position_recovers_a_projected_pose_and_its_spread():
     scaled = np.stack([pose, pose * 1.1], axis=1)
     _, spread = root_position(pose, scaled, uv, f, c)
     np.testing.assert_allclose(spread[:, 2], 0.05 * truth[:, 2], rtol=0.02)
+
+
+def test_rotation_between_opposite_vectors_is_half_a_turn():
+    from snappose3d.camera import rotation_between
+
+    a = np.array([[0.0, 0.0, 1.0], [0.6, 0.8, 0.0]])
+    r = rotation_between(a, -a)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, a), -a, atol=1e-12)
+    np.testing.assert_allclose(r @ np.swapaxes(r, 1, 2), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(r), 1.0)

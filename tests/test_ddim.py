@@ -11,6 +11,24 @@ def test_trailing_timesteps(steps, expect):
     assert DDIM(1000, "squaredcos_cap_v2", "sample", 4.5, steps).timesteps.tolist() == expect
 
 
+def test_every_step_count_gives_its_steps_in_range():
+    for steps in range(1, 1001):
+        t = DDIM(1000, "linear", "epsilon", 1.0, steps).timesteps
+        assert len(t) == steps and t[0] == 999 and t.min() >= 0 and (np.diff(t) < 0).all(), steps
+
+
+def test_a_step_goes_to_the_next_timestep():
+    # K = 3 does not divide T: the steps are 999 -> 666 -> 332 -> the clean end. Predicting the
+    # clean pose p exactly, a step lands on sqrt(a_next) p + sqrt(1 - a_next) eps.
+    sched = DDIM(1000, "linear", "sample", 10.0, 3)
+    assert sched.timesteps.tolist() == [999, 666, 332]
+    ac = sched.alphas_cumprod
+    p, x = np.full((1, 17, 3), 0.5), np.zeros((1, 17, 3))
+    prev, _ = sched.step(p, 666, x)
+    eps = (x - np.sqrt(ac[666]) * p) / np.sqrt(1 - ac[666])
+    np.testing.assert_allclose(prev, np.sqrt(ac[332]) * p + np.sqrt(1 - ac[332]) * eps, rtol=1e-6)
+
+
 def test_cosine_schedule_by_hand():
     # The product of (1 - beta_i) = f((i+1)/T) / f(i/T) telescopes to f((t+1)/T) / f(0), with
     # f(u) = cos((u + 0.008) / 1.008 * pi/2)^2 (no beta reaches the 0.999 cap at t < T-1).

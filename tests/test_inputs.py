@@ -175,7 +175,10 @@ def test_truncated_image_is_reported(tmp_path):
 
 
 # ------------------------------------------------------------------ fuzz, one per entry point
-FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# Derandomised: the same examples every run, so that CI is repeatable (run with
+# --hypothesis-seed=N and a larger max_examples to search further).
+FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
 numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32), st.integers(-10 ** 6, 10 ** 6))
 OPTION_NAMES = ("keypoints_2d", "image_size", "hypotheses", "steps", "seed", "batch_size", "visible", "layout",
                 "aggregation", "intrinsics", "joint", "frame", "image", "keypoint")
@@ -232,7 +235,7 @@ def test_fuzz_evaluate_npz(tmp_path, n, wh, k_scale, seq_len, extra):
     assert len(rows["k2d"]) == n > 0
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frames=st.integers(0, 2), people=st.integers(1, 2), joints=st.sampled_from([17, 33, 5]),
        last=st.sampled_from([2, 3, 4]), scale=st.sampled_from([1e-3, 1.0, 1e5]), nan=st.booleans())
 def test_fuzz_predict_keypoint_npz(tmp_path_factory, frames, people, joints, last, scale, nan):

@@ -294,6 +294,11 @@ def test_video_with_intrinsics_smoothing_exports_and_viewer(tmp_path, short_vide
             assert 1.0 < p["root_camera"][2] < 20.0  # in front of the camera, metres
             assert len(p["pose_3d_smoothed"]) == 17 and len(p["root_camera_smoothed"]) == 3
     assert tracks == {0, 1}  # the same two people throughout
+    for t in tracks:  # the smoother did something, and it made the roots move more smoothly
+        people = [next(p for p in f["people"] if p["track"] == t) for f in doc["frames"]]
+        raw, smooth = (np.array([p[k] for p in people]) for k in ("root_camera", "root_camera_smoothed"))
+        accel = [np.linalg.norm(np.diff(v, 2, axis=0), axis=-1).mean() for v in (raw, smooth)]
+        assert np.abs(raw - smooth).max() > 1e-4 and accel[1] < accel[0]
     for t in tracks:
         for ext in ("bvh", "trc", "csv"):
             assert (out / f"walk_track{t}.{ext}").stat().st_size > 0

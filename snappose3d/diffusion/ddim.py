@@ -55,13 +55,18 @@ class DDIM:
             raise ValueError(f"prediction_type must be 'epsilon' or 'sample', not {prediction_type!r}")
         self.alphas_cumprod = alphas_cumprod(train_timesteps, beta_schedule)
         self.prediction_type, self.clip_range = prediction_type, float(clip_range)
-        self.stride = train_timesteps // steps  # diffusers' distance to the previous timestep
-        self.timesteps = (np.round(np.arange(train_timesteps, 0, -train_timesteps / steps)).astype(np.int64) - 1)
+        # Trailing spacing: K timesteps ending on the last training step. (Written with arange
+        # over the step count: a float arange over the timesteps gains an element for some K.)
+        self.timesteps = (np.round(train_timesteps - np.arange(steps) * train_timesteps / steps) - 1).astype(np.int64)
+        # Each step goes to the next timestep of the list (diffusers goes T // K back, which is
+        # the same when K divides T and past the next one otherwise), the last to alpha_bar = 1.
+        self._previous = dict(zip(self.timesteps.tolist(), self.timesteps[1:].tolist() + [-1]))
 
     def step(self, pred: Array, t: int, x_t: Array) -> tuple[Array, Array]:
-        """One step from x_t: (x_{t-stride}, the clipped clean-pose estimate)."""
+        """One step from x_t, t one of ``timesteps``: (x at the next timestep, the clipped
+        clean-pose estimate)."""
         a_t = float(self.alphas_cumprod[t])
-        prev = t - self.stride
+        prev = self._previous[t]
         a_prev = float(self.alphas_cumprod[prev]) if prev >= 0 else 1.0  # set_alpha_to_one
         if self.prediction_type == "epsilon":
             x0, eps = (x_t - math.sqrt(1 - a_t) * pred) / math.sqrt(a_t), pred

@@ -29,6 +29,9 @@ if TYPE_CHECKING:
 TRACK_MIN_IOU = 0.3
 # A person the detector misses keeps their track number if found again within this many frames.
 TRACK_MEMORY = 10
+# BlazePose detections looked at when aligning a person in the region around their box: a more
+# prominent neighbour may score first there.
+ALIGN_CANDIDATES = 4
 # Two detections are one person when their pelvises lie within this fraction of the box height.
 SAME_PERSON = 0.1
 # The keypoint layout of a file that names none, by its number of keypoints.
@@ -87,7 +90,7 @@ class BlazePoseDetector:
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
-            self._pose = BlazePose(1, min_confidence, threads)
+            self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
         self._boxes = PersonBoxes(threads)
         self.max_people, self.min_confidence = max_people, min_confidence
         self._tracks = Tracker()
@@ -209,8 +212,9 @@ class KeypointFile:
       ``layout``. People whose keypoints are all NaN are padding.
 
     ``layout`` (default: the file's, else ``DEFAULT_FILE_LAYOUTS``: ``coco`` for 17 joints
-    and ``mediapipe`` for 33) names the keypoint order (``skeleton.LAYOUTS``). People are
-    kept left to right, as the detector gives them.
+    and ``mediapipe`` for 33) names the keypoint order (``skeleton.LAYOUTS``). People get
+    track numbers as the detector's do (:class:`Tracker`: left to right, followed through a
+    video's frames).
     """
 
     def __init__(self, path: str | Path, layout: str | None = None):
@@ -221,6 +225,7 @@ class KeypointFile:
             raise ValueError(f"{path}: not a regular file (a folder, FIFO or device is not read as keypoints)")
         self.by_name: dict[str, list[Person]] = {}
         self.by_index: dict[int, list[Person]] = {}
+        self._tracks = Tracker()  # a video's people keep their numbers, as the detector's do
         if path.suffix.lower() == ".json":
             self._read_json(path, layout)
         elif path.suffix.lower() == ".npz":
@@ -230,7 +235,7 @@ class KeypointFile:
 
     def __call__(self, image_rgb: np.ndarray | None, index: int, name: str) -> list[Person]:
         people = self.by_name.get(Path(name).stem, []) if self.by_name else self.by_index.get(index, [])
-        return sorted(people, key=lambda p: p.box[0])
+        return self._tracks(sorted(people, key=lambda p: p.box[0]), index, name)
 
     @staticmethod
     def _layout(k: int, layout: str | None, path: Path) -> str:

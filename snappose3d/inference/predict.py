@@ -17,18 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..camera import ASSUMED_FOV_DEG
 from ..files import AtomicFile, FolderLock, write_atomic
-from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
-from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
+from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
+from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
 from .api import SnapPose3D
 from .detect import Detector, Person
 from .media import Frame, Media, VideoWriter
 
 FORMAT = "snappose3d.predict/1"
-FALLBACK_FPS = 25.0  # for the mp4 of a video whose container does not say
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
-UNITS = {"track": "id, the same for the same person across a video's frames (null: keypoints from a file)",
+UNITS = {"track": "id, the same for the same person across a video's frames",
          "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
          "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
          "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)",
@@ -122,15 +122,25 @@ class _JsonStream:
         self.fh.write((",\n" if self.n else "") + json.dumps(frame))
         self.n += 1
 
-    def close(self, tail: dict) -> None:
-        """End the document with the ``tail`` fields (known only at the end) and land it."""
+    def finish(self, tail: dict, keep: bool = False) -> dict | None:
+        """End the document with the ``tail`` fields (known only at the end), still under its
+        temporary name; with ``keep``, return it parsed (what smoothing, the viewer and the
+        motion files read)."""
         self.fh.write("\n]" + "".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in tail.items()) + "}\n")
         self.fh.close()
+        return json.loads(self.file.temporary.read_text()) if keep else None
+
+    def replace(self, text: str) -> None:
+        """The finished document's new text, before it lands."""
+        self.file.temporary.write_text(text)
+
+    def commit(self) -> None:
         self.file.commit()
 
     def abandon(self) -> None:
         """Stop, keeping the ``.partial`` (what was lifted is not lost)."""
-        self.fh.close()
+        if not self.fh.closed:
+            self.fh.close()
 
 
 def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
@@ -158,8 +168,19 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     motion files; ``viewer`` writes ``<name>.html``. Every file lands whole (through a temporary
     name, or ``<name>.json.partial`` for a video's JSON while it streams) and ``out`` is locked
     for the run (:class:`snappose3d.files.FolderLock`)."""
-    if batch_frames < 1:
-        raise ValueError(f"batch_frames must be >= 1, got {batch_frames}")
+    # Options are checked here, once: lift_people takes a ValueError from lift as the person's fault.
+    hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
+    seed, batch_frames = checks.count("seed", seed, 0), checks.count("batch_frames", batch_frames)
+    if aggregation not in ("average", "median", "random", "reprojection"):
+        raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
+    if intrinsics is not None:
+        try:
+            f, c = checks.intrinsics(*intrinsics, 1)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px: {exc}") from exc
+        intrinsics = (tuple(f[0].tolist()), tuple(c[0].tolist()))
+    if aggregation == "reprojection" and intrinsics is None:
+        raise ValueError("aggregation 'reprojection' needs the intrinsics")
     if smooth is not None and smooth not in SMOOTHING:
         raise ValueError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
     if smooth is not None and media.kind != "video":
@@ -243,20 +264,27 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         raise
     finally:
         bar.close()
-    if stream is not None:
-        notes = [f"{name}: {why}" for name, why in media.truncated]
-        summary.warnings += notes
-        stream.close({"truncated": bool(notes), "warnings": notes})
-        summary.written.insert(0, stream.path)
-        if smooth == "offline" or viewer or export:  # these need the whole video's records
-            doc = json.loads(stream.path.read_text())
+    try:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
+        if stream is not None:
+            notes = [f"{name}: {why}" for name, why in media.truncated]
+            summary.warnings += notes
+            doc = stream.finish({"truncated": bool(notes), "warnings": notes},
+                                keep=smooth == "offline" or viewer or bool(export))
             if smooth == "offline":
                 smooth_offline(doc, media.fps or FALLBACK_FPS)
-                write_atomic(stream.path, json.dumps(doc))
+                stream.replace(json.dumps(doc))
+            stream.commit()
+            summary.written.insert(0, stream.path)
             if viewer:
                 summary.written.append(write_viewer(doc, (f.image for f in Media(media.path)),
                                                     out / f"{media.name}.html"))
             summary.written += write_motion(doc, out, media.name, export)
+    except BaseException:
+        if stream is not None:
+            stream.abandon()
+        if writer is not None:
+            writer.discard()
+        raise
     if writer is not None and writer.close():
         summary.written.append(writer.path)
     summary.skipped = list(media.skipped)
@@ -265,23 +293,27 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
 
 def _tracks(doc: dict) -> dict:
     """{track: (F, 17, 3) pose_3d, (F, 17) joint_std, (F, 3) root, (F, 3) root std, [(frame, person)]}
-    over the document's frames, NaN where the track was not lifted. People without a track
-    (keypoints from a file) are tracked by their index in the frame."""
+    over the document's frames, NaN where the track was not lifted."""
     n = len(doc["frames"])
     tracks: dict = {}
     for i, frame in enumerate(doc["frames"]):
         for k, p in enumerate(frame["people"]):
             if p["pose_3d"] is None:
                 continue
-            t = p["track"] if p["track"] is not None else k
+            t = _track_key(p, k)
             if t not in tracks:
-                tracks[t] = [np.full((n, 17, 3), np.nan), np.full((n, 17), np.nan), np.full((n, 3), np.nan),
-                             np.full((n, 3), np.nan), []]
+                tracks[t] = [np.full((n, NUM_JOINTS, 3), np.nan), np.full((n, NUM_JOINTS), np.nan),
+                             np.full((n, 3), np.nan), np.full((n, 3), np.nan), []]
             pose, std, root, root_std, where = tracks[t]
             pose[i], std[i] = p["pose_3d"], p["joint_std"]
             root[i], root_std[i] = p["root_camera"], p["root_camera_std"]
             where.append((i, k))
     return tracks
+
+
+def _track_key(person: dict, index: int) -> int:
+    """A person's track; for a detector that numbers no one, their place in the frame."""
+    return person["track"] if person["track"] is not None else index
 
 
 def _rms(std: np.ndarray) -> np.ndarray:
@@ -312,16 +344,13 @@ class OnlineTracks:
     def add(self, people: list[dict]) -> None:
         from ..smoothing import OnlineSmoother
 
-        seen = {}
-        for k, p in enumerate(people):
-            if p["pose_3d"] is not None:
-                seen[p["track"] if p["track"] is not None else k] = p
+        seen = {_track_key(p, k): p for k, p in enumerate(people) if p["pose_3d"] is not None}
         for t in set(seen) - set(self.filters):
             self.filters[t] = (OnlineSmoother(self.fps), OnlineSmoother(self.fps))
         for t, (pose_f, root_f) in self.filters.items():
             p = seen.get(t)
             if p is None:
-                pose_f.update(np.full((17, 3), np.nan), np.full(17, np.nan))
+                pose_f.update(np.full((NUM_JOINTS, 3), np.nan), np.full(NUM_JOINTS, np.nan))
                 root_f.update(np.full((1, 3), np.nan), np.full(1, np.nan))
                 continue
             pose_s = pose_f.update(np.asarray(p["pose_3d"], float), np.asarray(p["joint_std"], float))
@@ -330,9 +359,8 @@ class OnlineTracks:
 
 
 def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...]) -> list[Path]:
-    """Each lifted person's motion files (``<stem>_track<k>.<ext>``, k the track or, for
-    keypoints from a file, the person's index): the smoothed pose and root where the document
-    has them, else the lifted ones, placed in the camera frame."""
+    """Each lifted person's motion files (``<stem>_track<k>.<ext>``, k the track): the smoothed
+    pose and root where the document has them, else the lifted ones, placed in the camera frame."""
     from .. import motion
 
     written = []
@@ -344,7 +372,6 @@ def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...]) -> l
                 pose[i], root[i] = p["pose_3d_smoothed"], p["root_camera_smoothed"]
         for ext in formats:
             path = out / f"{stem}_track{t}.{ext}"
-            with AtomicFile(path) as tmp:
-                getattr(motion, f"write_{ext}")(tmp, pose, fps, root=root)
+            getattr(motion, f"write_{ext}")(path, pose, fps, root=root)  # each lands whole
             written.append(path)
     return written

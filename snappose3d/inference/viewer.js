@@ -124,7 +124,8 @@
   // ---- 3D: an orbit camera around the group (yaw about the vertical, pitch above the
   // horizon) with a pinhole projection; world = camera frame with y flipped up and people shifted.
   // Framed on the middle of everyone placed, far enough back for the widest and deepest spread.
-  const mid = (k) => (shifts.length ? (Math.min(...shifts.map((v) => v[k])) + Math.max(...shifts.map((v) => v[k]))) / 2 : 0);
+  const mid = (k) => (shifts.length ? (shifts.reduce((m, v) => Math.min(m, v[k]), Infinity) +
+    shifts.reduce((m, v) => Math.max(m, v[k]), -Infinity)) / 2 : 0);
   const DEFAULT = { yaw: cameraSpace ? -0.15 : -0.45, pitch: 0.3, dist: 1.8 * Math.max(half, deep) + 1.3 };
   const cam = { ...DEFAULT };
   const target = [mid(0), floorY / 2 + 0.4, mid(2)];
@@ -231,7 +232,7 @@
     play.addEventListener("click", () => {
       if (timer) return stop();
       if (current === N - 1) show(0);
-      timer = setInterval(() => show((current + 1) % N), 1000 / (doc.fps || 25));
+      timer = setInterval(() => show((current + 1) % N), 1000 / doc.fps);
       play.textContent = "pause";
     });
   }

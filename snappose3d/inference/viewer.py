@@ -18,6 +18,7 @@ import numpy as np
 
 from ..files import AtomicFile
 from ..skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
+from . import FALLBACK_FPS
 
 MAX_SIDE = 640  # px, the longer side of an embedded frame: ~30-60 kB a frame at JPEG quality 80
 JPEG_QUALITY = 80
@@ -78,7 +79,8 @@ def _page_data(doc: dict) -> dict:
                            "hypotheses": _mm(p.get("hypotheses")), "joint_std": _mm(p.get("joint_std")),
                            "note": p.get("note")} for p in f["people"]]}
               for f in doc["frames"]]
-    return {"source": Path(doc.get("source", "")).name, "kind": doc.get("kind", "image"), "fps": doc.get("fps"),
+    return {"source": Path(doc.get("source", "")).name, "kind": doc.get("kind", "image"),
+            "fps": doc.get("fps") or FALLBACK_FPS,
             "skeleton": {"joint_names": list(JOINT_NAMES), "bones": [list(b) for b in BONES], "left": list(LEFT),
                          "right": list(RIGHT), "colours": COLOURS},
             "frames": frames}

@@ -162,7 +162,8 @@ class TrainConfig:
         if self.data not in ("mocap", "mixed", "images"):
             raise ValueError(f"train.data must be 'mocap', 'mixed' or 'images', not {self.data!r}")
         if self.samples_per_epoch < self.batch_size:
-            raise ValueError("train.samples_per_epoch must be at least one batch")
+            raise ValueError(f"train.samples_per_epoch ({self.samples_per_epoch}) must be at least one batch "
+                             f"(train.batch_size {self.batch_size})")
         if self.hide_max_joints < 0 or (self.hide_fraction > 0) != (self.hide_max_joints > 0):
             raise ValueError("train.hide_fraction and train.hide_max_joints must both be set (> 0) or both be 0")
 
