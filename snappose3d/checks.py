@@ -12,6 +12,7 @@ import numbers
 import warnings
 
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
 
 from .skeleton import JOINT_NAMES, NUM_JOINTS
 
@@ -22,7 +23,7 @@ FAR_OUTSIDE = 0.5
 MIN_EXTENT_PX = 2.0
 
 
-def count(name: str, value, minimum: int = 1) -> int:
+def count(name: str, value: object, minimum: int = 1) -> int:
     """An integer option (hypotheses, steps, batch sizes, seeds): ``value`` as an int >= ``minimum``."""
     whole = isinstance(value, numbers.Integral) or (isinstance(value, numbers.Real) and float(value).is_integer())
     if isinstance(value, bool) or not whole or int(value) < minimum:
@@ -30,7 +31,7 @@ def count(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
-def array(name: str, value, shape: tuple, dtype=np.float64) -> np.ndarray:
+def array(name: str, value: ArrayLike, shape: tuple, dtype: DTypeLike = np.float64) -> np.ndarray:
     """``value`` as an array of ``shape`` (None: any length on that axis)."""
     try:
         a = np.asarray(value, dtype=dtype)
@@ -42,7 +43,7 @@ def array(name: str, value, shape: tuple, dtype=np.float64) -> np.ndarray:
     return a
 
 
-def pairs(name: str, value, frames: int, unit: str = "(x, y) px") -> np.ndarray:
+def pairs(name: str, value: ArrayLike, frames: int, unit: str = "(x, y) px") -> np.ndarray:
     """One pair of numbers for every frame, or one per frame: (2,) or (N, 2) -> (N, 2) float64."""
     try:
         a = np.asarray(value, dtype=np.float64)
@@ -53,7 +54,7 @@ def pairs(name: str, value, frames: int, unit: str = "(x, y) px") -> np.ndarray:
     return np.broadcast_to(a, (frames, 2)).copy()
 
 
-def image_sizes(wh, frames: int, name: str = "image_size") -> np.ndarray:
+def image_sizes(wh: ArrayLike, frames: int, name: str = "image_size") -> np.ndarray:
     """(w, h) or (N, 2) image sizes in pixels -> (N, 2) float64, every one finite and positive."""
     a = pairs(name, wh, frames, "(width, height) px")
     bad = ~(np.isfinite(a) & (a > 0)).all(1)
@@ -90,7 +91,7 @@ def keypoints(k2d: np.ndarray, wh: np.ndarray, visible: np.ndarray) -> None:
                          f"{wh[i, 0]:g} x {wh[i, 1]:g} image: are they normalised? Give pixels")
 
 
-def intrinsics(f, c, frames: int) -> tuple[np.ndarray, np.ndarray]:
+def intrinsics(f: ArrayLike, c: ArrayLike, frames: int) -> tuple[np.ndarray, np.ndarray]:
     """Focal lengths and principal points, (2,) or (N, 2) px each -> (N, 2), (N, 2); f > 0."""
     out = []
     for name, v in (("focal length f", f), ("principal point c", c)):

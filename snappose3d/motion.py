@@ -56,6 +56,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .camera import rotation_between
 from .files import write_atomic
@@ -130,7 +131,7 @@ def _fields(values: np.ndarray, fmt: str = "%.6f") -> list[str]:
 
 
 # ------------------------------------------------------------------------------- CSV
-def write_csv(path, positions, fps, root=None) -> None:
+def write_csv(path: str | Path, positions: ArrayLike, fps: float, root: ArrayLike | None = None) -> None:
     """One row a frame: ``frame, time_s, <joint>_x, <joint>_y, <joint>_z`` x 17, camera frame, m."""
     joints, rate = _check(positions, fps, root)
     header = ["frame", "time_s"] + [f"{n}_{a}" for n in JOINT_NAMES for a in "xyz"]
@@ -141,7 +142,7 @@ def write_csv(path, positions, fps, root=None) -> None:
 
 
 # ------------------------------------------------------------------------------- TRC
-def write_trc(path, positions, fps, root=None) -> None:
+def write_trc(path: str | Path, positions: ArrayLike, fps: float, root: ArrayLike | None = None) -> None:
     """OpenSim / Pose2Sim marker trajectories in metres, world frame y up (see the module)."""
     joints, rate = _check(positions, fps, root)
     world = joints @ CAMERA_TO_WORLD.T
@@ -245,7 +246,7 @@ def _solve_rotations(world: np.ndarray, off: np.ndarray) -> np.ndarray:
     return local
 
 
-def write_bvh(path, positions, fps, root=None) -> None:
+def write_bvh(path: str | Path, positions: ArrayLike, fps: float, root: ArrayLike | None = None) -> None:
     """BVH of a rigid 17-joint skeleton, metres, y up, ZXY Euler channels (see the module)."""
     joints, rate = _check(positions, fps, root)
     world = joints @ CAMERA_TO_WORLD.T

@@ -23,6 +23,7 @@ likely larger. The spread floor is not tuned (training MPJPE is flat from 1 to 1
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 DEFAULT_PROCESS_NOISE = 0.178  # m^2/s^3, acceleration spectral density, offline (RTS)
 DEFAULT_ONLINE_PROCESS_NOISE = 0.0562  # m^2/s^3, the filter alone: it cannot average the future
@@ -104,7 +105,7 @@ class OnlineSmoother:
         self.p01 = np.where(ok, self.p01 * r / s, self.p01)
         self.seen |= ok
 
-    def update(self, pose, spread) -> np.ndarray:
+    def update(self, pose: ArrayLike, spread: ArrayLike) -> np.ndarray:
         """Add one frame (a NaN joint is missing) and return the filtered pose (J, 3)."""
         x, s = _check(np.asarray(pose, dtype=np.float64)[None], np.asarray(spread, dtype=np.float64)[None],
                       1.0 / self.dt, self.q, self.min_spread)
@@ -124,7 +125,7 @@ def measured(positions: np.ndarray, spread: np.ndarray) -> np.ndarray:
     return ~np.isnan(positions).any(-1) & np.isfinite(spread)
 
 
-def smooth(positions, spread, fps: float, process_noise: float | None = None, online: bool = False,
+def smooth(positions: ArrayLike, spread: ArrayLike, fps: float, process_noise: float | None = None, online: bool = False,
            min_spread: float = MIN_SPREAD) -> np.ndarray:
     """Smoothed positions (F, J, 3) of ``positions`` (F, J, 3) given ``spread`` (F, J), the
     per-joint sd of the measurement (the lifter's ``joint_std``, in the positions' unit,
@@ -173,7 +174,7 @@ def smooth(positions, spread, fps: float, process_noise: float | None = None, on
     return np.where(ever[None, :, None], out[:, 0], np.nan)
 
 
-def constant_spread(spread, per_joint: bool = False) -> np.ndarray:
+def constant_spread(spread: ArrayLike, per_joint: bool = False) -> np.ndarray:
     """The baseline's measurement noise: ``spread`` (F, J) replaced by its mean over the
     video (over frames and joints; over frames only per joint with ``per_joint``), NaN
     kept where the spread is NaN, so that missing frames stay missing."""

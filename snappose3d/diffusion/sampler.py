@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import torch
 from diffusers import DDPMScheduler
 
-from .ddim import DDIM, sample_loop
+from .ddim import sample_loop
 
 if TYPE_CHECKING:
     from ..models.config import ModelConfig
@@ -28,9 +28,6 @@ class PoseDiffusion:
         self.train_scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps,
                                              beta_schedule=cfg.beta_schedule, clip_sample=False,
                                              prediction_type=cfg.prediction_type)
-
-    def sampling_scheduler(self, steps: int) -> DDIM:
-        return self.cfg.sampler(steps)
 
     def loss(self, model: Denoiser, context: torch.Tensor, pose_3d: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:
@@ -62,7 +59,7 @@ class PoseDiffusion:
         x = noise.reshape(b * hypotheses, j, 3).to(device=context.device, dtype=context.dtype)
         steps_x0: list[torch.Tensor] = []
         x = sample_loop(lambda x_t, t: model(ctx, x_t, torch.full((b * hypotheses,), t, device=context.device)),
-                        x, self.sampling_scheduler(steps), steps_x0 if return_trajectory else None)
+                        x, self.cfg.sampler(steps), steps_x0 if return_trajectory else None)
         poses = x.reshape(b, hypotheses, j, 3) / self.cfg.pose_scale
         if return_trajectory:
             return poses, torch.stack(steps_x0).reshape(len(steps_x0), b, hypotheses, j, 3) / self.cfg.pose_scale

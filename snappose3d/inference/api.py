@@ -99,7 +99,8 @@ class SnapPose3D:
     def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = DEFAULT_HYPOTHESES,
              steps: int = DEFAULT_STEPS, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
-             batch_size: int = 256, visible: np.ndarray | None = None, images=None) -> LiftResult:
+             batch_size: int = 256, visible: np.ndarray | None = None,
+             images: np.ndarray | list[np.ndarray] | None = None) -> LiftResult:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).
 
         ``image_size`` is (width, height) in pixels. ``aggregation`` is average, median,

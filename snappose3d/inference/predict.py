@@ -36,6 +36,7 @@ UNITS = {"track": "id, the same for the same person across a video's frames",
          "pose_3d_camera": "m, pose_3d placed at root_camera", "pose_3d_smoothed": "m, as pose_3d, smoothed over time",
          "root_camera_smoothed": "m, as root_camera, smoothed over time"}
 SMOOTHING = ("offline", "online")
+Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
 EXPORTS = ("bvh", "trc", "csv")
 
 
@@ -59,7 +60,7 @@ def _round(a, decimals: int):
 
 def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
                 seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD,
-                images: list[np.ndarray] | None = None, intrinsics=None) -> list[dict]:
+                images: list[np.ndarray] | None = None, intrinsics: Intrinsics | None = None) -> list[dict]:
     """The JSON records of ``people`` (one frame or several of one size), lifted in one batch;
     ``images`` (one RGB frame per person) feed a model with the image branch; ``intrinsics``
     ((fx, fy), (cx, cy)) px place the roots (without them, an assumed field of view).
@@ -157,7 +158,8 @@ def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
 def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = DEFAULT_HYPOTHESES,
             steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
             pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, *,
-            intrinsics=None, smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True) -> Summary:
+            intrinsics: Intrinsics | None = None, smooth: str | None = None, export: tuple[str, ...] = (),
+            viewer: bool = True) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
     the same seed and batch size give the same output). A frame without a person is
@@ -196,7 +198,7 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
 
 def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hypotheses: int, steps: int, seed: int,
              aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float,
-             intrinsics, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
+             intrinsics: Intrinsics | None, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
     from tqdm import tqdm
 
     from .figures import render_people
