@@ -185,7 +185,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 
     from .files import AtomicFile, FolderLock, write_atomic
     from .inference.api import SnapPose3D
-    from .inference.figures import save_panels
+    from .figures import save_panels
     from .metrics import mpjpe
 
     sample = np.load(Path(__file__).resolve().parent / "assets" / "demo_h36m.npz")

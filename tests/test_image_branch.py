@@ -288,7 +288,7 @@ def test_config_checks():
 def test_h36m_real_frames_through_the_branch(tmp_path):
     _need(H36M_FRAMES / "test_h36m_body3d.npz")
     from snappose3d.data.images import ImageFrames, load_records
-    from snappose3d.evaluation.images import sample_frames
+    from snappose3d.models.frames import sample_frames
 
     root = write_toolbox(H36M_FRAMES, "test_h36m_body3d.npz", tmp_path / "tb")
     rec = load_records(root, "test")
@@ -356,7 +356,7 @@ def test_3dhp_records_convert_to_h36m_order(tmp_path, npz):
     np.testing.assert_allclose(rec["k2d"], convert(part, "3dhp"))
     frames = ImageFrames(root, "test", layout="3dhp", crop_size=(256, 192))
     assert frames[1]["images"].shape == (3, 256, 192)
-    from snappose3d.evaluation.images import sample_frames
+    from snappose3d.models.frames import sample_frames
 
     hyps = sample_frames(Lifter(load_config("paper_image")).eval(), frames, hypotheses=2, steps=1)
     assert hyps.shape == (2, 2, 17, 3) and np.isfinite(hyps).all()

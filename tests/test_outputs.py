@@ -154,7 +154,8 @@ from pathlib import Path
 sys.path.insert(0, sys.argv[1])
 import cv2, matplotlib.pyplot, onnxruntime, torch  # noqa: F401  (imported once, before the forks)
 import snappose3d.cli
-from snappose3d.inference import api, detect, figures, media, predict  # noqa: F401
+import snappose3d.figures  # noqa: F401
+from snappose3d.inference import api, detect, media, predict  # noqa: F401
 from snappose3d.models.config import load_config
 from snappose3d.training.trainer import train
 from synthetic import synthetic_arrays

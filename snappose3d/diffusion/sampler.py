@@ -8,22 +8,32 @@ its starting noise: the seeded generator makes sampling reproducible.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Protocol
 
 import torch
 from diffusers import DDPMScheduler
 
-from .ddim import sample_loop
+from .ddim import DDIM, sample_loop
 
-if TYPE_CHECKING:
-    from ..models.config import ModelConfig
-    from ..models.denoiser import Denoiser
+Denoiser = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]  # (context, x_t, t) -> prediction
+
+
+class DiffusionConfig(Protocol):
+    """What the diffusion needs of a model configuration (``models.config.ModelConfig`` has it)."""
+
+    train_timesteps: int
+    beta_schedule: str
+    prediction_type: str
+    pose_scale: float
+
+    def sampler(self, steps: int) -> DDIM: ...
 
 
 class PoseDiffusion:
-    """Training loss and sampler for one :class:`Denoiser` configuration."""
+    """Training loss and sampler of a denoiser for one model configuration."""
 
-    def __init__(self, cfg: ModelConfig):
+    def __init__(self, cfg: DiffusionConfig):
         self.cfg = cfg
         self.train_scheduler = DDPMScheduler(num_train_timesteps=cfg.train_timesteps,
                                              beta_schedule=cfg.beta_schedule, clip_sample=False,

@@ -14,14 +14,13 @@ import numpy as np
 import torch
 
 from .. import aggregation as agg
-from .. import checks
+from .. import checks, figures
 from ..camera import rotate_rows
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
 from ..files import AtomicFile, make_folder, write_atomic
-from ..inference.figures import save_panels
+from ..figures import save_panels
 from ..models.lifter import Lifter
 from ..skeleton import impute_from_ancestors
-from . import figures
 from .core import confidence_curve, sample_all, score
 from .sweeps import sweep_hidden, sweep_hypotheses, sweep_steps
 
@@ -115,7 +114,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, ste
         raise ValueError("the twin row takes a pose-only twin; this one has the image branch")
     t0 = time.perf_counter()
     if image_model:
-        from .images import sample_frames
+        from ..models.frames import sample_frames
         hyps = sample_frames(lifter, frames.for_model(lifter.config.model), hypotheses, steps, seed,
                              desc="sampling") * 1000
     else:
@@ -179,7 +178,7 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
                     gt[picks], labels)
     inputs = {}
     if frames is not None and lifter.config.model.uses_image:
-        from .images import frame_inputs
+        from ..models.frames import frame_inputs
         item = frames.for_model(lifter.config.model)[int(picks[1])]
         inputs = {k: v[None] for k, v in frame_inputs(item).items()}
     p = int(picks[1])

@@ -201,7 +201,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
              intrinsics: Intrinsics | None, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
     from tqdm import tqdm
 
-    from .figures import render_people
+    from ..figures import render_people
     from .viewer import write_viewer
 
     summary = Summary()

@@ -188,7 +188,7 @@ def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, step
     ``frames`` (the ImageFrames of the same rows) instead of ``x``."""
     lifter.eval()
     if frames is not None:
-        from ..evaluation.images import sample_frames
+        from ..models.frames import sample_frames
         pred = sample_frames(lifter, frames, hypotheses, steps, seed=0, batch_size=batch, workers=workers).mean(1)
     else:
         pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)

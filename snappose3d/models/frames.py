@@ -7,7 +7,7 @@ from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from ..data.images import ImageFrames
-from ..models.lifter import Lifter
+from .lifter import Lifter
 
 
 def frame_inputs(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
