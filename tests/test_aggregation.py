@@ -12,13 +12,19 @@ def test_average_median_hand_case():
     assert agg.median(h)[0, 0, 0] == pytest.approx(1.0)
 
 
-def test_oracles_pick_the_closest():
-    gt = np.zeros((1, 2, 3))
-    h = np.zeros((1, 2, 2, 3))
+def test_oracles_pick_the_closest_in_each_frame():
+    # Two frames whose best hypotheses differ (frame 0: hypothesis 1, frame 1: hypothesis 0),
+    # so a choice made once for the batch would be wrong for one of them.
+    gt = np.zeros((2, 2, 3))
+    h = np.zeros((2, 2, 2, 3))
     h[0, 0] = [[1.0, 0, 0], [9.0, 0, 0]]  # errors 1, 9: mean 5
-    h[0, 1] = [[4.0, 0, 0], [4.0, 0, 0]]  # errors 4, 4: mean 4 -> best pose
-    np.testing.assert_allclose(agg.best_pose(h, gt), h[:, 1])
-    np.testing.assert_allclose(agg.best_joint(h, gt)[0], [[1.0, 0, 0], [4.0, 0, 0]])
+    h[0, 1] = [[4.0, 0, 0], [4.0, 0, 0]]  # errors 4, 4: mean 4 -> frame 0's best pose
+    h[1, 0] = [[0.0, 2.0, 0], [0.0, 2.0, 0]]  # errors 2, 2: mean 2 -> frame 1's best pose
+    h[1, 1] = [[0.0, 0.5, 0], [0.0, 7.0, 0]]  # errors 0.5, 7: mean 3.75
+    np.testing.assert_allclose(agg.best_pose(h, gt), np.stack([h[0, 1], h[1, 0]]))
+    # Joint by joint: frame 0 takes joint 0 from hypothesis 0 and joint 1 from hypothesis 1,
+    # frame 1 the other way round.
+    np.testing.assert_allclose(agg.best_joint(h, gt), [[[1.0, 0, 0], [4.0, 0, 0]], [[0.0, 0.5, 0], [0.0, 2.0, 0]]])
 
 
 def test_random_is_one_of_them_and_seeded():

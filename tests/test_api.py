@@ -145,18 +145,20 @@ def test_shipped_model_lifts_the_bundled_sample(sample):
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(n=st.integers(0, 3), k=st.integers(1, 34), c=st.integers(1, 3),
        value=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-100, 1100)),
        w=st.floats(-10, 3000), layout=st.sampled_from(["h36m", "coco", "mediapipe", "humaneva", "3dhp", "bogus"]))
 def test_lift_rejects_or_returns_never_crashes(tiny_ckpt_path, n, k, c, value, w, layout):
-    """Any shape or value either lifts with the documented shapes or raises ValueError."""
+    """Any shape or value either lifts with the documented shapes or raises a ValueError that
+    names what is wrong (the argument, the layout, or the joint at fault)."""
     model = _cached_model(tiny_ckpt_path)
     kp = np.full((n, k, c), value)
     try:
         out = model.lift(kp, image_size=(w, 1000), hypotheses=2, steps=1, layout=layout)
     except ValueError as exc:
-        assert str(exc)
+        names = ("keypoints_2d", "image_size", "layout", "keypoint", "joint", "frame", "lacks joints")
+        assert any(name in str(exc) for name in names), str(exc)
         return
     assert out.pose_3d.shape == (n, 17, 3) and out.hypotheses.shape == (n, 2, 17, 3)
     assert np.isfinite(out.pose_3d).all()

@@ -49,14 +49,21 @@ def test_confidence_curve_known_order():
     assert c["mpjpe_at_90"] == pytest.approx(np.mean([10, 20, 30, 40][:4]))  # round(0.9 * 4) = 4
 
 
-def test_h_sweep_oracle_never_worsens():
+def test_h_sweep_scores_the_first_h_hypotheses_of_one_draw():
+    # Worked out from the lifter's own hypotheses, outside the sweep: the pose oracle at H is
+    # the mean over frames of the lowest per-hypothesis MPJPE among the first H, and the
+    # average at H = 1 is that one hypothesis' MPJPE.
     torch.manual_seed(0)
     lifter = Lifter(Config("t", TINY)).eval()
     x = np.random.default_rng(0).normal(scale=0.3, size=(6, 17, 2)).astype(np.float32)
     gt = np.random.default_rng(1).normal(scale=200, size=(6, 17, 3))
     s = sweep_hypotheses(lifter, x, gt, hs=(1, 2, 5, 10), steps=2)
-    assert np.all(np.diff(s["best_pose"]) <= 1e-9)
-    assert s["average"][0] == pytest.approx(s["median"][0]) == pytest.approx(s["best_pose"][0])
+    hyps = lifter.sample_numpy(x, 10, 2, seed=0) * 1000  # the sweep's draw: the same seed
+    per = np.linalg.norm(hyps - gt[:, None], axis=-1).mean(-1)  # (frames, H) MPJPE of each hypothesis
+    for k, h in enumerate((1, 2, 5, 10)):
+        assert s["best_pose"][k] == pytest.approx(per[:, :h].min(1).mean(), rel=1e-6)
+        assert s["average"][k] == pytest.approx(np.linalg.norm(hyps[:, :h].mean(1) - gt, axis=-1).mean(), rel=1e-6)
+    assert s["average"][0] == pytest.approx(per[:, 0].mean(), rel=1e-6)
 
 
 def test_framelist_subaction_rule():

@@ -266,6 +266,11 @@ def test_context_switches(context, channels):
             lifter.encode(x)
     out = lifter.sample(x, 3, 2, torch.Generator().manual_seed(0), images=images, crop_joints=joints)
     assert out.shape == (b, 3, 17, 3)
+    # The same 2D and noise with another image: an image model's hypotheses change, a
+    # pose-only model's do not (it never reads the image).
+    other = lifter.sample(x, 3, 2, torch.Generator().manual_seed(0), images=torch.randn(b, 3, 64, 64),
+                          crop_joints=joints)
+    assert (other - out).abs().max() > 1e-5 if context != "pose" else torch.equal(other, out)
 
 
 def test_config_checks():

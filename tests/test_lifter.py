@@ -145,3 +145,34 @@ def test_bad_config_rejected():
         ModelConfig(objective="gan")
     with pytest.raises(ValueError, match="bad config"):
         Config.from_dict({"model": {"width": 3}})
+
+
+def test_token_widths_are_the_papers():
+    # Pose-to-Context: each of the c channels is a token of J x d values; Joint-to-Joint: each
+    # of the J joints is a token of c x d values (c = context channels + the noisy pose).
+    cfg = ModelConfig(dim=8, context_channels=1, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1)
+    d = Denoiser(cfg)
+    assert d.p2c.layers[0].self_attn.embed_dim == 17 * 8
+    assert d.j2j.layers[0].self_attn.embed_dim == 2 * 8
+
+
+def test_the_prediction_depends_on_the_timestep():
+    torch.manual_seed(0)
+    d = Denoiser(ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1)).eval()
+    ctx = d.encode_context(torch.randn(3, 17, 2))
+    x_t = torch.randn(3, 17, 3)
+    with torch.no_grad():
+        early, late = d(ctx, x_t, torch.full((3,), 5)), d(ctx, x_t, torch.full((3,), 900))
+    assert (early - late).abs().max() > 1e-4
+
+
+def test_the_validation_split_never_overlaps_training():
+    from snappose3d.training.trainer import split_validation
+
+    subjects = np.array(["S1"] * 4 + ["S8"] * 6)
+    seqs = np.array(["Walking 1", "Walking", "Eating", "Eating 1", "Walking 1", "Walking", "Walking",
+                     "Eating 1", "Eating", "Eating"])
+    train, val = split_validation({"subject": subjects, "seq": seqs}, val_frames=10, seed=0)
+    assert set(train).isdisjoint(val) and len(train) + len(val) == 10
+    # By hand: S8's sequences whose names do not end in " 1" (rows 5, 6, 8, 9) are validation.
+    assert sorted(val.tolist()) == [5, 6, 8, 9]

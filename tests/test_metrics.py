@@ -47,11 +47,15 @@ def test_p_mpjpe_hand_case():
 def test_pck_auc_known_distances():
     gt = np.zeros((17, 3))
     pred = np.zeros((17, 3))
-    # The 14 scored joints: errors 0, 10, ..., 130 mm along x.
-    from snappose3d.skeleton import PCK_JOINTS
-    for i, j in enumerate(PCK_JOINTS):
-        pred[j, 0] = 10.0 * i
-    pred[0, 0] = 1000.0  # pelvis is not scored by PCK
+    # MPI-INF-3DHP's PCK scores 14 joints: head, neck (thorax), shoulders, elbows, wrists, hips,
+    # knees and ankles, not the pelvis, spine or nose (named here, not taken from the code).
+    from snappose3d.skeleton import JOINT_NAMES
+    scored = ["head", "thorax", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist",
+              "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"]
+    for i, name in enumerate(scored):  # errors 0, 10, ..., 130 mm along x
+        pred[JOINT_NAMES.index(name), 0] = 10.0 * i
+    for name in ("pelvis", "spine", "neck_nose"):  # not scored: however wrong
+        pred[JOINT_NAMES.index(name), 0] = 1000.0
     assert pck(pred, gt, 150) == pytest.approx(1.0)
     assert pck(pred, gt, 45) == pytest.approx(5 / 14)  # 0, 10, 20, 30, 40
     # AUC over t = 0..150 step 5: mean over t of #(10 i <= t) / 14, computed directly.

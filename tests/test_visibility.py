@@ -120,7 +120,7 @@ def test_any_mask_lifts_or_raises_value_error(masked, data):
     try:
         out = masked.lift(k, (1000, 1000), 2, 1, visible=vis)
     except ValueError as exc:
-        assert (~vis).sum(1).max() > 3, exc  # the only refusal here: too many hidden
+        assert (~vis).sum(1).max() > 3 and "hidden" in str(exc), exc  # the only refusal here: too many hidden
         return
     assert np.isfinite(out.hypotheses).all()
     np.testing.assert_array_equal(out.visible, vis)
