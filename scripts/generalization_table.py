@@ -87,7 +87,7 @@ def main() -> None:
         rows, report = load_rows(dataset, path, stride)
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
-            res = evaluate(lifter, rows, dataset, opts.hypotheses, opts.steps, 0, twin)
+            res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin)
             table["sets"][key][name] = summary(res, rows)
             print(key, name, json.dumps(table["sets"][key][name])[:400], flush=True)
     if opts.noise_sweep:

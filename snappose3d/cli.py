@@ -131,8 +131,9 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
             rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
             frames = rows.get("frames")
-            res = run(lifter, rows, dataset, hypotheses, steps, seed, twin_lifter, sweeps, sweep_frames, out, hidden,
-                      baseline, frames)
+            res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,
+                      sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
+                      frames=frames)
             write(res, report, out)
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
@@ -283,9 +284,10 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
             model = SnapPose3D.load(checkpoint)
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
             try:
-                summary = run(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames,
-                              pictures, min_visibility=min_visibility, intrinsics=camera, smooth=smooth,
-                              export=formats, viewer=viewer)
+                summary = run(media, out, model, detector, hypotheses=hypotheses, steps=steps, seed=seed,
+                              aggregation=aggregation, batch_frames=batch_frames, pictures=pictures,
+                              min_visibility=min_visibility, intrinsics=camera, smooth=smooth, export=formats,
+                              viewer=viewer)
             finally:
                 detector.close()
     except (OSError, ValueError, RuntimeError) as exc:  # FileNotFoundError is an OSError; LiteRT raises RuntimeError

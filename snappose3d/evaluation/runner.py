@@ -93,7 +93,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
     return rows, report
 
 
-def evaluate(lifter: Lifter, rows: dict, dataset: str, hypotheses: int = 20, steps: int = 20, seed: int = 0,
+def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
              out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None,
              frames=None) -> dict:

@@ -155,11 +155,11 @@ def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
         yield batch
 
 
-def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, hypotheses: int = DEFAULT_HYPOTHESES,
-            steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median", batch_frames: int = 1,
-            pictures: bool = True, progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, *,
-            intrinsics: Intrinsics | None = None, smooth: str | None = None, export: tuple[str, ...] = (),
-            viewer: bool = True) -> Summary:
+def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, *,
+            hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median",
+            batch_frames: int = 1, pictures: bool = True, progress: bool = True,
+            min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
+            smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
     the same seed and batch size give the same output). A frame without a person is

@@ -215,7 +215,7 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
     return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers, generator=gen)
 
 
-def train(config: Config, data: str | Path, out: str | Path, resume: bool = False,
+def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_steps: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
