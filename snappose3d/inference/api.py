@@ -112,15 +112,10 @@ class SnapPose3D:
         or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it. The same
         seed gives the same hypotheses on the same machine.
         """
-        hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
-        seed, batch_size = checks.count("seed", seed, 0), checks.count("batch_size", batch_size)
+        hypotheses, steps, seed, f, c = self.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+        batch_size = checks.count("batch_size", batch_size)
         if not isinstance(layout, str) or layout not in LAYOUTS:
             raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
-        if not isinstance(aggregation, str) or aggregation not in agg.AGGREGATIONS or \
-                aggregation in ("best_pose", "best_joint"):
-            raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
-        if aggregation == "reprojection" and intrinsics is None:
-            raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         vis = self._check_visible(visible, keypoints_2d, layout)
         k2d = self._check_keypoints(keypoints_2d, layout)
         w, h = checks.image_sizes(image_size, 1)[0]
@@ -134,9 +129,6 @@ class SnapPose3D:
                                  "and needs all 17 joints")
             raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
-        f = c = None
-        if intrinsics is not None:
-            f, c = self._check_intrinsics(intrinsics)
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
@@ -155,16 +147,26 @@ class SnapPose3D:
         return self.lifter.config.model.input_norm
 
     @staticmethod
-    def _check_intrinsics(intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    def check_options(hypotheses: int, steps: int, seed: int, aggregation: str,
+                      intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None
+                      ) -> tuple[int, int, int, np.ndarray | None, np.ndarray | None]:
+        """The sampling and aggregation options :meth:`lift` takes, checked: (hypotheses, steps,
+        seed, f, c), ``f`` and ``c`` (2,) px or None without intrinsics. ValueError names the option."""
+        hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
+        seed = checks.count("seed", seed, 0)
+        if not isinstance(aggregation, str) or aggregation not in agg.AGGREGATIONS or \
+                aggregation in ("best_pose", "best_joint"):
+            raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
+        if aggregation == "reprojection" and intrinsics is None:
+            raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
+        if intrinsics is None:
+            return hypotheses, steps, seed, None, None
         try:
             f, c = intrinsics
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px, got {intrinsics!r}") from exc
-        try:
             f, c = checks.intrinsics(f, c, 1)
-        except ValueError as exc:
-            raise ValueError(f"intrinsics: {exc}") from exc
-        return f[0], c[0]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px: {exc}") from exc
+        return hypotheses, steps, seed, f[0], c[0]
 
     @property
     def uses_image(self) -> bool:

@@ -12,24 +12,30 @@ from ..models.config import ONNX_CONFIG_KEY, Config
 from ..skeleton import root_relative
 
 
+def cpu_session(path: Path, threads: int = 0):
+    """An ONNX Runtime session on the CPU with ``threads`` threads (0: its default); an
+    unreadable file is a ValueError naming it."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    if threads > 0:
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+    try:
+        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # ORT raises its own exception types for unreadable files
+        raise ValueError(f"{path}: not a readable ONNX model ({exc})") from exc
+
+
 class OnnxLifter:
     """An exported step run by ONNX Runtime; ``sample_numpy`` matches the torch lifter's
     (the same noise from the same seed, so the same hypotheses within float tolerance)."""
 
     def __init__(self, path: str | Path, threads: int = 0):
-        import onnxruntime as ort
-
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"ONNX model not found: {path}")
-        opts = ort.SessionOptions()
-        if threads > 0:
-            opts.intra_op_num_threads = threads
-            opts.inter_op_num_threads = 1
-        try:
-            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # ORT raises its own exception types for unreadable files
-            raise ValueError(f"{path}: not a readable ONNX model ({exc})") from exc
+        self.session = cpu_session(path, threads)
         meta = self.session.get_modelmeta().custom_metadata_map
         if ONNX_CONFIG_KEY not in meta:
             raise ValueError(f"{path}: not a snappose3d ONNX export (metadata {ONNX_CONFIG_KEY!r} missing)")

@@ -171,18 +171,10 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     name, or ``<name>.json.partial`` for a video's JSON while it streams) and ``out`` is locked
     for the run (:class:`snappose3d.files.FolderLock`)."""
     # Options are checked here, once: lift_people takes a ValueError from lift as the person's fault.
-    hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
-    seed, batch_frames = checks.count("seed", seed, 0), checks.count("batch_frames", batch_frames)
-    if aggregation not in ("average", "median", "random", "reprojection"):
-        raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
+    hypotheses, steps, seed, f, c = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+    batch_frames = checks.count("batch_frames", batch_frames)
     if intrinsics is not None:
-        try:
-            f, c = checks.intrinsics(*intrinsics, 1)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px: {exc}") from exc
-        intrinsics = (tuple(f[0].tolist()), tuple(c[0].tolist()))
-    if aggregation == "reprojection" and intrinsics is None:
-        raise ValueError("aggregation 'reprojection' needs the intrinsics")
+        intrinsics = (tuple(f.tolist()), tuple(c.tolist()))
     if smooth is not None and smooth not in SMOOTHING:
         raise ValueError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
     if smooth is not None and media.kind != "video":

@@ -26,15 +26,11 @@ class PersonBoxes:
     """``boxes = PersonBoxes()(image_rgb)``: (P, 5) x0, y0, x1, y1 px and score, best first."""
 
     def __init__(self, threads: int = 0, min_score: float = MIN_SCORE):
-        import onnxruntime as ort
+        from .onnx import cpu_session
 
         if not MODEL.is_file():
             raise FileNotFoundError(f"the person detector's model is missing: {MODEL} (reinstall snappose3d)")
-        opts = ort.SessionOptions()
-        if threads > 0:
-            opts.intra_op_num_threads = threads
-            opts.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(MODEL), opts, providers=["CPUExecutionProvider"])
+        self.session = cpu_session(MODEL, threads)
         self.min_score = min_score
         grids, strides = [], []
         for stride in STRIDES:
