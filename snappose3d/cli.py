@@ -1,7 +1,6 @@
 """The ``snappose3d`` command line."""
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
@@ -343,9 +342,12 @@ def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
         except ValueError as exc:
             raise click.BadParameter(f"four numbers fx,fy,cx,cy (px) or a file, got {value!r}",
                                      param_hint="--intrinsics") from exc
-    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)) or fx <= 0 or fy <= 0:
-        raise click.BadParameter(f"focal lengths must be positive and all four finite, got {fx}, {fy}, {cx}, {cy}",
-                                 param_hint="--intrinsics")
+    from .checks import intrinsics as check
+
+    try:
+        check((fx, fy), (cx, cy), 1)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--intrinsics") from exc
     return (fx, fy), (cx, cy)
 
 
