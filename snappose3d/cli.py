@@ -53,8 +53,8 @@ def main(ctx: click.Context) -> None:
                    "a folder that holds a run is an error.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Where the placed mocap is cached (default $SNAPPOSE3D_CACHE or ~/.cache/snappose3d).")
-@click.option("--max-steps", type=click.IntRange(min=1), default=None,
-              help="Stop after this many optimiser steps (smoke runs).")
+@click.option("--max-iterations", type=click.IntRange(min=1), default=None,
+              help="Stop after this many iterations, optimiser updates (smoke runs).")
 @click.option("--init", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Fine-tune: start from this checkpoint's weights (new tensors keep their initialisation).")
 @click.option("--backbone-weights", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
@@ -62,7 +62,7 @@ def main(ctx: click.Context) -> None:
 @click.option("--bandai", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="train.data = mixed: the Bandai Namco motion folder (default: bandai_motion_1 beside --data).")
 def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool, cache_dir: Path | None,
-          max_steps: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
+          max_iterations: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
     """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
     an image dataset's train split."""
     from .models.config import load_config
@@ -72,7 +72,7 @@ def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool
         raise click.ClickException("--resume continues the run in --out, --overwrite replaces it: give one of them")
     try:
         cfg = load_config(config_name)
-        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_steps=max_steps, init=init,
+        run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_iterations=max_iterations, init=init,
             backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite)
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc

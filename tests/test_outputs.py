@@ -425,7 +425,7 @@ def _check_run_folder(out: Path, before: dict[str, bytes], why: str) -> None:
         elif name.endswith(".safetensors"):
             load_lifter(out / name)
         elif name == "state.pt":
-            assert {"model", "optimizer", "epoch", "step", "best"} <= set(load_training_state(out / name)), why
+            assert {"model", "optimizer", "epoch", "iteration", "best"} <= set(load_training_state(out / name)), why
     with (out / "log.csv").open() as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == LOG_FIELDS, why

@@ -185,5 +185,5 @@ def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6)
     rows = list(csv.DictReader((tmp_path / "straight" / "log.csv").open()))
-    assert [int(r["step"]) for r in rows] == [3, 6]  # 96 samples an epoch, batch 32
+    assert [int(r["iteration"]) for r in rows] == [3, 6]  # 96 samples an epoch, batch 32
     assert load_lifter(tmp_path / "straight" / "last.safetensors").config.model.input_norm == "crop"

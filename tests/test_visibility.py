@@ -169,7 +169,7 @@ def test_fine_tune_init_loads_and_names_new_tensors(tmp_path):
 
 
 def test_warmup_then_decay():
-    tc = TrainConfig(lr=1e-3, lr_decay=0.5, warmup_steps=10)
+    tc = TrainConfig(lr=1e-3, lr_decay=0.5, warmup_iterations=10)
     assert learning_rate(tc, 0, 0) == pytest.approx(1e-4)
     assert learning_rate(tc, 0, 9) == pytest.approx(1e-3)
     assert learning_rate(tc, 2, 50) == pytest.approx(2.5e-4)

@@ -123,9 +123,9 @@ class TrainConfig:
     batch_size: int = 128
     lr: float = 6e-4
     lr_decay: float = 0.993
-    # Linear warm-up of the learning rate over this many steps: Adam's first steps are full
+    # Linear warm-up of the learning rate over this many iterations (optimiser updates): Adam's first steps are full
     # size whatever the gradient, which knocks a trained model about when fine-tuning.
-    warmup_steps: int = 0
+    warmup_iterations: int = 0
     flip: bool = True
     frame_stride: int = 1  # an epoch visits every frame_stride-th frame (random phase per epoch)
     val_every: int = 1  # epochs
@@ -154,7 +154,7 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "frame_stride", "val_every", "val_frames", "val_hypotheses", "val_steps",
                      "samples_per_epoch"):
             _at_least(f"train.{name}", getattr(self, name), 1)
-        for name in ("warmup_steps", "hide_max_joints", "seed", "threads", "workers"):
+        for name in ("warmup_iterations", "hide_max_joints", "seed", "threads", "workers"):
             _at_least(f"train.{name}", getattr(self, name), 0)
         _check_number("train.lr", self.lr, "> 0", lambda v: v > 0)
         _check_number("train.lr_decay", self.lr_decay, "in (0, 1]", lambda v: 0 < v <= 1)

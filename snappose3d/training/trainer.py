@@ -9,7 +9,7 @@ Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process take
 disjoint share of every batch through torch DDP (gloo: training runs on the CPU). Rank 0
 holds the run folder's lock and writes it: ``config.json``, ``log.csv`` (one row a epoch),
 ``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
-(model, optimiser, epoch, step, best, config) for ``--resume``, each replaced whole
+(model, optimiser, epoch, iteration, best, config) for ``--resume``, each replaced whole
 (:mod:`snappose3d.files`), the state last. Every epoch draws its frames, flips and noise
 from generators seeded by (seed, epoch, rank), so a resumed run repeats what an
 uninterrupted one would have done.
@@ -43,7 +43,7 @@ from ..models.lifter import Lifter
 from ..skeleton import FLIP_PERM, flip_joints, hide_random_joints
 
 VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
-LOG_FIELDS = ("epoch", "step", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
+LOG_FIELDS = ("epoch", "iteration", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
 # A folder holding any of these holds a run: a new run there needs overwrite.
 RUN_FILES = ("state.pt", "log.csv", "last.safetensors", "best.safetensors")
 # The settings a resumed run may change (a longer run, another machine); any other is an error.
@@ -144,9 +144,9 @@ def flip_batch(x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarr
     return x, y
 
 
-def learning_rate(tc, epoch: int, step: int) -> float:
-    """The paper's schedule, lr x decay^epoch, after a linear warm-up over ``warmup_steps``."""
-    warm = min(1.0, (step + 1) / tc.warmup_steps) if tc.warmup_steps > 0 else 1.0
+def learning_rate(tc, epoch: int, iteration: int) -> float:
+    """The paper's schedule, lr x decay^epoch, after a linear warm-up over ``warmup_iterations``."""
+    warm = min(1.0, (iteration + 1) / tc.warmup_iterations) if tc.warmup_iterations > 0 else 1.0
     return tc.lr * tc.lr_decay ** epoch * warm
 
 
@@ -217,7 +217,7 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
 
 def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
-          max_steps: int | None = None, init: str | Path | None = None,
+          max_iterations: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
           stream: PoseStream | None = None, overwrite: bool = False) -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
@@ -228,7 +228,7 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     checkpoint) is an error unless ``overwrite``, which deletes that run first. Rank 0
     holds the folder's lock (:class:`snappose3d.files.FolderLock`) for the whole run.
     ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
-    ``max_steps`` stops early (a smoke run) after that many optimiser steps; ``init`` is a
+    ``max_iterations`` stops early (a smoke run) after that many iterations (optimiser updates); ``init`` is a
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
     ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone;
     ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``);
@@ -243,11 +243,11 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     if resume:
         _require_state(Path(out))  # before the lock creates the folder; checked again under it
     with FolderLock(out) if rank == 0 else contextlib.nullcontext():
-        return _train(config, data, Path(out), resume, overwrite, cache_dir, arrays, max_steps, init,
+        return _train(config, data, Path(out), resume, overwrite, cache_dir, arrays, max_iterations, init,
                       backbone_weights, bandai, stream, world, rank)
 
 
-def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, arrays, max_steps, init,
+def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, arrays, max_iterations, init,
            backbone_weights, bandai, stream, world: int, rank: int) -> Lifter:
     tc = config.train
     if tc.threads > 0:
@@ -272,13 +272,13 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
                          "or --init): frozen at its random initialisation it would give meaningless features; "
                          "set model.backbone_frozen = false to train it from scratch")
     opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
-    start_epoch, best, step = 0, float("inf"), 0
+    start_epoch, best, iteration = 0, float("inf"), 0
     if st is not None:
         check_tensors(st["model"], lifter.state_dict(), state_path)
         try:
             lifter.load_state_dict(st["model"])
             opt.load_state_dict(st["optimizer"])
-            start_epoch, best, step = int(st["epoch"]) + 1, float(st["best"]), int(st["step"])
+            start_epoch, best, iteration = int(st["epoch"]) + 1, float(st["best"]), int(st["iteration"])
         except (RuntimeError, ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{state_path}: the training state does not fit the config ({exc})") from exc
 
@@ -330,7 +330,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
         bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
         for b in bar:
             for group in opt.param_groups:
-                group["lr"] = learning_rate(tc, epoch, step)
+                group["lr"] = learning_rate(tc, epoch, iteration)
             if batches is not None:
                 batch = next(batches)
                 loss = model(batch["pose_2d"], batch["pose_3d"], gen, None, batch["images"], batch["crop_joints"])
@@ -351,22 +351,22 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            step += 1
+            iteration += 1
             losses.append(loss.item())
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
                             samples_s=f"{(b + 1) * tc.batch_size / (time.time() - t0):.0f}")
-            if max_steps is not None and step >= max_steps:
+            if max_iterations is not None and iteration >= max_iterations:
                 break
         seconds = time.time() - t0
         val = float("nan")
-        last_epoch = epoch == tc.epochs - 1 or (max_steps is not None and step >= max_steps)
+        last_epoch = epoch == tc.epochs - 1 or (max_iterations is not None and iteration >= max_iterations)
         if rank == 0 and ((epoch + 1) % tc.val_every == 0 or last_epoch):
             val = validate(lifter, x_all[val_idx], y_all[val_idx], tc.val_hypotheses, tc.val_steps,
                            frames=val_frames, workers=tc.workers)
         if rank == 0:
-            row = [epoch + 1, step, np.mean(losses) if losses else float("nan"), val,
+            row = [epoch + 1, iteration, np.mean(losses) if losses else float("nan"), val,
                    opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]
-            meta = {"epoch": epoch + 1, "step": step, "val_mpjpe_mm": val}
+            meta = {"epoch": epoch + 1, "iteration": iteration, "val_mpjpe_mm": val}
             save_weights(lifter, out / "last.safetensors", meta)
             if val < best:
                 best = val
@@ -376,7 +376,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
             # resume, which drops the log rows past the saved state, so that the log holds every
             # epoch once (each file itself is replaced whole, never torn).
             save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
-                                             "epoch": epoch, "best": best, "step": step,
+                                             "epoch": epoch, "best": best, "iteration": iteration,
                                              "config": config.to_dict()})
             print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
                   f"({row[5]:.0f} samples/s)", flush=True)
@@ -433,7 +433,7 @@ def _resume_state(config: Config, out: Path) -> dict:
     written for ``config`` (up to RESUMABLE_CHANGES)."""
     state_path = _require_state(out)
     st = load_training_state(state_path)
-    lacking = [k for k in ("model", "optimizer", "epoch", "best", "step") if k not in st]
+    lacking = [k for k in ("model", "optimizer", "epoch", "best", "iteration") if k not in st]
     if lacking:
         raise ValueError(f"{state_path}: not a training state (no {', '.join(lacking)})")
     if "config" in st:
