@@ -23,7 +23,8 @@ from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap
 from snappose3d.evaluation.runner import evaluate, load_rows
 from snappose3d.evaluation.sweeps import lift_rows
 from snappose3d.aggregation import median
-from snappose3d.metrics import mpjpe
+from snappose3d import provenance
+from snappose3d.metrics import MEAN_OVER_FRAMES, MEAN_OVER_GROUPS, mpjpe
 from snappose3d.models.checkpoint import load_lifter
 
 SETS = {"a": ("npz", "runs/sets/bandai_heldout.npz", 1), "b": ("npz", "runs/sets/real_frames.npz", 1),
@@ -34,17 +35,19 @@ NOISE_PX = (0.0, 5.0, 10.0, 20.0, 40.0)
 
 def summary(res: dict, rows: dict) -> dict:
     s = res["scores"]
-    out = {"frames": res["frames"], "p_mpjpe_M": s["p_mpjpe"]["median"]["average"], "mpjpe_M": s["mpjpe"]["median"]["average"],
+    g = MEAN_OVER_GROUPS  # the table's first rows average the groups of each set (GROUPS below)
+    out = {"frames": res["frames"], "p_mpjpe_M": s["p_mpjpe"]["median"][g], "mpjpe_M": s["mpjpe"]["median"][g],
            "spearman": res["confidence"]["spearman"], "mpjpe_at_90": res["confidence"]["mpjpe_at_90"],
            "mpjpe_at_100": res["confidence"]["mpjpe_at_100"]}
     for row in ("twin", "baseline_3d"):
         if row in s["p_mpjpe"]:
-            out[f"p_mpjpe_{row}"] = s["p_mpjpe"][row]["average"]
-            out[f"mpjpe_{row}"] = s["mpjpe"][row]["average"]
+            out[f"p_mpjpe_{row}"] = s["p_mpjpe"][row][g]
+            out[f"mpjpe_{row}"] = s["mpjpe"][row][g]
     if len(set(rows["group"])) <= 12:
-        out["per_group_p_mpjpe_M"] = {k: v for k, v in s["p_mpjpe"]["median"].items() if k != "average"}
+        overall = (MEAN_OVER_GROUPS, MEAN_OVER_FRAMES)
+        out["per_group_p_mpjpe_M"] = {k: v for k, v in s["p_mpjpe"]["median"].items() if k not in overall}
         if "twin" in s["p_mpjpe"]:
-            out["per_group_p_mpjpe_twin"] = {k: v for k, v in s["p_mpjpe"]["twin"].items() if k != "average"}
+            out["per_group_p_mpjpe_twin"] = {k: v for k, v in s["p_mpjpe"]["twin"].items() if k not in overall}
     return out
 
 
@@ -76,11 +79,14 @@ def main() -> None:
     torch.set_num_threads(1)
     opts.out.mkdir(parents=True, exist_ok=True)
     table = {"hypotheses": opts.hypotheses, "steps": opts.steps, "sets": {}}
-    pairs = {}
+    pairs, files = {}, {}
     for spec in opts.model:
         name, paths = spec.split("=", 1)
         main_path, _, twin_path = paths.partition(",")
         pairs[name] = (load_lifter(main_path), load_lifter(twin_path) if twin_path else None)
+        files[name] = (main_path, pairs[name][0].config.to_dict())
+        if twin_path:
+            files[f"{name}_twin"] = (twin_path, pairs[name][1].config.to_dict())
     for key in opts.sets:
         dataset, path, stride = SETS[key]
         stride = opts.h36m_stride if key == "d" else stride
@@ -95,8 +101,11 @@ def main() -> None:
         for spec in opts.noise_model:
             name, path = spec.split("=", 1)
             noise[name] = load_lifter(path)
+            files[name] = (path, noise[name].config.to_dict())
         table["noise_sweep"] = noise_sweep(noise, SETS["d"][1], opts.hypotheses, opts.steps)
         print(json.dumps(table["noise_sweep"]))
+    data = [SETS[k][1] for k in opts.sets]
+    table = {"provenance": provenance.record(models=files, data=data), **table}
     (opts.out / "table.json").write_text(json.dumps(table, indent=2))
     (opts.out / "table.md").write_text(markdown(table, list(pairs)))
 

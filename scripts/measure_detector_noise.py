@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from snappose3d import provenance
 from snappose3d.skeleton import JOINT_NAMES, LEFT, RIGHT, LAYOUTS, convert, convert_scores
 
 GROSS = 0.25
@@ -178,7 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     for key in ("offset_down", "offset_out"):
         pooled[key] = [float(np.mean([p[key][j] for p in per.values() if p[key][j] is not None]))
                        for j in range(len(JOINT_NAMES))]
-    result = {"unit": "fraction of person size", "joints": list(JOINT_NAMES), **pooled,
+    data = [args.data / "h36m" / "real_frames", args.data / "3dhp" / "real_frames"]
+    result = {"provenance": provenance.record(data=data + ([args.reference] if args.reference.is_file() else [])),
+              "unit": "fraction of person size", "joints": list(JOINT_NAMES), **pooled,
               "per_source": per, "frames": {k: len(v) for k, v in sources.items()},
               "score_vs_error": {"pooled": score_split(pooled_err)} | {k: score_split(e) for k, e in errs.items()},
               "notes": {"h36m/3dhp": "true 2D = dataset joints: offsets include joint-definition differences",

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from snappose3d import SnapPose3D
+from snappose3d import SnapPose3D, provenance
+from snappose3d.inference.api import DEFAULT_ONNX
 from snappose3d.data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
 from snappose3d.skeleton import JOINT_NAMES
 
@@ -103,7 +103,9 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=100)
     opts = ap.parse_args()
     model = SnapPose3D.load()
-    res = {"command": " ".join(sys.argv), "model": "shipped (general), ONNX Runtime, H = 20, K = 2, median",
+    data = [opts.data] + ([opts.pose2sim] if opts.pose2sim is not None else [])
+    res = {"provenance": provenance.record(models={"model": (DEFAULT_ONNX, None)}, data=data),
+           "model": "shipped (general), ONNX Runtime, H = 20, K = 2, median",
            "human36m": human36m(model, opts.data, opts.stride)}
     if opts.pose2sim is not None:
         res["pose2sim"] = pose2sim(model, opts.pose2sim, res["human36m"]["training_head_to_ankles_m"])

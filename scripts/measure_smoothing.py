@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from snappose3d import smoothing
+from snappose3d import provenance, smoothing
 from snappose3d.data.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
 from snappose3d.data.noise import DetectorNoise, body_frame
 from snappose3d.inference.api import DEFAULT_ONNX, SnapPose3D
@@ -167,7 +166,7 @@ def main() -> None:
 
     frames = int(np.isfinite(te["spread"][..., 1]).sum())
     result = {
-        "command": "python " + " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
+        "provenance": provenance.record(models={"model": (DEFAULT_ONNX, None)}, data=[opts.data]),
         "seconds": round(time.time() - t0, 1),
         "model": DEFAULT_ONNX.name, "hypotheses": HYPOTHESES, "steps": STEPS, "aggregation": "median",
         "noise": "DetectorNoise() defaults, independent per frame; flagged joints hidden",
@@ -194,7 +193,7 @@ def table(r: dict) -> str:
     te = r["test"]
     lines = [
         "# Smoothing lifted video with the lifter's spread (Human3.6M S9/S11)", "",
-        f"Made by `{r['command']}` ({r['seconds']:.0f} s, 2 CPU cores).", "",
+        f"Made by `{r['provenance']['command']}` ({r['seconds']:.0f} s, 2 CPU cores).", "",
         f"Test: {te['clips']} clips of {te['frames_per_clip']} consecutive frames at {r['fps']:g} Hz "
         f"({te['frames']} frames, {te['frames_lifted']} lifted), one per S9/S11 sequence, the 4 cameras in turn; "
         f"2D: {r['noise']} ({te['gross_frames']} frames with a gross error or swap > s/4). Lifter: {r['model']}, "

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import checks
-from .camera import estimate_translation
+from .camera import estimate_translation, project
 
 AGGREGATIONS = ("average", "median", "random", "best_pose", "best_joint", "reprojection")
 SHORT_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
@@ -45,16 +45,24 @@ def best_joint(h: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 
 def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
-                 visible: np.ndarray | None = None) -> np.ndarray:
+                 visible: np.ndarray | None = None, k: np.ndarray | None = None,
+                 p: np.ndarray | None = None) -> np.ndarray:
     """Joint-wise choice by reprojection: place the mean hypothesis in the camera by
     :func:`estimate_translation`, then for each joint keep the hypothesis whose joint
     projects closest to the 2D input ``uv`` (N, J, 2) pixels; ``f``, ``c`` pixels, (2,) or (N, 2).
+    ``k`` (radial, (3,) or (N, 3)) and ``p`` (tangential, (2,) or (N, 2)) are the distortion
+    of the camera that gave ``uv`` (Human3.6M's ground-truth 2D has it): the hypotheses are
+    projected through the same model as the 2D they are compared to.
     A joint hidden by ``visible`` (N, J) has no 2D to match: it takes the median."""
-    f, c = checks.intrinsics(f, c, h.shape[0])  # f = 0 or NaN would make every error NaN: hypothesis 0
-    f, c = f[:, None], c[:, None]
-    t = estimate_translation(h.mean(1), uv, f, c, visible)  # (N, 3)
+    n = h.shape[0]
+    f, c = checks.intrinsics(f, c, n)  # f = 0 or NaN would make every error NaN: hypothesis 0
+    t = estimate_translation(h.mean(1), uv, f[:, None], c[:, None], visible)  # (N, 3)
     placed = h + t[:, None, None, :]
-    proj = placed[..., :2] / placed[..., 2:3] * f[:, None] + c[:, None]  # (N, H, J, 2)
+    per_frame = {}
+    for name, v, size in (("k", k, 3), ("p", p, 2)):
+        if v is not None:  # (N, 1, 1, size): one camera per frame, broadcast over H and J
+            per_frame[name] = np.broadcast_to(np.asarray(v, dtype=np.float64), (n, size))[:, None, None]
+    proj = project(placed, f[:, None, None], c[:, None, None], **per_frame)  # (N, H, J, 2)
     err = np.linalg.norm(proj - uv[:, None], axis=-1)  # (N, H, J)
     pick = np.argmin(np.nan_to_num(err, nan=np.inf), axis=1)
     chosen = np.take_along_axis(h, pick[:, None, :, None], axis=1)[:, 0]
@@ -65,8 +73,10 @@ def reprojection(h: np.ndarray, uv: np.ndarray, f: np.ndarray, c: np.ndarray,
 
 def aggregate(h: np.ndarray, method: str, gt: np.ndarray | None = None, seed: int = 0,
               uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None,
-              visible: np.ndarray | None = None) -> np.ndarray:
-    """Dispatch by name (one of ``AGGREGATIONS``); ``visible`` only matters to reprojection."""
+              visible: np.ndarray | None = None, k: np.ndarray | None = None,
+              p: np.ndarray | None = None) -> np.ndarray:
+    """Dispatch by name (one of ``AGGREGATIONS``); ``visible`` and the distortion ``k``,
+    ``p`` only matter to reprojection."""
     if method == "average":
         return average(h)
     if method == "median":
@@ -80,7 +90,7 @@ def aggregate(h: np.ndarray, method: str, gt: np.ndarray | None = None, seed: in
     if method == "reprojection":
         if uv is None or f is None or c is None:
             raise ValueError("aggregation 'reprojection' needs the 2D input and intrinsics (f, c)")
-        return reprojection(h, uv, f, c, visible)
+        return reprojection(h, uv, f, c, visible, k, p)
     raise ValueError(f"unknown aggregation {method!r}; known: {', '.join(AGGREGATIONS)}")
 
 

@@ -51,7 +51,8 @@ def project(x_cam: np.ndarray, f: np.ndarray, c: np.ndarray,
             k: np.ndarray | None = None, p: np.ndarray | None = None) -> np.ndarray:
     """Project (..., 3) camera-frame points to (..., 2) pixels.
 
-    With ``k`` and ``p`` this is Human3.6M's own distortion model (its
+    ``f``, ``c``, ``k``, ``p`` are one camera's or per point, (..., 2), (..., 3) and (..., 2)
+    broadcasting against the points. With ``k`` and ``p`` this is Human3.6M's own distortion model (its
     ``ProjectPointRadial``): radial 1 + k1 r^2 + k2 r^4 + k3 r^6 and tangential
     terms ``tan = p1 y + p2 x``, ``xy' = xy (radial + tan) + (p2, p1) r^2``.
     Without them it is the plain pinhole.
@@ -59,13 +60,20 @@ def project(x_cam: np.ndarray, f: np.ndarray, c: np.ndarray,
     x = np.asarray(x_cam, dtype=np.float64)
     xy = x[..., :2] / x[..., 2:3]
     if k is not None or p is not None:
-        k = np.zeros(3) if k is None else np.asarray(k, dtype=np.float64).ravel()
-        p = np.zeros(2) if p is None else np.asarray(p, dtype=np.float64).ravel()
+        k = np.zeros(3) if k is None else _params(k, 3)
+        p = np.zeros(2) if p is None else _params(p, 2)
         r2 = (xy ** 2).sum(-1, keepdims=True)
-        radial = 1 + k[0] * r2 + k[1] * r2 ** 2 + k[2] * r2 ** 3
-        tan = p[0] * xy[..., 1:2] + p[1] * xy[..., 0:1]
-        xy = xy * (radial + tan) + p[::-1] * r2
-    return xy * np.asarray(f, dtype=np.float64).ravel() + np.asarray(c, dtype=np.float64).ravel()
+        radial = 1 + k[..., 0:1] * r2 + k[..., 1:2] * r2 ** 2 + k[..., 2:3] * r2 ** 3
+        tan = p[..., 0:1] * xy[..., 1:2] + p[..., 1:2] * xy[..., 0:1]
+        xy = xy * (radial + tan) + p[..., ::-1] * r2
+    return xy * _params(f, 2) + _params(c, 2)
+
+
+def _params(v, size: int) -> np.ndarray:
+    """A camera parameter as given: one camera's ``size`` values (any shape, e.g. a (2, 1)
+    column) flattened, or per-point values (..., size) that broadcast against the points."""
+    v = np.asarray(v, dtype=np.float64)
+    return v.ravel() if v.size == size else v
 
 
 def normalize_screen(xy: np.ndarray, width: float, height: float) -> np.ndarray:

@@ -24,6 +24,27 @@ def _sampling_options(command):
     return command
 
 
+def _command_line() -> list[str]:
+    """The running command as argv with every option's value, defaults included: what a
+    results file records as the command that made it."""
+    ctx = click.get_current_context()
+    argv = ["snappose3d", ctx.info_name]
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name)
+        if isinstance(param, click.Argument):
+            argv += [str(v) for v in value] if isinstance(value, (list, tuple)) else [str(value)]
+            continue
+        name = max(param.opts, key=len)  # the long form
+        if getattr(param, "is_flag", False):
+            if param.secondary_opts:
+                argv.append(name if value else max(param.secondary_opts, key=len))
+            elif value:
+                argv.append(name)
+        elif value is not None and value != "":
+            argv += [name, str(value)]
+    return argv
+
+
 def _terminated(signum, frame) -> None:
     # SIGTERM unwinds like Ctrl-C: temporaries are removed and a video's .partial JSON is kept.
     raise SystemExit(128 + signum)
@@ -109,6 +130,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
              hypotheses: int, steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
              hidden_baseline: Path | None, cache_dir: Path | None) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
+    from . import provenance
     from .evaluation.runner import evaluate as run, load_rows, markdown, write
     from .files import FolderLock
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
@@ -133,7 +155,10 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,
                       sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
                       frames=frames)
-            write(res, report, out)
+            models = {role: (path, lf.config.to_dict()) for role, path, lf in
+                      (("model", checkpoint or DEFAULT_WEIGHTS, lifter), ("twin", twin, twin_lifter),
+                       ("hidden_baseline", hidden_baseline, baseline)) if path is not None}
+            write(res, report, out, provenance.record(models=models, data=[data], argv=_command_line()))
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
     click.echo(markdown(res, report))

@@ -6,7 +6,6 @@ every score, never counted as zero; a frame with no valid joint scores NaN.
 """
 from __future__ import annotations
 
-from collections import defaultdict
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -15,6 +14,8 @@ from .skeleton import PCK_JOINTS
 
 PCK_THRESHOLD_MM = 150.0
 AUC_THRESHOLDS_MM = np.arange(0.0, 151.0, 5.0)
+# The two overall means of :func:`per_group` (keys beside the group names).
+MEAN_OVER_GROUPS, MEAN_OVER_FRAMES = "mean_over_groups", "mean_over_frames"
 
 
 def joint_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -74,14 +75,18 @@ def auc(pred: np.ndarray, gt: np.ndarray, thresholds: np.ndarray = AUC_THRESHOLD
     return np.mean([pck(pred, gt, t, joints) for t in thresholds], axis=0)
 
 
-def per_action(scores: np.ndarray, actions: Iterable[str]) -> dict[str, float]:
-    """Per-action means (frame-weighted within an action) and their unweighted mean
-    over actions under the key ``"average"``, as Human3.6M tables report them."""
-    groups: dict[str, list[float]] = defaultdict(list)
-    for s, a in zip(np.asarray(scores, dtype=np.float64).ravel(), actions):
-        groups[str(a)].append(s)
-    out = {a: float(_nanmean(np.array(v), axis=0)) for a, v in sorted(groups.items())}
-    out["average"] = float(np.mean(list(out.values()))) if out else float("nan")
+def per_group(scores: np.ndarray, groups: Iterable[str]) -> dict[str, float]:
+    """Per-group means (frame-weighted within a group, a group being an action or a
+    sequence), with two overall means: ``"mean_over_groups"``, the unweighted mean of the
+    group means (the per-action average of Human3.6M tables), and ``"mean_over_frames"``,
+    the mean over every frame (H36MA's and MPI-INF-3DHP's). NaN frames are left out."""
+    scores = np.asarray(scores, dtype=np.float64).ravel()
+    groups = np.asarray([str(g) for g in groups])
+    if len(groups) != len(scores):
+        raise ValueError(f"{len(scores)} scores but {len(groups)} group labels")
+    out = {g: float(_nanmean(scores[groups == g], axis=0)) for g in sorted(set(groups.tolist()))}
+    out[MEAN_OVER_GROUPS] = float(np.mean(list(out.values()))) if out else float("nan")
+    out[MEAN_OVER_FRAMES] = float(_nanmean(scores, axis=0)) if len(scores) else float("nan")
     return out
 
 

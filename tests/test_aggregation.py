@@ -67,3 +67,35 @@ def test_unknown_and_oracle_errors():
         agg.aggregate(h, "mode")
     with pytest.raises(ValueError, match="ground truth"):
         agg.aggregate(h, "best_pose")
+
+
+def test_reprojection_projects_through_the_distortion_of_the_2d():
+    # Human3.6M's 2D comes through each camera's radial and tangential distortion: the
+    # hypotheses must be projected the same way before their joints are compared with it.
+    rng = np.random.default_rng(3)
+    n, hyp, j = 4, 6, 17
+    h = rng.normal(0, 0.25, (n, hyp, j, 3))
+    h -= h[:, :, :1]
+    f, c = np.full((n, 2), 900.0), np.full((n, 2), 500.0)
+    k = np.tile([0.25, -0.1, 0.02], (n, 1))
+    p = np.tile([0.01, -0.02], (n, 1))
+    uv = rng.uniform(250, 750, (n, j, 2))
+    t = estimate_translation(h.mean(1), uv, f[:, None], c[:, None])  # as the function places them
+    xyz = h + t[:, None, None]
+    xy = xyz[..., :2] / xyz[..., 2:]
+    r2 = (xy ** 2).sum(-1)
+    kk, pp = k[:, None, None], p[:, None, None]
+    radial = 1 + kk[..., 0] * r2 + kk[..., 1] * r2 ** 2 + kk[..., 2] * r2 ** 3
+    tangential = pp[..., 0] * xy[..., 1] + pp[..., 1] * xy[..., 0]
+    u = xy[..., 0] * (radial + tangential) + pp[..., 1] * r2
+    v = xy[..., 1] * (radial + tangential) + pp[..., 0] * r2
+    distorted = np.stack([u, v], -1) * f[:, None, None] + c[:, None, None]
+    pinhole = xy * f[:, None, None] + c[:, None, None]
+    picks = {name: np.linalg.norm(proj - uv[:, None], axis=-1).argmin(1) for name, proj in
+             (("distorted", distorted), ("pinhole", pinhole))}
+    assert (picks["distorted"] != picks["pinhole"]).any()  # the distortion changes some choices
+    want = np.take_along_axis(h, picks["distorted"][:, None, :, None], axis=1)[:, 0]
+    np.testing.assert_array_equal(agg.reprojection(h, uv, f, c, k=k, p=p), want)
+    np.testing.assert_array_equal(agg.reprojection(h, uv, f[0], c[0], k=k[0], p=p[0]), want)  # one camera
+    pin = np.take_along_axis(h, picks["pinhole"][:, None, :, None], axis=1)[:, 0]
+    np.testing.assert_array_equal(agg.reprojection(h, uv, f, c), pin)

@@ -1,3 +1,4 @@
+import hashlib
 import json
 import pickle
 
@@ -33,7 +34,8 @@ def test_score_hand_case():
     assert res["mpjpe"]["average"]["a"] == pytest.approx(30.0)
     assert res["mpjpe"]["median"]["a"] == pytest.approx(20.0)
     assert res["mpjpe"]["best_pose"]["a"] == pytest.approx(10.0)
-    assert res["mpjpe"]["median"]["average"] == pytest.approx((20.0 + 5.0) / 2)
+    assert res["mpjpe"]["median"]["b"] == pytest.approx(5.0)
+    assert res["mpjpe"]["median"]["mean_over_groups"] == pytest.approx((20.0 + 5.0) / 2)
     assert res["pck"]["median"]["a"] == pytest.approx(1.0)
 
 
@@ -155,8 +157,18 @@ def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
     assert res.exit_code == 0, res.output
     doc = json.loads((out / "results.json").read_text())
     for metric in ("mpjpe", "p_mpjpe", "pck", "auc"):
-        assert np.isfinite(doc["scores"][metric]["median"]["average"])
-        assert set(doc["scores"][metric]["median"]) == {"a", "b", "average"}
+        assert np.isfinite(doc["scores"][metric]["median"]["mean_over_frames"])
+        assert set(doc["scores"][metric]["median"]) == {"a", "b", "mean_over_groups", "mean_over_frames"}
+    assert doc["headline_mean"] == "mean_over_frames"
+    prov = doc["provenance"]
+    assert prov["command"].startswith("snappose3d evaluate --checkpoint ")
+    assert "--dataset npz" in prov["command"] and "--hypotheses 3 --steps 2" in prov["command"]
+    assert "--sweeps --sweep-frames 3" in prov["command"] and "--twin" not in prov["command"]
+    assert prov["models"]["model"]["sha256"] == hashlib.sha256(ckpt.read_bytes()).hexdigest()
+    assert prov["models"]["model"]["config"]["model"]["dim"] == 8
+    assert prov["data"] == [{"path": str(tmp_path / "mine.npz"), "bytes": (tmp_path / "mine.npz").stat().st_size,
+                             "sha256": hashlib.sha256((tmp_path / "mine.npz").read_bytes()).hexdigest()}]
+    assert prov["packages"]["numpy"] == np.__version__ and prov["date"].startswith("20")
     for fig in ("confidence.png", "qualitative.png", "ddim_steps.png", "sweep_hypotheses.png", "sweep_steps.png"):
         assert (out / fig).is_file(), fig
     assert "| M |" in (out / "results.md").read_text()

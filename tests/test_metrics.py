@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from snappose3d.metrics import auc, mpjpe, p_mpjpe, pck, per_action, procrustes_align
+from snappose3d.metrics import auc, mpjpe, p_mpjpe, pck, per_group, procrustes_align
 
 
 def _rotation(axis, angle):
@@ -71,9 +71,13 @@ def test_missing_joints_left_out():
     assert np.isnan(aligned[0, 1]).all() and not np.isnan(aligned[0, 0]).any()
 
 
-def test_per_action_weighting():
-    scores = np.array([10.0, 20.0, 30.0, 100.0])
-    actions = ["walking", "walking", "walking", "eating"]
-    out = per_action(scores, actions)
+def test_per_group_means():
+    scores = np.array([10.0, 20.0, 30.0, 100.0, np.nan])
+    actions = ["walking", "walking", "walking", "eating", "eating"]
+    out = per_group(scores, actions)
     assert out["walking"] == pytest.approx(20.0)  # frame-weighted within an action
-    assert out["average"] == pytest.approx(60.0)  # unweighted over actions
+    assert out["eating"] == pytest.approx(100.0)  # the NaN frame is left out
+    assert out["mean_over_groups"] == pytest.approx((20.0 + 100.0) / 2)
+    assert out["mean_over_frames"] == pytest.approx((10 + 20 + 30 + 100) / 4)
+    with pytest.raises(ValueError, match="5 scores but 4 group labels"):
+        per_group(scores, actions[:4])

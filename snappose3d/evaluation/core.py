@@ -1,14 +1,15 @@
 """Scoring hypotheses against ground truth: every aggregation, every metric, per group.
 
 Groups are the 15 actions for Human3.6M and the sequences for 3DHP and generic npz:
-frame-weighted within a group, unweighted mean over groups under ``"average"``.
+frame-weighted within a group, with the mean over groups and the mean over frames beside
+them (:func:`snappose3d.metrics.per_group`).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .. import aggregation as agg
-from ..metrics import auc, mpjpe, p_mpjpe, pck, per_action
+from ..metrics import auc, mpjpe, p_mpjpe, pck, per_group
 from ..models.lifter import Lifter
 
 METRICS = {"mpjpe": mpjpe, "p_mpjpe": p_mpjpe, "pck": pck, "auc": auc}
@@ -27,16 +28,18 @@ def sample_all(lifter: Lifter, x: np.ndarray, hypotheses: int, steps: int, seed:
 def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("mpjpe", "p_mpjpe"),
           rows=("average", "median", "random", "best_pose", "best_joint"), seed: int = 0,
           uv: np.ndarray | None = None, f: np.ndarray | None = None, c: np.ndarray | None = None,
-          visible: np.ndarray | None = None) -> dict:
-    """{metric: {row: {group: value, "average": value}}}; ``reprojection`` is added when
+          visible: np.ndarray | None = None, k: np.ndarray | None = None,
+          p: np.ndarray | None = None) -> dict:
+    """{metric: {row: :func:`~snappose3d.metrics.per_group`}}; ``reprojection`` is added when
     intrinsics ``f``, ``c`` (N, 2) and the pixel input ``uv`` are given (``visible`` (N, J):
-    the joints it may use)."""
+    the joints it may use; ``k`` (N, 3), ``p`` (N, 2): the distortion of the camera that
+    gave ``uv``, where it has one)."""
     rows = list(rows) + (["reprojection"] if f is not None else [])
     out: dict = {m: {} for m in metrics}
     for row in rows:
-        pose = agg.aggregate(hyps_mm, row, gt=gt_mm, seed=seed, uv=uv, f=f, c=c, visible=visible)
+        pose = agg.aggregate(hyps_mm, row, gt=gt_mm, seed=seed, uv=uv, f=f, c=c, visible=visible, k=k, p=p)
         for m in metrics:
-            out[m][row] = per_action(METRICS[m](pose, gt_mm), groups)
+            out[m][row] = per_group(METRICS[m](pose, gt_mm), groups)
     return out
 
 

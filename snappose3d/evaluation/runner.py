@@ -19,6 +19,7 @@ from ..camera import rotate_rows
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
 from ..files import AtomicFile, make_folder, write_atomic
 from ..figures import save_panels
+from ..metrics import MEAN_OVER_FRAMES, MEAN_OVER_GROUPS
 from ..models.lifter import Lifter
 from ..skeleton import impute_from_ancestors
 from .core import confidence_curve, sample_all, score
@@ -28,6 +29,11 @@ DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images", "pose2sim")
 METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"), "images": ("mpjpe", "p_mpjpe"),
            "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc"),
            "pose2sim": ("p_mpjpe", "mpjpe")}
+# The overall mean each dataset's literature reports (metrics.per_group): Human3.6M tables
+# average the 15 actions; H36MA (Wehrbein et al., Holmquist and Wandt) and MPI-INF-3DHP
+# average over frames, as does a dataset of one's own. Both means are always written.
+HEADLINE_MEAN = {"h36m": MEAN_OVER_GROUPS, "images": MEAN_OVER_GROUPS, "h36ma": MEAN_OVER_FRAMES,
+                 "3dhp": MEAN_OVER_FRAMES, "npz": MEAN_OVER_FRAMES, "pose2sim": MEAN_OVER_FRAMES}
 TITLES = {"mpjpe": "MPJPE (mm), Protocol 1", "p_mpjpe": "P-MPJPE (mm), Protocol 2",
           "pck": "PCK at 150 mm (%)", "auc": "AUC 0-150 mm (%)"}
 ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
@@ -60,8 +66,8 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
             rows = {k: v[::stride] for k, v in rows.items()}
             report["stride"] = stride
         cams = [mocap.camera(s, c) for s, c in zip(rows["subject"], rows["camera"])]
-        rows["f"] = np.stack([c.f for c in cams])
-        rows["c"] = np.stack([c.c for c in cams])
+        for key in ("f", "c", "k", "p"):  # the 2D is projected with distortion: the reprojection row uses it too
+            rows[key] = np.stack([getattr(c, key) for c in cams])
         rows["group"] = rows["action"]
         report["input_2d"] = "ground truth: the placed mocap through the real cameras, with distortion"
     elif dataset == "3dhp":
@@ -121,7 +127,7 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, 
         hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, visible=visible), rot) * 1000
     seconds = time.perf_counter() - t0
     res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
-                f=rows.get("f"), c=rows.get("c"), visible=visible)
+                f=rows.get("f"), c=rows.get("c"), visible=visible, k=rows.get("k"), p=rows.get("p"))
     if twin is not None:
         twin_rows, twin_vis = rows, visible
         if visible is not None and not twin.config.model.visibility:  # a twin without a mask: naive imputation
@@ -132,13 +138,13 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, 
         pose = rotate_rows(pose, rot_twin) * 1000
         twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
         for m in metrics:
-            res[m]["twin"] = twin_res[m]["average"]
+            res[m]["twin"] = twin_res[m]["average"]  # the twin's one pose, as the "average" row
     if "baseline_3d" in rows:  # another method's 3D of the same rows (Pose2Sim: MediaPipe's world landmarks)
         base = score(rows["baseline_3d"][:, None] * 1000, gt, rows["group"], metrics, rows=("average",))
         for m in metrics:
             res[m]["baseline_3d"] = base[m]["average"]
-    results = {"dataset": dataset, "hypotheses": hypotheses, "steps": steps, "seed": seed,
-               "frames": int(len(x)), "seconds_sampling": seconds,
+    results = {"dataset": dataset, "headline_mean": HEADLINE_MEAN[dataset], "hypotheses": hypotheses, "steps": steps,
+               "seed": seed, "frames": int(len(x)), "seconds_sampling": seconds,
                "seconds_per_frame": seconds / len(x), "scores": res, "confidence": confidence_curve(hyps, gt)}
     sub = np.random.default_rng(seed).choice(len(x), size=min(sweep_frames, len(x)), replace=False)
     gt_model = rotate_rows(gt, np.swapaxes(rot, 1, 2))  # the H and K sweeps score the lifter in its own frame
@@ -196,16 +202,22 @@ def markdown(results: dict, report: dict) -> str:
     lines = [f"Dataset `{results['dataset']}`: {results['frames']} frames, H = {results['hypotheses']}, "
              f"K = {results['steps']}, seed {results['seed']}; "
              f"{results['seconds_per_frame'] * 1000:.1f} ms per frame.", ""]
+    head = results["headline_mean"]
+    other = MEAN_OVER_GROUPS if head == MEAN_OVER_FRAMES else MEAN_OVER_FRAMES
+    unit = "actions" if results["dataset"] in ("h36m", "h36ma", "images") else "sequences"
+    names = {MEAN_OVER_FRAMES: "all frames", MEAN_OVER_GROUPS: f"mean of {unit}"}
     for metric, table in results["scores"].items():
-        present = [g for g in next(iter(table.values())) if g != "average"]
+        present = [g for g in next(iter(table.values())) if g not in (MEAN_OVER_GROUPS, MEAN_OVER_FRAMES)]
         # Human3.6M tables keep the literature's action order; other datasets their own.
         groups = [g for g in ACTIONS if g in present] if results["dataset"] in ("h36m", "h36ma") else present
         scale = 100.0 if metric in ("pck", "auc") else 1.0
-        lines += [f"**{TITLES[metric]}**", "", "| | " + " | ".join(groups) + " | **Avg** |",
-                  "|---|" + "---:|" * (len(groups) + 1)]
+        lines += [f"**{TITLES[metric]}**", "",
+                  "| | " + " | ".join(groups) + f" | **{names[head]}** | {names[other]} |",
+                  "|---|" + "---:|" * (len(groups) + 2)]
         for row, vals in table.items():
             cells = [f"{vals.get(g, float('nan')) * scale:.1f}" for g in groups]
-            lines.append(f"| {ROW_NAMES.get(row, row)} | " + " | ".join(cells) + f" | **{vals['average'] * scale:.1f}** |")
+            lines.append(f"| {ROW_NAMES.get(row, row)} | " + " | ".join(cells)
+                         + f" | **{vals[head] * scale:.1f}** | {vals[other] * scale:.1f} |")
         lines.append("")
     c = results["confidence"]
     lines += [f"Confidence: Spearman rank correlation with the error {c['spearman']:.2f}; MPJPE (M) of the "
@@ -241,8 +253,10 @@ def markdown(results: dict, report: dict) -> str:
     return "\n".join(lines)
 
 
-def write(results: dict, report: dict, out: str | Path) -> None:
-    """``results.json`` and ``results.md``, each renamed into place when complete (write_atomic)."""
+def write(results: dict, report: dict, out: str | Path, provenance: dict | None = None) -> None:
+    """``results.json`` (with ``provenance``, :func:`snappose3d.provenance.record`) and
+    ``results.md``, each renamed into place when complete (write_atomic)."""
     out = make_folder(out)
-    write_atomic(out / "results.json", json.dumps({"report": report, **results}, indent=2, default=str))
+    doc = {"provenance": provenance, "report": report, **results} if provenance else {"report": report, **results}
+    write_atomic(out / "results.json", json.dumps(doc, indent=2, default=str))
     write_atomic(out / "results.md", markdown(results, report))
