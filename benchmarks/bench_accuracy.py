@@ -39,7 +39,7 @@ def main() -> None:
     torch_lifter = load_lifter(DEFAULT_WEIGHTS)
     mode = torch_lifter.config.model.input_norm
     x, rot = rows_inputs(rows, mode)  # rot: the lifter's frame -> the camera's
-    gt = rows["p3d"] * 1000
+    gt = rows.pose_3d * 1000
     with tempfile.TemporaryDirectory() as folder:
         onnx_lifter = OnnxLifter(export_onnx(torch_lifter, Path(folder) / "m.onnx"), threads=opts.threads)
         runs = [("torch fp32", torch_lifter, contextlib.nullcontext, (1, 2, 5, 20)),

@@ -43,7 +43,7 @@ def summary(res: dict, rows: dict) -> dict:
         if row in s["p_mpjpe"]:
             out[f"p_mpjpe_{row}"] = s["p_mpjpe"][row][g]
             out[f"mpjpe_{row}"] = s["mpjpe"][row][g]
-    if len(set(rows["group"])) <= 12:
+    if len(set(rows.group)) <= 12:
         overall = (MEAN_OVER_GROUPS, MEAN_OVER_FRAMES)
         out["per_group_p_mpjpe_M"] = {k: v for k, v in s["p_mpjpe"]["median"].items() if k not in overall}
         if "twin" in s["p_mpjpe"]:
@@ -53,12 +53,13 @@ def summary(res: dict, rows: dict) -> dict:
 
 def noise_sweep(models: dict, data: str, hypotheses: int, steps: int) -> dict:
     rows = H36MMocap(data, subjects=TEST_SUBJECTS).views(TEST_SUBJECTS, stride=400)
-    gt = rows["p3d"] * 1000
+    gt = rows.pose_3d * 1000
     out = {"noise_px": list(NOISE_PX), "frames": int(len(gt))}
     for name, lifter in models.items():
         errs = []
         for sigma in NOISE_PX:
-            noisy = {**rows, "k2d": rows["k2d"] + np.random.default_rng(0).normal(0, sigma, rows["k2d"].shape)}
+            jitter = np.random.default_rng(0).normal(0, sigma, rows.keypoints_2d.shape)
+            noisy = rows.replace(keypoints_2d=rows.keypoints_2d + jitter)
             hyps = lift_rows(lifter, noisy, hypotheses, steps, 0, desc=f"{name} {sigma:g}px") * 1000
             errs.append(float(np.mean(mpjpe(median(hyps), gt))))
         out[name] = errs

@@ -70,6 +70,20 @@ def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
     print(f"(a) {keep.sum()} frames of {len(held)} held-out clips -> {out / 'bandai_heldout.npz'}")
 
 
+def frame_size(image: Path, cam: dict) -> tuple[float, float]:
+    """(width, height) of the frame from its file, which is what its pixels mean; a calibration
+    file that says otherwise (3DHP's cameras_train.pkl gives h = 204 for 2048-pixel frames)
+    is reported and overruled."""
+    from PIL import Image
+
+    with Image.open(image) as im:
+        size = tuple(float(v) for v in im.size)
+    if size != (float(cam["w"]), float(cam["h"])):
+        print(f"  {image.name}: the image is {size[0]:g} x {size[1]:g} px, its camera file says "
+              f"{float(cam['w']):g} x {float(cam['h']):g}: using the image's")
+    return size
+
+
 def real_frames(data: Path, out: Path) -> None:
     k2d, p3d, wh, f, c, seq = [], [], [], [], [], []
     with open(data / "h36m" / "cameras.pkl", "rb") as fh:
@@ -79,7 +93,8 @@ def real_frames(data: Path, out: Path) -> None:
             stem = Path(str(name)).stem  # S1_Directions_1.54138969_000001
             subject, camera = stem.split("_")[0], stem.split(".")[1].split("_")[0]
             cam = h36m_cams[(subject, camera)]
-            k2d.append(part[:, :2]), p3d.append(s[:, :3] * 1000), wh.append((cam["w"], cam["h"]))
+            k2d.append(part[:, :2]), p3d.append(s[:, :3] * 1000)
+            wh.append(frame_size(data / "h36m" / "real_frames" / f"{stem}.jpg", cam))
             f.append(np.ravel(cam["f"])), c.append(np.ravel(cam["c"])), seq.append(f"h36m {stem}")
     for split in ("train", "test"):
         with open(data / "3dhp" / "real_frames" / f"cameras_{split}.pkl", "rb") as fh:
@@ -89,7 +104,8 @@ def real_frames(data: Path, out: Path) -> None:
                 stem = Path(str(name)).stem  # S4_Seq2_Cam0_001033 or TS1_002001
                 cam = cams["_".join(stem.split("_")[:-1])]
                 k2d.append(convert(part[:, :2], "3dhp")), p3d.append(convert(s[:, :3], "3dhp") * 1000)
-                wh.append((cam["w"], cam["h"])), f.append(np.ravel(cam["f"])), c.append(np.ravel(cam["c"]))
+                wh.append(frame_size(data / "3dhp" / "real_frames" / f"{stem}.jpg", cam))
+                f.append(np.ravel(cam["f"])), c.append(np.ravel(cam["c"]))
                 seq.append(f"3dhp {stem}")
     np.savez(out / "real_frames.npz", k2d=np.asarray(k2d, float), p3d=np.asarray(p3d, float),
              wh=np.asarray(wh, float), f=np.asarray(f, float), c=np.asarray(c, float), seq=np.asarray(seq))

@@ -48,18 +48,18 @@ def errors(est: np.ndarray, truth: np.ndarray) -> dict:
 
 def human36m(model: SnapPose3D, data: Path, stride: int) -> dict:
     train = H36MMocap(data, subjects=TRAIN_SUBJECTS).views(TRAIN_SUBJECTS, stride=stride * 5)
-    height = float(head_to_ankles(train["p3d"]).mean())
+    height = float(head_to_ankles(train.pose_3d).mean())
     mocap = H36MMocap(data, subjects=TEST_SUBJECTS)
     rows = mocap.views(TEST_SUBJECTS, stride=stride)
-    ours, assumed, base = (np.zeros((len(rows["k2d"]), 3)) for _ in range(3))
-    for key in sorted(set(zip(rows["subject"], rows["camera"]))):
-        sel = (rows["subject"] == key[0]) & (rows["camera"] == key[1])
+    ours, assumed, base = (np.zeros((len(rows), 3)) for _ in range(3))
+    for key in sorted(set(zip(rows.extra["subject"], rows.extra["camera"]))):
+        sel = (rows.extra["subject"] == key[0]) & (rows.extra["camera"] == key[1])
         cam = mocap.camera(*key)
-        k2d, wh = rows["k2d"][sel].astype(float), tuple(float(v) for v in rows["wh"][sel][0])
+        k2d, wh = rows.keypoints_2d[sel].astype(float), tuple(float(v) for v in rows.image_size[sel][0])
         ours[sel] = model.lift(k2d, wh, intrinsics=(cam.f, cam.c)).root_camera
         assumed[sel] = model.lift(k2d, wh).root_camera
         base[sel] = fixed_height(k2d, cam.f, cam.c, height)
-    truth = rows["root"].astype(float)
+    truth = rows.extra["root_camera"].astype(float)
     return {"frames": int(len(truth)), "stride": stride, "training_head_to_ankles_m": height,
             "lifter_real_intrinsics": errors(ours, truth), "lifter_assumed_fov": errors(assumed, truth),
             "fixed_height_baseline": errors(base, truth)}
@@ -75,17 +75,18 @@ def pose2sim(model: SnapPose3D, path: Path, height: float) -> dict:
     from snappose3d.data.pose2sim import reference_rows
 
     rows = reference_rows(path)
-    est = np.full((len(rows["k2d"]), 3), np.nan)
+    est = np.full((len(rows), 3), np.nan)
     for i in range(len(est)):  # each row has its own view's intrinsics
-        res = model.lift(rows["k2d"][i:i + 1].astype(float), tuple(float(v) for v in rows["wh"][i]),
-                         visible=rows["visible"][i:i + 1], intrinsics=(rows["f"][i], rows["c"][i]))
+        res = model.lift(rows.keypoints_2d[i:i + 1].astype(float), tuple(float(v) for v in rows.image_size[i]),
+                         visible=rows.visible[i:i + 1], intrinsics=(rows.f[i], rows.c[i]))
         est[i] = res.root_camera[0]
-    base = fixed_height(rows["k2d"].astype(float), rows["f"], rows["c"], height)
+    base = fixed_height(rows.keypoints_2d.astype(float), rows.f, rows.c, height)
     pairs = {}
-    for i, key in enumerate(zip(rows["frame"], rows["group"], rows["person"])):
+    for i, key in enumerate(zip(rows.frame, rows.group, rows.extra["person"])):
         pairs.setdefault(key[:2], {})[int(key[2])] = i
     both = np.array([(people[0], people[1]) for people in pairs.values() if len(people) == 2])
-    ref = np.linalg.norm(rows["root_camera"][both[:, 0]] - rows["root_camera"][both[:, 1]], axis=-1)
+    root = rows.extra["root_camera"]
+    ref = np.linalg.norm(root[both[:, 0]] - root[both[:, 1]], axis=-1)
     out = {"pairs": int(len(both)), "reference_distance_m_median": float(np.median(ref))}
     for name, roots in (("lifter", est), ("fixed_height_baseline", base)):
         err = np.abs(np.linalg.norm(roots[both[:, 0]] - roots[both[:, 1]], axis=-1) - ref)

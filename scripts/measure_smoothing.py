@@ -55,10 +55,11 @@ def make_clips(mocap: H36MMocap, subjects, length: int, every: int, seed: int) -
         start = (len(seq.world) - length) // 2
         rows = mocap.camera_rows(seq, cam, np.arange(start, start + length))
         rng = np.random.default_rng([seed, i])
-        k2d, vis = noise.apply(rng, rows["k2d"], np.ones((length, 17), bool))
-        size = body_frame(rows["k2d"].astype(np.float64))[0]
-        out["gross"].append((np.linalg.norm(k2d - rows["k2d"], axis=-1).max(-1) > GROSS * size))
-        out["k2d"].append(k2d), out["visible"].append(vis), out["p3d"].append(rows["p3d"]), out["wh"].append(rows["wh"][0])
+        k2d, vis = noise.apply(rng, rows.keypoints_2d, np.ones((length, 17), bool))
+        size = body_frame(rows.keypoints_2d.astype(np.float64))[0]
+        out["gross"].append((np.linalg.norm(k2d - rows.keypoints_2d, axis=-1).max(-1) > GROSS * size))
+        out["k2d"].append(k2d), out["visible"].append(vis), out["p3d"].append(rows.pose_3d)
+        out["wh"].append(rows.image_size[0])
         out["name"].append(f"{seq.subject}/{seq.action}_{seq.subaction} cam {cam} frames {start}-{start + length - 1}")
     return {k: np.asarray(v) for k, v in out.items()}
 

@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from .skeleton import JOINT_NAMES, NUM_JOINTS
+from .skeleton import JOINT_NAMES
 
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its size.
 FAR_OUTSIDE = 0.5
@@ -102,25 +102,3 @@ def intrinsics(f: ArrayLike, c: ArrayLike, frames: int) -> tuple[np.ndarray, np.
             raise ValueError(f"{name} must be positive, got {a[(a <= 0).any(1)][0].tolist()}")
         out.append(a)
     return out[0], out[1]
-
-
-def rows(data: dict, where: str) -> None:
-    """A dataset's rows for scoring or training (``k2d`` (N, 17, 2) px, ``p3d`` (N, 17, 3)
-    m, ``wh`` (N, 2) px, optional ``visible`` (N, 17), ``f``, ``c`` (N, 2), and any other
-    per-row array of length N): shapes, sizes, intrinsics and keypoints, with ``where``
-    (the file or dataset) in the message."""
-    try:
-        k2d = array("k2d", data["k2d"], (None, NUM_JOINTS, 2))
-        n = len(k2d)
-        array("p3d", data["p3d"], (n, NUM_JOINTS, 3))
-        wh = image_sizes(data["wh"], n, "wh")
-        visible = (array("visible", data["visible"], (n, NUM_JOINTS), bool) if "visible" in data
-                   else np.ones((n, NUM_JOINTS), bool))
-        for key, value in data.items():
-            if isinstance(value, np.ndarray) and value.ndim and len(value) != n:
-                raise ValueError(f"{key} has {len(value)} rows, k2d {n}")
-        if "f" in data or "c" in data:
-            intrinsics(data.get("f"), data.get("c"), n)
-        keypoints(k2d, wh, visible)
-    except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from exc

@@ -82,8 +82,12 @@ def main(ctx: click.Context) -> None:
               help="Image models: an official pose-HRNet state dict (e.g. pose_hrnet_w32_256x192.pth) for the backbone.")
 @click.option("--bandai", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="train.data = mixed: the Bandai Namco motion folder (default: bandai_motion_1 beside --data).")
+@click.option("--device", default="auto", show_default=True,
+              help="auto (a GPU if torch sees one, else the CPU), cpu, cuda or cuda:N; under torchrun each process "
+                   "takes cuda:LOCAL_RANK.")
 def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool, cache_dir: Path | None,
-          max_iterations: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None) -> None:
+          max_iterations: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None,
+          device: str) -> None:
     """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
     an image dataset's train split."""
     from .models.config import load_config
@@ -94,7 +98,7 @@ def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool
     try:
         cfg = load_config(config_name)
         run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_iterations=max_iterations, init=init,
-            backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite)
+            backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite, device=device)
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
 
@@ -126,15 +130,18 @@ def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool
 @click.option("--hidden-baseline", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="With --hidden-joints: also score this model without a mask, hidden joints naively imputed.")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
+@click.option("--device", default="auto", show_default=True,
+              help="Where the lifters sample: auto (a GPU if torch sees one, else the CPU), cpu, cuda or cuda:N.")
 def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, split: str, layout: str, out: Path,
              hypotheses: int, steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
-             hidden_baseline: Path | None, cache_dir: Path | None) -> None:
+             hidden_baseline: Path | None, cache_dir: Path | None, device: str) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from . import provenance
-    from .evaluation.runner import evaluate as run, load_rows, markdown, write
+    from .evaluation.runner import evaluate as run, image_rows, load_rows, markdown, write
     from .files import FolderLock
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
     from .models.checkpoint import load_lifter
+    from .models.device import resolve_device
 
     try:
         hidden = tuple(int(v) for v in hidden_joints.replace(" ", "").split(",") if v)
@@ -144,14 +151,15 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     if any(not 1 <= k < NUM_JOINTS for k in hidden):
         raise click.BadParameter(f"each count must be between 1 and {NUM_JOINTS - 1}", param_hint="--hidden-joints")
     try:
+        dev = resolve_device(device)
         with FolderLock(out):  # one run at a time into --out, taken before the minutes of sampling
             if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
                 twin = DEFAULT_TWIN_WEIGHTS
-            lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS)
-            twin_lifter = load_lifter(twin) if twin is not None else None
-            baseline = load_lifter(hidden_baseline) if hidden_baseline is not None else None
+            lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS).to(dev)
+            twin_lifter = load_lifter(twin).to(dev) if twin is not None else None
+            baseline = load_lifter(hidden_baseline).to(dev) if hidden_baseline is not None else None
             rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
-            frames = rows.get("frames")
+            frames = image_rows(data, split, layout, stride)[1] if dataset == "images" else None
             res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,
                       sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
                       frames=frames)

@@ -3,6 +3,16 @@ from pathlib import Path
 
 import pytest
 
+# The model section of a config small enough to train in seconds, for tests that write a TOML.
+TINY_MODEL_TOML = """[model]
+dim = 8
+p2c_layers = 1
+j2j_layers = 1
+p2c_heads = 1
+j2j_heads = 1
+train_timesteps = 100
+"""
+
 SHARED = Path(os.environ.get("SNAPPOSE3D_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 H36M = SHARED / "h36m"
 

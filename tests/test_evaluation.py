@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from snappose3d.camera import project
 from snappose3d.cli import main
 from snappose3d.data.generic import load_generic_npz
+from snappose3d.data.rows import Rows
 from snappose3d.data.h36ma import FrameRef, read_framelist, resolve_subactions, select
 from snappose3d.data.mpi3dhp import load_3dhp_npz, read_annot_mat
 from snappose3d.evaluation.core import confidence_curve, score
@@ -83,9 +84,9 @@ def test_h36ma_coverage(h36m_dir, test_mocap):
     refs = read_framelist(h36m_dir / "h36ma_framelist.txt")
     assert len(refs) == 8740
     rows, report = select(test_mocap, refs)
-    assert report["covered"] == len(rows["k2d"]) and report["covered"] + report["missing_frames"] == 8740
+    assert report["covered"] == len(rows) and report["covered"] + report["missing_frames"] == 8740
     lengths = {(s.subject, s.name): len(s.world) for s in test_mocap.sequences}
-    assert all(f < lengths[(sub, seq)] for f, sub, seq in zip(rows["frame"], rows["subject"], rows["seq"]))
+    assert all(f < lengths[(sub, seq)] for f, sub, seq in zip(rows.frame, rows.extra["subject"], rows.extra["seq"]))
     # Missing exactly where shared/data/README.md says a file is absent (S9 discussion_1/2,
     # smoking_1/2; S11 sittingdown_1, whose official name is "SittingDown").
     assert set(report["missing_sequences"]) == {"S9 Discussion", "S9 Discussion 1", "S9 Smoking", "S9 Smoking 1",
@@ -102,11 +103,11 @@ def test_3dhp_format_example():
         valid = np.asarray(f["valid_frame"]).ravel().astype(bool)
         a2 = np.asarray(f["annot2"])[:, 0]
         u3 = np.asarray(f["univ_annot3"])[:, 0]
-    np.testing.assert_array_equal(rows["valid"], valid)
-    np.testing.assert_allclose(rows["k2d"][:, 0], a2[:, 14], rtol=1e-6)  # 3DHP pelvis -> H36M joint 0
-    np.testing.assert_allclose(rows["k2d"][:, 10], a2[:, 0], rtol=1e-6)  # head_top -> head
-    np.testing.assert_allclose(rows["p3d"][:, 16], (u3[:, 4] - u3[:, 14]) / 1000, rtol=1e-5, atol=1e-7)
-    assert (rows["wh"] == [1920, 1080]).all()
+    np.testing.assert_array_equal(rows.extra["valid"], valid)
+    np.testing.assert_allclose(rows.keypoints_2d[:, 0], a2[:, 14], rtol=1e-6)  # 3DHP pelvis -> H36M joint 0
+    np.testing.assert_allclose(rows.keypoints_2d[:, 10], a2[:, 0], rtol=1e-6)  # head_top -> head
+    np.testing.assert_allclose(rows.pose_3d[:, 16], (u3[:, 4] - u3[:, 14]) / 1000, rtol=1e-5, atol=1e-7)
+    assert (rows.image_size == [1920, 1080]).all()
 
 
 def test_3dhp_real_frames_joint_order():
@@ -130,13 +131,13 @@ def test_3dhp_npz_layouts(tmp_path):
                     "valid": np.array([1, 0, 1, 1, 0])}}
     np.savez(tmp_path / "data_test_3dhp.npz", data=test)
     rows = load_3dhp_npz(tmp_path / "data_test_3dhp.npz")
-    assert rows["valid"].sum() == 3 and rows["k2d"].shape == (5, 17, 2)
-    np.testing.assert_allclose(rows["p3d"][:, 1], (test["TS1"]["data_3d"][:, 8] - test["TS1"]["data_3d"][:, 14]) / 1000,
+    assert rows.extra["valid"].sum() == 3 and rows.keypoints_2d.shape == (5, 17, 2)
+    np.testing.assert_allclose(rows.pose_3d[:, 1], (test["TS1"]["data_3d"][:, 8] - test["TS1"]["data_3d"][:, 14]) / 1000,
                                rtol=1e-5, atol=1e-7)
     train = {("S1", "Seq1"): [{0: {"data_2d": rng.uniform(0, 2048, (4, 17, 2)), "data_3d": rng.normal(size=(4, 17, 3))}}]}
     np.savez(tmp_path / "data_train_3dhp.npz", data=train)
     rows = load_3dhp_npz(tmp_path / "data_train_3dhp.npz")
-    assert list(set(rows["seq"])) == ["S1 Seq1 cam0"] and rows["valid"].all()
+    assert list(set(rows.group)) == ["S1 Seq1 cam0"] and rows.extra["valid"].all()
 
 
 def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
@@ -149,7 +150,7 @@ def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
     k2d = rng.uniform(300, 700, size=(6, 17, 2))
     np.savez(tmp_path / "mine.npz", k2d=k2d, p3d=p3d, wh=np.array([1000, 1000]), seq=np.array(["a"] * 3 + ["b"] * 3))
     rows = load_generic_npz(tmp_path / "mine.npz")
-    assert np.isnan(rows["p3d"][:, 9]).all() and (rows["p3d"][:, 0] == 0).all()
+    assert np.isnan(rows.pose_3d[:, 9]).all() and (rows.pose_3d[:, 0] == 0).all()
     out = tmp_path / "ev"
     res = CliRunner().invoke(main, ["evaluate", "--checkpoint", str(ckpt), "--dataset", "npz", "--data",
                                     str(tmp_path / "mine.npz"), "--out", str(out), "-H", "3", "-K", "2", "--sweeps",
@@ -204,7 +205,7 @@ def test_hidden_joint_sweep_scores_hidden_and_visible_joints():
                 out[~np.repeat(visible[:, None], hypotheses, axis=1)] += [0.010, 0, 0]
             return out
 
-    rows = {"k2d": k2d, "wh": np.full((50, 2), 1000.0)}
+    rows = Rows(k2d, gt / 1000, np.full((50, 2), 1000.0), np.full(50, "a"), np.arange(50))
     res = sweep_hidden(Oracle(), rows, gt, (0, 1, 3), hypotheses=2, steps=1)
     np.testing.assert_allclose(res["mpjpe"], [0.0, 10 / 17, 30 / 17], atol=1e-9)
     np.testing.assert_allclose(res["mpjpe_hidden_joints"][1:], [10.0, 10.0], atol=1e-9)
@@ -212,5 +213,5 @@ def test_hidden_joint_sweep_scores_hidden_and_visible_joints():
     assert np.isnan(res["mpjpe_hidden_joints"][0])
     x3, vis3 = seen[-1]
     assert (~vis3).sum(1).tolist() == [3] * 50
-    np.testing.assert_allclose(x3, normalize_inputs(k2d, rows["wh"], "person", vis3), atol=1e-6)
+    np.testing.assert_allclose(x3, normalize_inputs(k2d, rows.image_size, "person", vis3), atol=1e-6)
     np.testing.assert_allclose(res["spread_visible_joints"], 0.0, atol=1e-9)  # identical hypotheses

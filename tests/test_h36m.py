@@ -41,10 +41,10 @@ def test_cache_loads_in_seconds(all_mocap):
 def test_placement_whole_body_in_every_image(all_mocap):
     mocap = all_mocap[1]
     v = mocap.views({s.subject for s in mocap.sequences})
-    k2d, wh = v["k2d"], v["wh"]
+    k2d, wh = v.keypoints_2d, v.image_size
     assert (k2d >= 0).all()
     assert (k2d[..., 0] <= wh[:, None, 0]).all() and (k2d[..., 1] <= wh[:, None, 1]).all()
-    assert (v["root"][:, 2] > 1.0).all()  # in front of every camera
+    assert (v.extra["root_camera"][:, 2] > 1.0).all()  # in front of every camera
 
 
 def test_placement_upright_on_floor_in_area(all_mocap):
@@ -105,17 +105,17 @@ def test_videopose3d_layout(tmp_path, h36m_dir, test_mocap):
     world32 = np.zeros((20, 32, 3))
     world32[:, list(H36M17_FROM_32)] = seq.world[:20]
     expected = test_mocap.views(["S9"], stride=1)
-    sel = expected["seq"] == "Directions 1"
-    k2d = [expected["k2d"][sel & (expected["camera"] == c)][:20] for c in CAMERA_IDS]
+    sel = expected.extra["seq"] == "Directions 1"
+    k2d = [expected.keypoints_2d[sel & (expected.extra["camera"] == c)][:20] for c in CAMERA_IDS]
     np.savez(tmp_path / "data_3d_h36m.npz", positions_3d={"S9": {"Directions 1": world32}})
     np.savez(tmp_path / "data_2d_h36m_gt.npz", positions_2d={"S9": {"Directions 1": k2d}},
              metadata={"layout_name": "h36m", "num_joints": 17})
     rows = load_videopose3d(tmp_path / "data_3d_h36m.npz", tmp_path / "data_2d_h36m_gt.npz",
                             load_h36m_cameras(h36m_dir / "cameras.pkl"))
-    assert rows["k2d"].shape == (80, 17, 2)
-    cam1 = rows["camera"] == CAMERA_IDS[1]
-    want = expected["p3d"][sel & (expected["camera"] == CAMERA_IDS[1])][:20]
-    np.testing.assert_allclose(rows["p3d"][cam1], want, atol=1e-5)
-    assert set(rows["action"]) == {"directions"}
+    assert rows.keypoints_2d.shape == (80, 17, 2)
+    cam1 = rows.extra["camera"] == CAMERA_IDS[1]
+    want = expected.pose_3d[sel & (expected.extra["camera"] == CAMERA_IDS[1])][:20]
+    np.testing.assert_allclose(rows.pose_3d[cam1], want, atol=1e-5)
+    assert set(rows.group) == {"directions"}
     with pytest.raises(FileNotFoundError, match="data_2d_h36m_cpn"):
         load_videopose3d(tmp_path / "data_3d_h36m.npz", tmp_path / "data_2d_h36m_cpn.npz", {})

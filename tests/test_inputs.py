@@ -232,7 +232,7 @@ def test_fuzz_evaluate_npz(tmp_path, n, wh, k_scale, seq_len, extra):
     except ValueError as exc:
         assert str(path) in str(exc)
         return
-    assert len(rows["k2d"]) == n > 0
+    assert len(rows) == n > 0
 
 
 @settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture])

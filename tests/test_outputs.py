@@ -27,6 +27,7 @@ import pytest
 import torch
 from click.testing import CliRunner
 
+from conftest import TINY_MODEL_TOML
 from snappose3d.cli import main
 from snappose3d.files import LOCK_NAME, AtomicFile, FolderBusy, FolderLock, write_atomic
 from snappose3d.models.checkpoint import load_lifter, load_training_state
@@ -37,14 +38,7 @@ SAMPLE = TESTS.parent / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
 DEMO = TESTS.parent / "snappose3d" / "assets" / "demo_h36m.npz"
 FRAMES = 8
 TINY_TOML = """name = "tiny"
-[model]
-dim = 8
-p2c_layers = 1
-j2j_layers = 1
-p2c_heads = 1
-j2j_heads = 1
-train_timesteps = 100
-[train]
+""" + TINY_MODEL_TOML + """[train]
 epochs = {epochs}
 batch_size = 32
 val_frames = 16

@@ -63,6 +63,34 @@ def test_ddp_two_cpu_processes_gloo(tmp_path):
     assert len(list(csv.DictReader((tmp_path / "log.csv").open()))) == 1  # one writer
 
 
+def _torchrun(out: Path, *args: str) -> None:
+    """The ddp worker in 2 CPU processes, launched the way docs/training.md says (--standalone)."""
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    worker = Path(__file__).resolve().parent / "ddp_worker.py"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           str(worker), str(out), "--max-iterations", "0", *args]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+
+
+def test_ddp_resume_under_torchrun_matches_uninterrupted(tmp_path):
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    _torchrun(straight, "--epochs", "2")
+    _torchrun(split, "--epochs", "1")
+    _torchrun(split, "--epochs", "2", "--resume")
+    a = load_file(str(straight / "last.safetensors"))
+    b = load_file(str(split / "last.safetensors"))
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    for run in (straight, split):
+        assert [r["epoch"] for r in csv.DictReader((run / "log.csv").open())] == ["1", "2"]
+        assert (run / "writes_rank1.txt").read_text() == ""  # rank 0 alone writes the run folder
+        assert "state.pt" in (run / "writes_rank0.txt").read_text().split()
+        r1 = load_file(str(run / "rank1.safetensors"))
+        assert all(torch.equal(r1[k], a[k]) for k in a)  # every rank ends on the same weights
+
+
 def test_cli_train_errors_are_one_line(tmp_path):
     res = CliRunner().invoke(main, ["train", "--config", "nonexistent", "--data", str(tmp_path), "--out", str(tmp_path / "r")])
     assert res.exit_code != 0 and "config not found" in res.output

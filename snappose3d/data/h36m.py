@@ -34,6 +34,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..camera import Camera, lifter_inputs, load_h36m_cameras
+from .rows import Rows
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
 TEST_SUBJECTS = ("S9", "S11")
@@ -312,41 +313,37 @@ class H36MMocap:
         return out
 
     def views(self, subjects: Iterable[str], stride: int = 1, offset: int = 0,
-              cameras: Sequence[str] = CAMERA_IDS) -> dict[str, np.ndarray]:
-        """Every ``stride``-th frame of ``subjects`` seen by ``cameras``, as flat arrays:
-
-        ``k2d`` (N, 17, 2) pixels with distortion, ``p3d`` (N, 17, 3) camera frame, metres,
-        root-relative, ``root`` (N, 3) camera-frame root in metres, ``wh`` (N, 2) image size,
-        ``f`` and ``c`` (N, 2) the camera's focal lengths and principal point (px),
-        ``subject``, ``action``, ``camera`` (str) and ``frame`` (0-based) per row.
+              cameras: Sequence[str] = CAMERA_IDS) -> Rows:
+        """Every ``stride``-th frame of ``subjects`` seen by ``cameras``: :class:`Rows` with
+        the 2D through the real camera (distortion included), its intrinsics and distortion,
+        ``group`` the action, and in ``extra`` ``root_camera`` (N, 3) m, ``subject``,
+        ``camera``, ``seq`` (the sequence's official name).
         """
         subjects = set(subjects)
         parts = [self.camera_rows(s, cid, np.arange(offset, len(s.world), stride))
                  for s in self.sequences if s.subject in subjects for cid in cameras]
         if not parts:
             raise ValueError(f"no sequences for subjects {sorted(subjects)}")
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return Rows.concatenate(parts)
 
-    def camera_rows(self, seq: Sequence3D, camera_id: str, frames: np.ndarray) -> dict[str, np.ndarray]:
-        """The given 0-based ``frames`` of ``seq`` seen by one camera, keyed as :meth:`views`."""
+    def camera_rows(self, seq: Sequence3D, camera_id: str, frames: np.ndarray) -> Rows:
+        """The given 0-based ``frames`` of ``seq`` seen by one camera, as :meth:`views`."""
         frames = np.asarray(frames)
         cam = self.cameras[(seq.subject, camera_id)]
         xc = cam.world_to_camera(seq.world[frames].astype(np.float64))
         n = len(frames)
-        return {"k2d": cam.project(xc).astype(np.float32), "p3d": (xc - xc[:, :1]).astype(np.float32),
-                "root": xc[:, 0].astype(np.float32),
-                "wh": np.tile(np.array([cam.width, cam.height], np.float32), (n, 1)),
-                "f": np.tile(cam.f.astype(np.float32), (n, 1)), "c": np.tile(cam.c.astype(np.float32), (n, 1)),
-                "subject": np.full(n, seq.subject), "action": np.full(n, seq.action),
-                "camera": np.full(n, camera_id), "frame": frames, "seq": np.full(n, seq.name)}
+        return Rows.from_camera(cam, cam.project(xc).astype(np.float32), (xc - xc[:, :1]).astype(np.float32),
+                                np.full(n, seq.action), frames,
+                                extra={"root_camera": xc[:, 0].astype(np.float32), "subject": np.full(n, seq.subject),
+                                       "camera": np.full(n, camera_id), "seq": np.full(n, seq.name)})
 
 
-def rows_inputs(rows: dict[str, np.ndarray], mode: str = "screen") -> tuple[np.ndarray, np.ndarray]:
-    """``camera.lifter_inputs`` of :meth:`H36MMocap.views`-like rows (``k2d``, ``wh``; ``f``,
-    ``c`` and ``visible`` where they have them): float32 input (N, 17, 2) and the rotation
-    (N, 3, 3) that takes the lifter's frame back into the camera's (``rotate_rows(Y, Q)``)."""
-    x, q = lifter_inputs(rows["k2d"], rows["wh"], mode, rows.get("visible"), f=rows.get("f"), c=rows.get("c"))
-    return x.astype(np.float32), q
+def rows_inputs(rows: Rows, mode: str = "screen") -> tuple[np.ndarray, np.ndarray]:
+    """``camera.lifter_inputs`` of rows (with their intrinsics and visibility where they
+    have them): the float32 ``pose_2d`` (N, 17, 2) and the rotation (N, 3, 3) that takes
+    the lifter's frame back into the camera's (``rotate_rows(pose, Q)``)."""
+    pose_2d, q = lifter_inputs(rows.keypoints_2d, rows.image_size, mode, rows.visible, f=rows.f, c=rows.c)
+    return pose_2d.astype(np.float32), q
 
 
 def training_poses(mocap: H36MMocap, subjects: Iterable[str], exclude=lambda seq: False) -> np.ndarray:

@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from .h36m import H36MMocap, canonical_action
+from .rows import Rows
 
 
 @dataclass(frozen=True)
@@ -70,9 +70,10 @@ def resolve_subactions(refs: list[FrameRef], names: dict[tuple[str, str, int], s
     return out
 
 
-def select(mocap: H36MMocap, refs: list[FrameRef]) -> tuple[dict[str, np.ndarray], dict]:
-    """Rows (as :meth:`H36MMocap.views`) for the listed frames the data holds, and a
-    coverage report: listed, covered, and the listed sequences that are missing."""
+def select(mocap: H36MMocap, refs: list[FrameRef]) -> tuple[Rows | None, dict]:
+    """Rows (as :meth:`H36MMocap.views`) for the listed frames the data holds (None if it
+    holds none), and a coverage report: listed, covered, and the listed sequences that are
+    missing."""
     by_key = {(s.subject, s.action, s.subaction): s for s in mocap.sequences}
     subaction = resolve_subactions(refs, mocap.names)
     wanted: dict[tuple, list[int]] = {}
@@ -86,7 +87,7 @@ def select(mocap: H36MMocap, refs: list[FrameRef]) -> tuple[dict[str, np.ndarray
         wanted.setdefault((r.subject, r.action, seq.subaction, r.camera), []).append(r.frame)
     parts = [mocap.camera_rows(by_key[(subject, action, sub)], camera, frames)
              for (subject, action, sub, camera), frames in sorted(wanted.items())]
-    rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else {}
+    rows = Rows.concatenate(parts) if parts else None
     covered = int(sum(len(v) for v in wanted.values()))
     report = {"listed": len(refs), "covered": covered, "missing_frames": len(refs) - covered,
               "missing_sequences": dict(sorted(missing.items()))}

@@ -36,10 +36,10 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from .. import checks
 from ..camera import normalize_screen
 from ..skeleton import LAYOUTS, convert, flip_joints
 from .crops import CROP_SIZE, branch_inputs, read_image
+from .rows import Rows
 
 
 def annotation_path(root: str | Path, split: str) -> Path:
@@ -168,7 +168,8 @@ class ImageFrames(torch.utils.data.Dataset):
         """All rows without images: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
         r = self.records
         wh = self.sizes(self.rows)
-        checks.rows({"k2d": r["k2d"][self.rows], "p3d": r["p3d"][self.rows], "wh": wh}, f"{self.root} ({len(self.rows)} rows)")
+        Rows(r["k2d"][self.rows], r["p3d"][self.rows], wh, r["action"][self.rows], self.rows).check(
+            f"{self.root} ({len(self.rows)} rows)")
         return {"x": normalize_screen(r["k2d"][self.rows], wh[:, None, 0], wh[:, None, 1]).astype(np.float32),
                 "y": r["p3d"][self.rows].astype(np.float32)}
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..skeleton import convert
+from .rows import Rows
 
 TEST_SEQUENCES = ("TS1", "TS2", "TS3", "TS4", "TS5", "TS6")
 # Image sizes (width, height) of the capture cameras: the studio test sequences TS1-4 and
@@ -28,20 +29,20 @@ def image_size(sequence: str) -> tuple[int, int]:
     return IMAGE_SIZE.get(sequence, DEFAULT_IMAGE_SIZE)
 
 
-def _rows(seq: str, k2d: np.ndarray, p3d_mm: np.ndarray, valid: np.ndarray, activity: np.ndarray | None) -> dict:
+def _rows(seq: str, k2d: np.ndarray, p3d_mm: np.ndarray, valid: np.ndarray, activity: np.ndarray | None) -> Rows:
     k2d = convert(np.asarray(k2d, dtype=np.float64), "3dhp")
-    p3d = convert(np.asarray(p3d_mm, dtype=np.float64), "3dhp") / 1000.0
+    pose_3d = convert(np.asarray(p3d_mm, dtype=np.float64), "3dhp") / 1000.0
     n = len(k2d)
-    return {"k2d": k2d.astype(np.float32), "p3d": (p3d - p3d[:, :1]).astype(np.float32),
-            "wh": np.tile(np.array(image_size(seq), np.float32), (n, 1)), "seq": np.full(n, seq),
-            "valid": np.asarray(valid, dtype=bool).reshape(n),
-            "activity": (np.zeros(n, int) if activity is None else np.asarray(activity).reshape(n).astype(int)),
-            "frame": np.arange(n)}
+    return Rows(k2d.astype(np.float32), (pose_3d - pose_3d[:, :1]).astype(np.float32),
+                np.tile(np.array(image_size(seq), np.float32), (n, 1)), np.full(n, seq), np.arange(n),
+                extra={"valid": np.asarray(valid, dtype=bool).reshape(n),
+                       "activity": (np.zeros(n, int) if activity is None
+                                    else np.asarray(activity).reshape(n).astype(int))})
 
 
-def read_annot_mat(path: str | Path, sequence: str) -> dict[str, np.ndarray]:
-    """One ``annot_data.mat`` -> rows: ``k2d`` px, ``p3d`` (metres, root-relative, from
-    ``univ_annot3``), ``wh``, ``valid``, ``activity``, ``seq``, ``frame``; H36M joint order."""
+def read_annot_mat(path: str | Path, sequence: str) -> Rows:
+    """One ``annot_data.mat`` -> :class:`Rows` in the Human3.6M joint order (``pose_3d`` from
+    ``univ_annot3``; ``group`` the sequence), with ``valid`` and ``activity`` in ``extra``."""
     import h5py
 
     path = Path(path)
@@ -60,16 +61,16 @@ def read_annot_mat(path: str | Path, sequence: str) -> dict[str, np.ndarray]:
     return _rows(sequence, a2, u3, valid, act)
 
 
-def load_3dhp_test(root: str | Path, sequences=TEST_SEQUENCES) -> dict[str, np.ndarray]:
+def load_3dhp_test(root: str | Path, sequences=TEST_SEQUENCES) -> Rows:
     """The official test set under ``root`` (``root/TSx/annot_data.mat``), concatenated."""
     root = Path(root)
     found = [s for s in sequences if (root / s / "annot_data.mat").is_file()]
     if not found:
         raise FileNotFoundError(f"no TS1..TS6/annot_data.mat under {root}")
-    return _concat([read_annot_mat(root / s / "annot_data.mat", s) for s in found])
+    return Rows.concatenate([read_annot_mat(root / s / "annot_data.mat", s) for s in found])
 
 
-def load_3dhp_npz(path: str | Path) -> dict[str, np.ndarray]:
+def load_3dhp_npz(path: str | Path) -> Rows:
     """``data_test_3dhp.npz`` or ``data_train_3dhp.npz`` -> rows as :func:`read_annot_mat`
     (the training layout has every frame valid; its sequences are named 'S1 Seq1 cam0')."""
     path = Path(path)
@@ -92,8 +93,4 @@ def load_3dhp_npz(path: str | Path) -> dict[str, np.ndarray]:
                                    np.ones(n, bool), None))
     if not parts:
         raise ValueError(f"{path}: holds no sequences")
-    return _concat(parts)
-
-
-def _concat(parts: list[dict]) -> dict[str, np.ndarray]:
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    return Rows.concatenate(parts)

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..camera import Camera
+from .rows import Rows
 
 QUALISYS_SUBPIXEL = 64.0  # Qualisys stores centre and focal length in 1/64 pixel
 # Turns Qualisys' camera frame (y up, looking down -z) into OpenCV's (y down, looking down +z).
@@ -233,15 +234,14 @@ MIN_SCORE = 0.5  # MediaPipe landmarks scoring below this are hidden from the li
 MAX_HIDDEN = 6
 
 
-def reference_rows(path: str | Path) -> dict[str, np.ndarray]:
+def reference_rows(path: str | Path) -> Rows:
     """Rows for ``snappose3d evaluate --dataset pose2sim``: one per person and view whose
-    MediaPipe 2D hides at most MAX_HIDDEN of the 17 joints. ``k2d`` (N, 17, 2) px,
-    ``visible`` (N, 17), ``p3d`` (N, 17, 3) metres, the triangulated landmarks in that
-    view's camera frame, root-relative, NaN outside SHARED_JOINTS; ``baseline_3d`` (N, 17, 3)
-    MediaPipe's world landmarks of that view (its own metric 3D, hip-centred), NaN likewise;
-    ``wh``, ``f``, ``c`` (N, 2); ``group`` and ``seq`` the view's name; ``frame`` and
-    ``person`` the indices of the row; ``root_camera`` (N, 3) metres, the triangulated
-    pelvis in that view's camera frame."""
+    MediaPipe 2D hides at most MAX_HIDDEN of the 17 joints: MediaPipe's 2D with its
+    ``visible``; ``pose_3d`` the triangulated landmarks in that view's camera frame,
+    root-relative, NaN outside SHARED_JOINTS; the view's ``f``, ``c``; ``group`` the view's
+    name; ``frame`` the frame. In ``extra``: ``baseline_3d`` (N, 17, 3) m, MediaPipe's world
+    landmarks of that view (its own metric 3D, hip-centred), NaN likewise; ``seq`` the view;
+    ``person``; ``root_camera`` (N, 3) m, the triangulated pelvis in that view's camera frame."""
     from ..skeleton import convert, convert_scores
 
     ref = load_reference(path)
@@ -264,10 +264,11 @@ def reference_rows(path: str | Path) -> dict[str, np.ndarray]:
     rel[..., ~shared, :] = np.nan
     base[..., ~shared, :] = np.nan
     view = np.broadcast_to(np.arange(v), (f, p, v))[keep]
-    return {"k2d": np.where(visible[..., None], k2d, 0.0)[keep].astype(np.float32), "visible": visible[keep],
-            "p3d": rel[keep].astype(np.float32), "baseline_3d": base[keep],
-            "wh": wh[view].astype(np.float32), "f": np.stack([cams[names[i]].f for i in view]),
-            "c": np.stack([cams[names[i]].c for i in view]), "group": np.asarray(names)[view],
-            "seq": np.asarray(names)[view], "frame": np.broadcast_to(np.arange(f)[:, None, None], (f, p, v))[keep],
-            "person": np.broadcast_to(np.arange(p)[None, :, None], (f, p, v))[keep],
-            "root_camera": p3d[..., 0, :][keep]}
+    return Rows(np.where(visible[..., None], k2d, 0.0)[keep].astype(np.float32), rel[keep].astype(np.float32),
+                wh[view].astype(np.float32), np.asarray(names)[view],
+                np.broadcast_to(np.arange(f)[:, None, None], (f, p, v))[keep],
+                f=np.stack([cams[names[i]].f for i in view]), c=np.stack([cams[names[i]].c for i in view]),
+                visible=visible[keep],
+                extra={"baseline_3d": base[keep], "seq": np.asarray(names)[view],
+                       "person": np.broadcast_to(np.arange(p)[None, :, None], (f, p, v))[keep],
+                       "root_camera": p3d[..., 0, :][keep]})

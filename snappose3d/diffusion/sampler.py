@@ -44,11 +44,14 @@ class PoseDiffusion:
         """MSE on the noise (or, with prediction_type "sample", on the clean pose) at a random
         timestep per sample. pose_3d (B, J, 3) metres."""
         x0 = pose_3d * self.cfg.pose_scale
-        noise = torch.randn(x0.shape, generator=generator, dtype=x0.dtype, device=x0.device)
-        t = torch.randint(0, self.cfg.train_timesteps, (x0.shape[0],), generator=generator, device=x0.device)
+        # Drawn where the generator is (the trainer's stay on the CPU), then moved: the same
+        # seed gives the same noise and timesteps on any device.
+        at = _draw_device(generator)
+        noise = torch.randn(x0.shape, generator=generator, dtype=torch.float32, device=at).to(x0.device)
+        t = torch.randint(0, self.cfg.train_timesteps, (x0.shape[0],), generator=generator, device=at).to(x0.device)
         x_t = self.train_scheduler.add_noise(x0, noise, t)
         target = noise if self.cfg.prediction_type == "epsilon" else x0
-        return torch.mean((model(context, x_t, t) - target) ** 2)
+        return torch.mean((model(context, x_t, t).float() - target) ** 2)  # in fp32 under autocast too
 
     @torch.no_grad()
     def sample(self, model: Denoiser, context: torch.Tensor, hypotheses: int, steps: int,
@@ -65,13 +68,19 @@ class PoseDiffusion:
         b, _, j, _ = context.shape
         ctx = context.repeat_interleave(hypotheses, dim=0)
         if noise is None:
-            noise = torch.randn((b, hypotheses, j, 3), generator=generator, dtype=context.dtype)
-        x = noise.reshape(b * hypotheses, j, 3).to(device=context.device, dtype=context.dtype)
+            noise = torch.randn((b, hypotheses, j, 3), generator=generator, dtype=torch.float32,
+                                device=_draw_device(generator))
+        # x and the DDIM update stay fp32 when the model runs under bf16 autocast.
+        x = noise.reshape(b * hypotheses, j, 3).to(device=context.device, dtype=torch.float32)
         steps_x0: list[torch.Tensor] = []
-        x = sample_loop(lambda x_t, t: model(ctx, x_t, torch.full((b * hypotheses,), t, device=context.device)),
+        x = sample_loop(lambda x_t, t: model(ctx, x_t, torch.full((b * hypotheses,), t, device=context.device)).float(),
                         x, self.cfg.sampler(steps), steps_x0 if return_trajectory else None)
         poses = x.reshape(b, hypotheses, j, 3) / self.cfg.pose_scale
         if return_trajectory:
             return poses, torch.stack(steps_x0).reshape(len(steps_x0), b, hypotheses, j, 3) / self.cfg.pose_scale
         return poses
 
+
+def _draw_device(generator: torch.Generator | None) -> torch.device:
+    """Where random draws with ``generator`` are made: its own device (the CPU without one)."""
+    return generator.device if generator is not None else torch.device("cpu")

@@ -9,14 +9,18 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from .. import aggregation as agg
-from .. import checks, figures
+from .. import figures
 from ..camera import rotate_rows
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
+from ..data.rows import Rows
+if TYPE_CHECKING:
+    from ..data.images import ImageFrames
 from ..files import AtomicFile, make_folder, write_atomic
 from ..figures import save_panels
 from ..metrics import MEAN_OVER_FRAMES, MEAN_OVER_GROUPS
@@ -40,21 +44,38 @@ ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "be
              "reprojection": "Reprojection", "twin": "Deterministic twin", "baseline_3d": "MediaPipe world landmarks"}
 
 
-def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
-              layout: str = "h36m") -> tuple[dict, dict]:
-    """Rows (``k2d`` px, ``p3d`` metres root-relative, ``wh``, ``group``; ``f``, ``c`` where
-    intrinsics are known; for ``images``, ``frames``, the :class:`ImageFrames` of those rows)
-    and a report of what was loaded."""
-    data = Path(data)
-    if dataset == "images":
-        from ..data.images import ImageFrames
+def image_rows(data: str | Path, split: str, layout: str, stride: int = 1) -> tuple[Rows, ImageFrames]:
+    """An image dataset's rows (every ``stride``-th of split ``split``; ``group`` the action)
+    and the :class:`~snappose3d.data.images.ImageFrames` of the same rows, which an image
+    model samples from."""
+    from ..data.images import ImageFrames
 
-        frames = ImageFrames(data, split, layout, images=False)
-        index = np.arange(0, len(frames), stride)
-        frames = frames.subset(index)
-        rec = frames.records
-        rows = {"k2d": rec["k2d"][index], "p3d": rec["p3d"][index], "wh": frames.sizes(index), "frames": frames,
-                "group": rec["action"][index], "frame": index}
+    frames = ImageFrames(data, split, layout, images=False)
+    index = np.arange(0, len(frames), stride)
+    frames = frames.subset(index)
+    rec = frames.records
+    return Rows(rec["k2d"][index], rec["p3d"][index], frames.sizes(index), rec["action"][index], index), frames
+
+
+def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
+              layout: str = "h36m", keypoints: str | Path | None = None,
+              cameras: str | Path | None = None) -> tuple[Rows, dict]:
+    """The checked :class:`Rows` of a dataset (every ``stride``-th) and a report of what was
+    loaded. ``keypoints`` (with ``dataset`` "h36m") reads Human3.6M from VideoPose3D's files
+    instead of the mocap folder: ``data`` is then ``data_3d_h36m.npz``, ``keypoints`` a
+    ``data_2d_h36m_<name>.npz`` (a detector's 2D or the ground truth's) and ``cameras`` the
+    ``cameras.pkl`` (default: beside ``data``); the test subjects S9 and S11, every frame."""
+    data = Path(data)
+    if keypoints is not None and dataset != "h36m":
+        raise ValueError(f"VideoPose3D files (--keypoints) hold Human3.6M: use them with --dataset h36m, not {dataset}")
+    if keypoints is not None:
+        from ..data.videopose3d import load_videopose3d
+        cameras = Path(cameras) if cameras is not None else data.parent / "cameras.pkl"
+        rows = load_videopose3d(data, keypoints, cameras, subjects=TEST_SUBJECTS)[::stride]
+        report = {"stride": stride, "format": "videopose3d", "input_2d": f"{Path(keypoints).name} (every frame of "
+                  f"{', '.join(TEST_SUBJECTS)}, all 4 cameras)", "cameras": str(cameras)}
+    elif dataset == "images":
+        rows, _ = image_rows(data, split, layout, stride)
         report = {"split": split, "layout": layout, "stride": stride, "input_2d": "ground truth 2D of the records"}
     elif dataset in ("h36m", "h36ma"):
         mocap = H36MMocap(data, subjects=TEST_SUBJECTS, cache_dir=cache_dir, progress=True)
@@ -63,43 +84,39 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
         else:
             from ..data.h36ma import read_framelist, select
             rows, report = select(mocap, read_framelist(data / "h36ma_framelist.txt"))
-            rows = {k: v[::stride] for k, v in rows.items()}
+            if rows is None:
+                raise ValueError(f"{data}: the mocap holds none of the H36MA frames")
+            rows = rows[::stride]
             report["stride"] = stride
-        cams = [mocap.camera(s, c) for s, c in zip(rows["subject"], rows["camera"])]
-        for key in ("f", "c", "k", "p"):  # the 2D is projected with distortion: the reprojection row uses it too
-            rows[key] = np.stack([getattr(c, key) for c in cams])
-        rows["group"] = rows["action"]
         report["input_2d"] = "ground truth: the placed mocap through the real cameras, with distortion"
     elif dataset == "3dhp":
         from ..data.mpi3dhp import load_3dhp_npz, load_3dhp_test
         rows = load_3dhp_npz(data) if data.suffix == ".npz" else load_3dhp_test(data)
-        total, n_valid = len(rows["valid"]), int(rows["valid"].sum())
-        rows = {k: v[rows["valid"]][::stride] for k, v in rows.items()}
-        rows["group"] = rows["seq"]
-        report = {"frames_total": int(total), "valid_frames": n_valid,
+        valid = rows.extra["valid"]
+        report = {"frames_total": len(rows), "valid_frames": int(valid.sum()),
                   "stride": stride, "input_2d": "ground truth 2D (annot2 / data_2d)",
                   "target": "data_3d of the npz" if data.suffix == ".npz" else "univ_annot3"}
+        rows = rows[valid][::stride]
     elif dataset == "pose2sim":
         from ..data.pose2sim import reference_rows
-        rows = {k: v[::stride] for k, v in reference_rows(data).items()}
+        rows = reference_rows(data)[::stride]
         report = {"stride": stride, "input_2d": "MediaPipe Pose (full) in each of the 4 views",
                   "target": "MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), "
                             "14 joints both skeletons define alike (spine, thorax and head left out)"}
     elif dataset == "npz":
         from ..data.generic import load_generic_npz
-        rows = {k: v[::stride] for k, v in load_generic_npz(data).items()}
-        rows["group"] = rows["seq"]
+        rows = load_generic_npz(data)[::stride]
         report = {"stride": stride}
     else:
         raise ValueError(f"unknown dataset {dataset!r}; known: {', '.join(DATASETS)}")
-    if len(rows["k2d"]) == 0:
+    if len(rows) == 0:
         raise ValueError(f"{data}: no frames to evaluate")
-    checks.rows(rows, f"{dataset} {data}")  # the checks lift makes, for scoring alike
-    report["frames"] = int(len(rows["k2d"]))
+    rows.check(f"{dataset} {data}")  # the checks lift makes, for scoring alike
+    report["frames"] = len(rows)
     return rows, report
 
 
-def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,
+def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
              out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None,
              frames=None) -> dict:
@@ -108,9 +125,9 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, 
     beside ``hidden_baseline`` fed naively imputed joints. An image model samples
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
     for pose-only models, and the twin is pose-only."""
-    visible = rows.get("visible")
+    visible = rows.visible
     x, rot = rows_inputs(rows, lifter.config.model.input_norm)  # rot: the lifter's frame -> the camera's
-    gt = rows["p3d"].astype(np.float64) * 1000
+    gt = rows.pose_3d.astype(np.float64) * 1000
     metrics = METRICS[dataset]
     image_model = lifter.config.model.uses_image
     if image_model and (frames is None or sweeps or hidden):
@@ -126,21 +143,21 @@ def evaluate(lifter: Lifter, rows: dict, dataset: str, *, hypotheses: int = 20, 
     else:
         hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, visible=visible), rot) * 1000
     seconds = time.perf_counter() - t0
-    res = score(hyps, gt, rows["group"], metrics, seed=seed, uv=rows["k2d"].astype(np.float64),
-                f=rows.get("f"), c=rows.get("c"), visible=visible, k=rows.get("k"), p=rows.get("p"))
+    res = score(hyps, gt, rows.group, metrics, seed=seed, uv=rows.keypoints_2d.astype(np.float64),
+                f=rows.f, c=rows.c, visible=visible, k=rows.k, p=rows.p)
     if twin is not None:
         twin_rows, twin_vis = rows, visible
         if visible is not None and not twin.config.model.visibility:  # a twin without a mask: naive imputation
-            twin_rows = {**rows, "k2d": impute_from_ancestors(rows["k2d"], visible), "visible": None}
+            twin_rows = rows.replace(keypoints_2d=impute_from_ancestors(rows.keypoints_2d, visible), visible=None)
             twin_vis = None
         x_twin, rot_twin = rows_inputs(twin_rows, twin.config.model.input_norm)
         pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0]
         pose = rotate_rows(pose, rot_twin) * 1000
-        twin_res = score(pose[:, None], gt, rows["group"], metrics, rows=("average",))
+        twin_res = score(pose[:, None], gt, rows.group, metrics, rows=("average",))
         for m in metrics:
             res[m]["twin"] = twin_res[m]["average"]  # the twin's one pose, as the "average" row
-    if "baseline_3d" in rows:  # another method's 3D of the same rows (Pose2Sim: MediaPipe's world landmarks)
-        base = score(rows["baseline_3d"][:, None] * 1000, gt, rows["group"], metrics, rows=("average",))
+    if "baseline_3d" in rows.extra:  # another method's 3D of the same rows (Pose2Sim: MediaPipe's world landmarks)
+        base = score(rows.extra["baseline_3d"][:, None] * 1000, gt, rows.group, metrics, rows=("average",))
         for m in metrics:
             res[m]["baseline_3d"] = base[m]["average"]
     results = {"dataset": dataset, "headline_mean": HEADLINE_MEAN[dataset], "hypotheses": hypotheses, "steps": steps,
@@ -177,10 +194,10 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
             figures.plot_k_sweep(results["sweep_steps"], tmp)
     order = np.argsort(agg.confidence(hyps))
     picks = [order[0], order[len(order) // 2], order[-1]]  # most, median and least confident
-    labels = [f"{lab} confident: {rows['group'][i]} frame {rows['frame'][i]}"
+    labels = [f"{lab} confident: {rows.group[i]} frame {rows.frame[i]}"
               for lab, i in zip(("most", "median", "least"), picks)]
     with AtomicFile(out / "qualitative.png") as tmp:
-        save_panels(tmp, rows["k2d"][picks], rows["wh"][picks], np.median(hyps[picks], axis=1), hyps[picks],
+        save_panels(tmp, rows.keypoints_2d[picks], rows.image_size[picks], np.median(hyps[picks], axis=1), hyps[picks],
                     gt[picks], labels)
     inputs = {}
     if frames is not None and lifter.config.model.uses_image:
@@ -188,8 +205,8 @@ def _figures(lifter, results, rows, x, hyps, gt, hypotheses, steps, seed, out: P
         item = frames.for_model(lifter.config.model)[int(picks[1])]
         inputs = {k: v[None] for k, v in frame_inputs(item).items()}
     p = int(picks[1])
-    if rows.get("visible") is not None:
-        inputs["visible"] = torch.from_numpy(np.asarray(rows["visible"][p:p + 1], bool))
+    if rows.visible is not None:
+        inputs["visible"] = torch.from_numpy(np.asarray(rows.visible[p:p + 1], bool))
     _, traj = lifter.sample(torch.from_numpy(x[p:p + 1]), hypotheses, steps,
                             torch.Generator().manual_seed(seed), return_trajectory=True, **inputs)
     traj = traj[:, 0].numpy() @ (np.eye(3) if rot is None else rot[p])  # back to the camera frame

@@ -8,6 +8,7 @@ import numpy as np
 from .. import aggregation as agg
 from ..camera import rotate_rows
 from ..data.h36m import rows_inputs
+from ..data.rows import Rows
 from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter
 from ..skeleton import hide_random_joints, impute_from_ancestors
@@ -44,14 +45,14 @@ def sweep_steps(lifter: Lifter, x: np.ndarray, gt_mm: np.ndarray, ks=K_VALUES, h
     return out
 
 
-def lift_rows(lifter: Lifter, rows: dict, hypotheses: int, steps: int, seed: int, desc: str) -> np.ndarray:
-    """(N, H, 17, 3) camera-frame metres for rows (``k2d`` px, ``wh``, optional ``f``, ``c``,
-    ``visible``), normalised as the lifter's config says and turned back from its frame."""
-    x, rot = rows_inputs(rows, lifter.config.model.input_norm)
-    return rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, desc=desc, visible=rows.get("visible")), rot)
+def lift_rows(lifter: Lifter, rows: Rows, hypotheses: int, steps: int, seed: int, desc: str) -> np.ndarray:
+    """(N, H, 17, 3) camera-frame metres for ``rows``, normalised as the lifter's config says
+    and turned back from its frame."""
+    pose_2d, rot = rows_inputs(rows, lifter.config.model.input_norm)
+    return rotate_rows(sample_all(lifter, pose_2d, hypotheses, steps, seed, desc=desc, visible=rows.visible), rot)
 
 
-def sweep_hidden(lifter: Lifter, rows: dict, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,
+def sweep_hidden(lifter: Lifter, rows: Rows, gt_mm: np.ndarray, counts: tuple[int, ...], hypotheses: int,
                  steps: int, seed: int = 0, hyps_visible_mm: np.ndarray | None = None,
                  baseline: Lifter | None = None) -> dict:
     """MPJPE (M) with exactly k random joints of every frame hidden, k in ``counts``: over
@@ -66,14 +67,14 @@ def sweep_hidden(lifter: Lifter, rows: dict, gt_mm: np.ndarray, counts: tuple[in
     out = {"hidden": list(counts), "hypotheses": hypotheses, "steps": steps, "mpjpe": [], "p_mpjpe": [],
            "mpjpe_hidden_joints": [], "mpjpe_visible_joints": [], "spread_hidden_joints": [],
            "spread_visible_joints": [], "baseline_mpjpe": []}
-    n, j = rows["k2d"].shape[:2]
+    n, j = rows.keypoints_2d.shape[:2]
     for k in counts:
         rng = np.random.default_rng([seed, k])
         visible = hide_random_joints(rng, np.full(n, k), j)
         if k == 0 and hyps_visible_mm is not None:
             hyps = hyps_visible_mm
         else:
-            hyps = lift_rows(lifter, {**rows, "visible": visible}, hypotheses, steps, seed, f"{k} hidden") * 1000
+            hyps = lift_rows(lifter, rows.replace(visible=visible), hypotheses, steps, seed, f"{k} hidden") * 1000
         pose, spread = agg.median(hyps), agg.joint_spread(hyps)  # spread: (N, J) mm
         err = np.linalg.norm(pose - gt_mm, axis=-1)  # (N, J)
         out["mpjpe"].append(float(err.mean()))
@@ -83,7 +84,7 @@ def sweep_hidden(lifter: Lifter, rows: dict, gt_mm: np.ndarray, counts: tuple[in
         out["spread_hidden_joints"].append(float(spread[~visible].mean()) if k else float("nan"))
         out["spread_visible_joints"].append(float(spread[visible].mean()))
         if baseline is not None:
-            filled = {**rows, "k2d": impute_from_ancestors(rows["k2d"], visible)}
+            filled = rows.replace(keypoints_2d=impute_from_ancestors(rows.keypoints_2d, visible))
             base = agg.median(lift_rows(baseline, filled, hypotheses, steps, seed, f"baseline {k}") * 1000)
             out["baseline_mpjpe"].append(float(np.linalg.norm(base - gt_mm, axis=-1).mean()))
     return out

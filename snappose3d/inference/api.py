@@ -67,16 +67,22 @@ class SnapPose3D:
         self.lifter = lifter.eval()
 
     @classmethod
-    def load(cls, path: str | Path | None = None, threads: int = 0) -> "SnapPose3D":
-        """A checkpoint written by ``snappose3d train`` (run by torch), an ONNX export
-        (``.onnx``, run by ONNX Runtime with ``threads`` threads, 0 = its default), or, with
-        no path, the shipped model through ONNX Runtime (its safetensors through torch
-        where the .onnx is absent)."""
+    def load(cls, path: str | Path | None = None, threads: int = 0, device: str = "cpu") -> "SnapPose3D":
+        """A checkpoint written by ``snappose3d train`` (run by torch on ``device``: cpu, auto,
+        cuda or cuda:N; bf16 autocast on a GPU that has it), an ONNX export (``.onnx``, run by
+        ONNX Runtime on the CPU with ``threads`` threads, 0 = its default), or, with no path,
+        the shipped model through ONNX Runtime (through torch where the .onnx is absent or
+        ``device`` names a GPU). The default device is the CPU, so that results stay the CPU's
+        unless asked; ``auto`` takes a GPU for a torch checkpoint, the CPU for ONNX."""
+        on_cpu = str(device).strip().lower() in ("cpu", "auto")
         if path is None:
-            path = DEFAULT_ONNX if DEFAULT_ONNX.is_file() else DEFAULT_WEIGHTS
+            path = DEFAULT_ONNX if DEFAULT_ONNX.is_file() and on_cpu else DEFAULT_WEIGHTS
         if Path(path).suffix.lower() == ".onnx":
             from .onnx import OnnxLifter
 
+            if not on_cpu:
+                raise ValueError(f"device {device!r}: an ONNX export runs on the CPU (ONNX Runtime); "
+                                 "load the safetensors checkpoint to run on a GPU")
             return cls(OnnxLifter(path, threads))
         try:
             from ..models.checkpoint import load_lifter
@@ -84,7 +90,9 @@ class SnapPose3D:
             if exc.name not in ("torch", "safetensors", "diffusers", "timm", "torchvision"):
                 raise
             raise ImportError(TORCH_MISSING.format(path=path), name=exc.name) from exc
-        return cls(load_lifter(path))
+        from ..models.device import resolve_device
+
+        return cls(load_lifter(path).to(resolve_device(device)))
 
     @property
     def is_diffusion(self) -> bool:

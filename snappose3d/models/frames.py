@@ -19,9 +19,11 @@ def frame_inputs(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 def sample_frames(lifter: Lifter, frames: ImageFrames, hypotheses: int, steps: int, seed: int = 0,
                   batch_size: int = 64, workers: int = 0, desc: str | None = None) -> np.ndarray:
     """(N, H, 17, 3) float64 metres for every frame of ``frames``, in order; one generator
-    seeded with ``seed`` for the whole pass (as :meth:`Lifter.sample_numpy`)."""
-    loader = DataLoader(frames, batch_size=batch_size, shuffle=False, num_workers=workers)
-    gen = torch.Generator().manual_seed(int(seed))
+    seeded with ``seed`` for the whole pass (as :meth:`Lifter.sample_numpy`), on the lifter's device."""
+    # Pinned batches copy to a GPU without waiting; Lifter.sample moves them and brings the result back.
+    loader = DataLoader(frames, batch_size=batch_size, shuffle=False, num_workers=workers,
+                        pin_memory=lifter.device.type == "cuda")
+    gen = torch.Generator().manual_seed(int(seed))  # on the CPU: the same noise on any device
     out = [lifter.sample(b["pose_2d"], hypotheses, steps, gen, **frame_inputs(b)).float().numpy()
            for b in tqdm(loader, desc=desc, unit="batch", leave=False, disable=desc is None)]
     j = lifter.config.model.num_joints

@@ -5,14 +5,17 @@
 validation splits), where an image model's crops are read in ``train.workers``
 data-loader processes and a pose-only model reads the annotations alone.
 
-Single process by default; under ``torchrun`` (WORLD_SIZE > 1) each process takes a
-disjoint share of every batch through torch DDP (gloo: training runs on the CPU). Rank 0
+Single process by default, on ``device`` (:func:`snappose3d.models.device.resolve_device`:
+a GPU when there is one; bf16 autocast for the forward pass on a GPU that has it). Under
+``torchrun`` (WORLD_SIZE > 1) each process takes a disjoint share of every batch through
+torch DDP: NCCL with each process on the GPU of its local rank, gloo on the CPU. Rank 0
 holds the run folder's lock and writes it: ``config.json``, ``log.csv`` (one row a epoch),
 ``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
 (model, optimiser, epoch, iteration, best, config) for ``--resume``, each replaced whole
 (:mod:`snappose3d.files`), the state last. Every epoch draws its frames, flips and noise
 from generators seeded by (seed, epoch, rank), so a resumed run repeats what an
-uninterrupted one would have done.
+uninterrupted one would have done. The generators stay on the CPU whatever the device (what
+they draw is moved to it), so a seed draws the same on any device.
 """
 from __future__ import annotations
 
@@ -31,7 +34,6 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from .. import checks
 from ..camera import lifter_inputs, rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.synthesis import PoseStream
@@ -39,6 +41,7 @@ from ..files import FolderLock, write_atomic
 from ..metrics import mpjpe
 from ..models.checkpoint import check_tensors, load_training_state, save_training_state, save_weights
 from ..models.config import Config, ModelConfig
+from ..models.device import autocast, rank_device, resolve_device, to_device
 from ..models.lifter import Lifter
 from ..skeleton import FLIP_PERM, flip_joints, hide_random_joints
 
@@ -55,10 +58,10 @@ def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
     """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres (in
     the lifter's frame: the camera's, or for ``crop`` the virtual camera's)."""
     v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
-    checks.rows(v, f"h36m {data}")  # the checks lift makes, for training alike
+    v.check(f"h36m {data}")  # the checks lift makes, for training alike
     x, q = rows_inputs(v, input_norm)
-    return {"x": x, "y": rotate_rows(v["p3d"], np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
-            "frame": v["frame"], "subject": v["subject"], "seq": v["seq"]}
+    return {"x": x, "y": rotate_rows(v.pose_3d, np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
+            "frame": v.frame, "subject": v.extra["subject"], "seq": v.extra["seq"]}
 
 
 def is_validation(subject, name):
@@ -201,7 +204,7 @@ def epoch_seed(tc, epoch: int, rank: int) -> int:
     return int(tc.seed * 1_000_003 + epoch * 1009 + rank)
 
 
-def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch: int):
+def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch: int, device: torch.device):
     """Batches of this rank's share of ``rows`` (positions in ``frames``), read and
     cropped in ``tc.workers`` processes; flips are seeded inside the dataset."""
     from torch.utils.data import DataLoader
@@ -212,14 +215,32 @@ def _image_loader(frames, rows: np.ndarray, tc, rank: int, per_rank: int, epoch:
                for b in range(n)]
     # Its own generator: the loader's worker seeds then never draw on the global torch stream.
     gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
-    return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers, generator=gen)
+    # Pinned batches copy to a GPU while it computes (the copies do not wait: to_device).
+    return DataLoader(frames, batch_sampler=batches, num_workers=tc.workers, generator=gen,
+                      pin_memory=device.type == "cuda")
+
+
+def train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, inputs: tuple, generator: torch.Generator,
+               device: torch.device) -> torch.Tensor:
+    """One optimiser update: ``inputs`` (pose_2d, pose_3d, visible or None[, images,
+    crop_joints]) moved to ``device``, the loss under its autocast (bf16 on a GPU that has
+    it, fp32 on the CPU), backward, step. ``model`` is a :class:`Lifter` or its DDP wrapper
+    (forward() is the loss); ``generator`` draws the noise on the CPU. Returns the loss."""
+    pose_2d, pose_3d, visible, *crops = (None if t is None else to_device(t, device) for t in inputs)
+    with autocast(device):
+        loss = model(pose_2d, pose_3d, generator, visible, *crops)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss
 
 
 def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = False,
           cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
           max_iterations: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
-          stream: PoseStream | None = None, overwrite: bool = False) -> Lifter:
+          stream: PoseStream | None = None, overwrite: bool = False,
+          device: str | torch.device = "auto") -> Lifter:
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
     ``resume`` continues the run in ``out`` from its state.pt (an error if there is none,
@@ -232,23 +253,28 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
     ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone;
     ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``);
-    ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``arrays``, for tests).
+    ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``arrays``, for tests);
+    ``device`` auto, cpu, cuda or cuda:N (under torchrun a GPU run puts each process on
+    ``cuda:LOCAL_RANK``). The lifter is returned on that device.
     """
     if resume and overwrite:
         raise ValueError("resume continues the run in the folder, overwrite replaces it: choose one")
     world = int(os.environ.get("WORLD_SIZE", "1"))
+    dev = rank_device(resolve_device(device)) if world > 1 else resolve_device(device)
+    if dev.type == "cuda":
+        torch.cuda.set_device(dev)  # NCCL and the barrier at the end use the current device
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("gloo")  # the model and batches stay on the CPU
+        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo")
     rank = dist.get_rank() if world > 1 else 0
     if resume:
         _require_state(Path(out))  # before the lock creates the folder; checked again under it
     with FolderLock(out) if rank == 0 else contextlib.nullcontext():
         return _train(config, data, Path(out), resume, overwrite, cache_dir, arrays, max_iterations, init,
-                      backbone_weights, bandai, stream, world, rank)
+                      backbone_weights, bandai, stream, world, rank, dev)
 
 
 def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, arrays, max_iterations, init,
-           backbone_weights, bandai, stream, world: int, rank: int) -> Lifter:
+           backbone_weights, bandai, stream, world: int, rank: int, dev: torch.device) -> Lifter:
     tc = config.train
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
@@ -271,9 +297,10 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
         raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
                          "or --init): frozen at its random initialisation it would give meaningless features; "
                          "set model.backbone_frozen = false to train it from scratch")
+    lifter.to(dev)  # before the optimiser, whose state (loaded below) then follows the weights there
     opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
     start_epoch, best, iteration = 0, float("inf"), 0
-    if st is not None:
+    if st is not None:  # every rank loads it (to the CPU, then copied to its device)
         check_tensors(st["model"], lifter.state_dict(), state_path)
         try:
             lifter.load_state_dict(st["model"])
@@ -306,7 +333,10 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
             _truncate_log(out / "log.csv", start_epoch)
         else:
             write_atomic(out / "log.csv", _csv_line(LOG_FIELDS))
-    model = DistributedDataParallel(lifter) if world > 1 else lifter
+    if world > 1:
+        model = DistributedDataParallel(lifter, device_ids=[dev.index] if dev.type == "cuda" else None)
+    else:
+        model = lifter
     per_rank = max(1, tc.batch_size // world)
 
     for epoch in range(start_epoch, tc.epochs):
@@ -325,7 +355,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
         gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
         lifter.train()
         t0, losses = time.time(), []
-        loader = _image_loader(image_frames[0], rows, tc, rank, per_rank, epoch) if image_frames else None
+        loader = _image_loader(image_frames[0], rows, tc, rank, per_rank, epoch, dev) if image_frames else None
         batches = iter(loader) if loader is not None else None
         bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
         for b in bar:
@@ -333,7 +363,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
                 group["lr"] = learning_rate(tc, epoch, iteration)
             if batches is not None:
                 batch = next(batches)
-                loss = model(batch["pose_2d"], batch["pose_3d"], gen, None, batch["images"], batch["crop_joints"])
+                inputs = (batch["pose_2d"], batch["pose_3d"], None, batch["images"], batch["crop_joints"])
             elif stream is not None:  # every rank draws the whole batch (one stream), then takes its share
                 x, y, vis_b = stream_batch(stream, config, rng, tc.batch_size)
                 flip_b = rng.random(tc.batch_size) < 0.5 if tc.flip else np.zeros(tc.batch_size, bool)
@@ -341,16 +371,13 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
                 x, y = flip_batch(x[sl], y[sl], flip_b[sl])
                 vis_b = vis_b[sl]
                 vis_b = np.where(flip_b[sl, None], vis_b[:, list(FLIP_PERM)], vis_b)  # hidden joints swap sides too
-                vis = torch.from_numpy(vis_b)
-                loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)
+                inputs = (torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(vis_b))
             else:
                 sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
                 x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
                 vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
-                loss = model(torch.from_numpy(x), torch.from_numpy(y), gen, vis)  # forward() = loss, for DDP
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+                inputs = (torch.from_numpy(x), torch.from_numpy(y), vis)
+            loss = train_step(model, opt, inputs, gen, dev)
             iteration += 1
             losses.append(loss.item())
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
