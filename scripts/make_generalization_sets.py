@@ -50,15 +50,17 @@ def bandai_heldout(data: Path, out: Path, stride: int = 4) -> None:
     nominal = dataclasses.replace(synth.noise, clean_fraction=0.0, level=(1.0, 1.0), offset_strength=(1.0, 1.0))
     k2d = np.empty((len(world), 17, 2))
     keep = np.zeros(len(world), bool)
+    # The npz's keys, each filled from its field of the drawn views.
+    source = {"p3d": "pose_3d", "wh": "image_size", "f": "f", "c": "c"}
     fields = {k: np.empty((len(world),) + s) for k, s in (("p3d", (17, 3)), ("wh", (2,)), ("f", (2,)), ("c", (2,)))}
     todo = np.arange(len(world))
     for _ in range(20):  # redraw the camera until every joint is in the image
         v = sample_views(rng, world[todo], CameraModel(**dataclasses.asdict(synth.cameras)))
         ok = v.visible.all(1)
         rows = todo[ok]
-        k2d[rows] = v.k2d[ok]
+        k2d[rows] = v.keypoints_2d[ok]
         for k in fields:
-            fields[k][rows] = getattr(v, k)[ok]
+            fields[k][rows] = getattr(v, source[k])[ok]
         keep[rows] = True
         todo = todo[~ok]
         if len(todo) == 0:

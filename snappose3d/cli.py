@@ -45,6 +45,34 @@ def _command_line() -> list[str]:
     return argv
 
 
+DATA_FORMATS = ("folder", "videopose3d")
+
+
+def _data_format_options(command):
+    """--data-format, --keypoints and --cameras, shared by train and evaluate."""
+    for option in reversed([
+        click.option("--data-format", type=click.Choice(DATA_FORMATS), default="folder", show_default=True,
+                     help="folder: --data is the Human3.6M folder (or an image dataset); videopose3d: --data is "
+                          "VideoPose3D's data_3d_h36m.npz and --keypoints its data_2d_h36m_<name>.npz."),
+        click.option("--keypoints", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+                     help="videopose3d: the 2D file, e.g. data_2d_h36m_cpn_ft_h36m_dbb.npz or data_2d_h36m_gt.npz."),
+        click.option("--cameras", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
+                     help="videopose3d: Human3.6M's cameras.pkl (default: beside --data)."),
+    ]):
+        command = option(command)
+    return command
+
+
+def _videopose3d_files(data_format: str, keypoints: Path | None, cameras: Path | None) -> None:
+    """--keypoints and --cameras belong to --data-format videopose3d, which needs --keypoints."""
+    if data_format == "videopose3d" and keypoints is None:
+        raise click.BadParameter("--data-format videopose3d needs --keypoints data_2d_h36m_<name>.npz",
+                                 param_hint="--keypoints")
+    if data_format != "videopose3d" and (keypoints is not None or cameras is not None):
+        raise click.BadParameter("--keypoints and --cameras are for --data-format videopose3d",
+                                 param_hint="--data-format")
+
+
 def _terminated(signum, frame) -> None:
     # SIGTERM unwinds like Ctrl-C: temporaries are removed and a video's .partial JSON is kept.
     raise SystemExit(128 + signum)
@@ -64,9 +92,11 @@ def main(ctx: click.Context) -> None:
 @click.option("--config", "config_name", required=True,
               help="Shipped config name (general, general_twin, paper, cpu, cpu_twin, cpu_visibility, paper_image, "
                    "synthetic_pose, synthetic_image, synthetic_both) or a TOML file.")
-@click.option("--data", type=click.Path(file_okay=False, path_type=Path), required=True,
+@click.option("--data", type=click.Path(path_type=Path), required=True,
               help="train.data = mocap or mixed: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
-                   "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/).")
+                   "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/); "
+                   "with --data-format videopose3d: data_3d_h36m.npz.")
+@_data_format_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its state.pt (an error if it has none).")
 @click.option("--overwrite", is_flag=True,
@@ -85,20 +115,22 @@ def main(ctx: click.Context) -> None:
 @click.option("--device", default="auto", show_default=True,
               help="auto (a GPU if torch sees one, else the CPU), cpu, cuda or cuda:N; under torchrun each process "
                    "takes cuda:LOCAL_RANK.")
-def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool, cache_dir: Path | None,
-          max_iterations: int | None, init: Path | None, backbone_weights: Path | None, bandai: Path | None,
-          device: str) -> None:
-    """Train a lifter on the placed Human3.6M mocap (train subjects S1, S5, S6, S7, S8) or on
-    an image dataset's train split."""
+def train(config_name: str, data: Path, data_format: str, keypoints: Path | None, cameras: Path | None, out: Path,
+          resume: bool, overwrite: bool, cache_dir: Path | None, max_iterations: int | None, init: Path | None,
+          backbone_weights: Path | None, bandai: Path | None, device: str) -> None:
+    """Train a lifter on Human3.6M's training subjects S1, S5, S6, S7, S8 (the placed mocap,
+    or VideoPose3D's files with a detector's 2D) or on an image dataset's train split."""
     from .models.config import load_config
     from .training.trainer import train as run
 
+    _videopose3d_files(data_format, keypoints, cameras)
     if resume and overwrite:
         raise click.ClickException("--resume continues the run in --out, --overwrite replaces it: give one of them")
     try:
         cfg = load_config(config_name)
         run(cfg, data, out, resume=resume, cache_dir=cache_dir, max_iterations=max_iterations, init=init,
-            backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite, device=device)
+            backbone_weights=backbone_weights, bandai=bandai, overwrite=overwrite, device=device,
+            keypoints=keypoints, cameras=cameras)
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
 
@@ -111,9 +143,11 @@ def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool
 @click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images", "pose2sim"]), default="h36m",
               show_default=True)
 @click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
-              help="h36m/h36ma: the Human3.6M folder; 3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file; "
+              help="h36m/h36ma: the Human3.6M folder (h36m with --data-format videopose3d: data_3d_h36m.npz); "
+                   "3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file; "
                    "images: an image dataset in the H36M-Toolbox layout; pose2sim: the reference npz of "
                    "scripts/pose2sim_reference.py.")
+@_data_format_options
 @click.option("--split", default="test", show_default=True, help="images: the annot/h36m_<split>.pkl to score.")
 @click.option("--layout", type=click.Choice(["h36m", "3dhp"]), default="h36m", show_default=True,
               help="images: the records' joint order.")
@@ -132,8 +166,9 @@ def train(config_name: str, data: Path, out: Path, resume: bool, overwrite: bool
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
 @click.option("--device", default="auto", show_default=True,
               help="Where the lifters sample: auto (a GPU if torch sees one, else the CPU), cpu, cuda or cuda:N.")
-def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, split: str, layout: str, out: Path,
-             hypotheses: int, steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
+def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, data_format: str,
+             keypoints: Path | None, cameras: Path | None, split: str, layout: str, out: Path, hypotheses: int,
+             steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
              hidden_baseline: Path | None, cache_dir: Path | None, device: str) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from . import provenance
@@ -143,6 +178,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     from .models.checkpoint import load_lifter
     from .models.device import resolve_device
 
+    _videopose3d_files(data_format, keypoints, cameras)
     try:
         hidden = tuple(int(v) for v in hidden_joints.replace(" ", "").split(",") if v)
     except ValueError as exc:
@@ -158,7 +194,8 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS).to(dev)
             twin_lifter = load_lifter(twin).to(dev) if twin is not None else None
             baseline = load_lifter(hidden_baseline).to(dev) if hidden_baseline is not None else None
-            rows, report = load_rows(dataset, data, stride, cache_dir, split, layout)
+            rows, report = load_rows(dataset, data, stride, cache_dir, split, layout, keypoints=keypoints,
+                                     cameras=cameras)
             frames = image_rows(data, split, layout, stride)[1] if dataset == "images" else None
             res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,
                       sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
@@ -166,7 +203,8 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             models = {role: (path, lf.config.to_dict()) for role, path, lf in
                       (("model", checkpoint or DEFAULT_WEIGHTS, lifter), ("twin", twin, twin_lifter),
                        ("hidden_baseline", hidden_baseline, baseline)) if path is not None}
-            write(res, report, out, provenance.record(models=models, data=[data], argv=_command_line()))
+            files = [data] + [p for p in (keypoints, cameras) if p is not None]
+            write(res, report, out, provenance.record(models=models, data=files, argv=_command_line()))
     except (OSError, ValueError) as exc:  # FileNotFoundError, a busy or blocked --out are OSErrors
         raise click.ClickException(str(exc)) from exc
     click.echo(markdown(res, report))

@@ -14,7 +14,7 @@ from safetensors.torch import save_file  # noqa: E402
 
 from snappose3d.models.config import Config, ModelConfig, TrainConfig  # noqa: E402
 from snappose3d.training.trainer import train  # noqa: E402
-from synthetic import synthetic_arrays  # noqa: E402
+from synthetic import synthetic_rows  # noqa: E402
 
 parser = argparse.ArgumentParser()
 parser.add_argument("out", type=Path)
@@ -37,7 +37,7 @@ def recording_replace(src, dst, *a, **k):
 os.replace = recording_replace
 cfg = Config("ddp", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100),
              TrainConfig(epochs=args.epochs, batch_size=32, val_frames=16, val_hypotheses=2, val_steps=2, threads=1))
-lifter = train(cfg, data=None, out=args.out, arrays=synthetic_arrays(256), resume=args.resume,
+lifter = train(cfg, data=None, out=args.out, rows=synthetic_rows(256), resume=args.resume,
                max_iterations=args.max_iterations or None, device=args.device)
 os.replace = original_replace
 rank = int(os.environ["RANK"])

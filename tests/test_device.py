@@ -19,7 +19,7 @@ from snappose3d.training.trainer import train
 
 from conftest import H36M, TINY_MODEL_TOML
 from image_data import write_toolbox
-from synthetic import synthetic_arrays
+from synthetic import synthetic_inputs, synthetic_rows
 
 TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
 FRAMES = H36M / "real_frames"
@@ -96,9 +96,9 @@ def test_no_autocast_on_the_cpu():
 # ---- CPU runs ----
 
 def test_train_on_cpu_equals_the_default_run(tmp_path):
-    arrays = synthetic_arrays(200)
-    default = train(_cfg(), None, tmp_path / "default", arrays=arrays, max_iterations=3)
-    cpu = train(_cfg(), None, tmp_path / "cpu", arrays=arrays, max_iterations=3, device="cpu")
+    rows = synthetic_rows(200)
+    default = train(_cfg(), None, tmp_path / "default", rows=rows, max_iterations=3)
+    cpu = train(_cfg(), None, tmp_path / "cpu", rows=rows, max_iterations=3, device="cpu")
     assert cpu.device == torch.device("cpu")
     if default.device.type == "cpu":  # auto is the CPU here
         for k, v in default.state_dict().items():
@@ -165,7 +165,7 @@ def test_documented_torchrun_form_runs_the_cli(tmp_path, image_run):
 
 @needs_gpu
 def test_training_on_cuda_gives_a_finite_loss(tmp_path):
-    lifter = train(_cfg(), None, tmp_path, arrays=synthetic_arrays(200), max_iterations=3, device="cuda")
+    lifter = train(_cfg(), None, tmp_path, rows=synthetic_rows(200), max_iterations=3, device="cuda")
     assert lifter.device.type == "cuda"
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
     assert np.isfinite(float(rows[0]["loss"]))
@@ -180,7 +180,7 @@ def test_bf16_autocast_is_active_on_cuda():
     lifter = Lifter(Config("t", TINY)).to(dev)
     seen = []
     lifter.denoiser.register_forward_hook(lambda m, i, o: seen.append(o.dtype))
-    x, y = (torch.from_numpy(synthetic_arrays(8)[k]).to(dev) for k in ("x", "y"))
+    x, y = (torch.from_numpy(a).to(dev) for a in synthetic_inputs(8))
     with autocast(dev):
         loss = lifter(x, y, torch.Generator().manual_seed(0))
     assert seen == [torch.bfloat16] and loss.dtype == torch.float32 and torch.isfinite(loss)
@@ -190,7 +190,7 @@ def test_bf16_autocast_is_active_on_cuda():
 def test_sampling_on_cuda_matches_the_cpu():
     torch.manual_seed(0)
     lifter = Lifter(Config("t", TINY)).eval()
-    x = synthetic_arrays(32)["x"]
+    x = synthetic_inputs(32)[0]
     cpu = lifter.sample_numpy(x, 4, 5, seed=3)
     cuda = lifter.to("cuda").sample_numpy(x, 4, 5, seed=3)  # the noise is drawn on the CPU either way
     assert np.abs(cuda - cpu).mean() < 5e-3  # bf16 forward passes, fp32 DDIM updates

@@ -294,6 +294,7 @@ def test_h36m_real_frames_through_the_branch(tmp_path):
     _need(H36M_FRAMES / "test_h36m_body3d.npz")
     from snappose3d.data.images import ImageFrames, load_records
     from snappose3d.models.frames import sample_frames
+    from snappose3d.training.trainer import lifter_arrays
 
     root = write_toolbox(H36M_FRAMES, "test_h36m_body3d.npz", tmp_path / "tb")
     rec = load_records(root, "test")
@@ -306,12 +307,13 @@ def test_h36m_real_frames_through_the_branch(tmp_path):
     # The image sizes come from the files' headers (1000 wide; 1002 high but S8's 1000); the 2D is
     # normalised by them: x / w * 2 - 1, y / w * 2 - h / w.
     np.testing.assert_array_equal(frames.sizes(np.arange(4)), [[1000, 1002]] * 3 + [[1000, 1000]])
-    arrays = frames.arrays()
-    assert arrays["x"].shape == (4, 17, 2) and arrays["y"].shape == (4, 17, 3)
+    rows = frames.to_rows()
+    pose_2d, pose_3d = lifter_arrays(rows, "screen")  # what the trainer trains on
+    assert pose_2d.shape == (4, 17, 2) and pose_3d.shape == (4, 17, 3)
     part, h = rec["k2d"], np.array([1002, 1002, 1002, 1000])[:, None]
-    np.testing.assert_allclose(arrays["x"][..., 0], part[..., 0] / 1000 * 2 - 1, atol=1e-6)
-    np.testing.assert_allclose(arrays["x"][..., 1], part[..., 1] / 1000 * 2 - h / 1000, atol=1e-6)
-    torch.testing.assert_close(item["pose_2d"], torch.from_numpy(arrays["x"][0]))
+    np.testing.assert_allclose(pose_2d[..., 0], part[..., 0] / 1000 * 2 - 1, atol=1e-6)
+    np.testing.assert_allclose(pose_2d[..., 1], part[..., 1] / 1000 * 2 - h / 1000, atol=1e-6)
+    torch.testing.assert_close(item["pose_2d"], torch.from_numpy(pose_2d[0]))  # the image model's item alike
     assert float(item["crop_joints"].abs().max()) == pytest.approx(0.8, abs=0.01)
     lifter = Lifter(load_config("paper_image")).eval()
     hyps = sample_frames(lifter, frames, hypotheses=2, steps=2)
@@ -385,7 +387,7 @@ def test_bad_image_datasets_fail_clearly(tmp_path):
         pickle.dump([{"image": "missing.jpg", "joints_2d": np.zeros((17, 2)), "joints_3d_camera": np.ones((17, 3))}], fh)
     frames = ImageFrames(tmp_path, "train")  # sizes and pixels are read when first needed
     with pytest.raises(FileNotFoundError, match="missing.jpg"):
-        frames.arrays()
+        frames.to_rows()
     with pytest.raises(FileNotFoundError, match="missing.jpg"):
         frames[0]
     for bad, match in ((np.full((17, 2), np.nan), "NaN"), (np.zeros(17), "malformed|expected 17")):

@@ -268,7 +268,7 @@ def test_training_image_rows_make_the_checks_lift_makes(tmp_path):
     with (tmp_path / "annot" / "h36m_train.pkl").open("wb") as fh:
         pickle.dump(records, fh)
     with pytest.raises(ValueError, match="normalised"):
-        ImageFrames(tmp_path, "train", images=False).arrays()
+        ImageFrames(tmp_path, "train", images=False).to_rows()
 
 
 def test_onnx_config_metadata_must_be_an_object(tmp_path):

@@ -3,6 +3,7 @@ import pytest
 import torch
 
 from snappose3d.camera import normalize_screen, project
+from snappose3d.data.rows import Rows
 from snappose3d.diffusion.sampler import PoseDiffusion
 from snappose3d.metrics import mpjpe
 from snappose3d.models.config import Config, ModelConfig, load_config
@@ -10,8 +11,7 @@ from snappose3d.models.denoiser import Denoiser, count_parameters
 from snappose3d.models.lifter import Lifter
 from snappose3d.skeleton import flip_joints
 from snappose3d.training.trainer import flip_batch
-
-from synthetic import synthetic_arrays
+from synthetic import synthetic_inputs
 
 TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
 TINY_X0 = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
@@ -89,30 +89,30 @@ def test_ddim_with_an_exact_clean_pose_oracle():
 def test_flip_is_consistent_with_projection():
     # Mirroring the 3D pose (x -> -x, left <-> right) and the normalised 2D (x -> -x,
     # swap) describe the same mirrored scene when the principal point is centred.
-    a = synthetic_arrays(4, seed=1)
-    cam3d = a["y"] + np.array([0.1, -0.2, 5.0], np.float32)  # camera frame, metres
+    _, pose_3d = synthetic_inputs(4, seed=1)
+    cam3d = pose_3d + np.array([0.1, -0.2, 5.0], np.float32)  # camera frame, metres
     x = normalize_screen(project(cam3d, f=[1150, 1150], c=[500, 500]), 1000, 1000).astype(np.float32)
-    x_flip, y_flip = flip_batch(x, a["y"], np.ones(4, bool))
+    x_flip, y_flip = flip_batch(x, pose_3d, np.ones(4, bool))
     mirrored = normalize_screen(project(flip_joints(cam3d), f=[1150, 1150], c=[500, 500]), 1000, 1000)
     np.testing.assert_allclose(x_flip, mirrored, atol=1e-5)
-    np.testing.assert_allclose(y_flip, flip_joints(a["y"]))
-    x_same, _ = flip_batch(x, a["y"], np.zeros(4, bool))
+    np.testing.assert_allclose(y_flip, flip_joints(pose_3d))
+    x_same, _ = flip_batch(x, pose_3d, np.zeros(4, bool))
     np.testing.assert_array_equal(x_same, x)
 
 
 @pytest.mark.parametrize("cfg", [TINY, TINY_X0], ids=["epsilon", "sample"])
 def test_tiny_diffusion_overfits_one_pose(cfg):
     torch.manual_seed(0)
-    a = synthetic_arrays(1, seed=0)
+    pose_2d, pose_3d = synthetic_inputs(1, seed=0)
     lifter = Lifter(Config("t", cfg))
     opt = torch.optim.Adam(lifter.parameters(), 1e-2)
-    x = torch.from_numpy(a["x"]).repeat(64, 1, 1)
-    y = torch.from_numpy(a["y"]).repeat(64, 1, 1)
+    x = torch.from_numpy(pose_2d).repeat(64, 1, 1)
+    y = torch.from_numpy(pose_3d).repeat(64, 1, 1)
     gen = torch.Generator().manual_seed(0)
 
     def error() -> float:
         p = lifter.sample(x[:1], 5, 10, torch.Generator().manual_seed(0)).mean(1).numpy()
-        return float(mpjpe(p * 1000, a["y"] * 1000)[0])
+        return float(mpjpe(p * 1000, pose_3d * 1000)[0])
 
     before = error()
     for _ in range(800):
@@ -126,18 +126,18 @@ def test_tiny_diffusion_overfits_one_pose(cfg):
 
 def test_tiny_twin_overfits():
     torch.manual_seed(0)
-    a = synthetic_arrays(4, seed=0)
+    pose_2d, pose_3d = synthetic_inputs(4, seed=0)
     lifter = Lifter(Config("t", ModelConfig(objective="regression", dim=8, p2c_layers=1, j2j_layers=1,
                                             p2c_heads=1, j2j_heads=1)))
     opt = torch.optim.Adam(lifter.parameters(), 3e-3)
-    x, y = torch.from_numpy(a["x"]), torch.from_numpy(a["y"])
+    x, y = torch.from_numpy(pose_2d), torch.from_numpy(pose_3d)
     for _ in range(400):
         loss = lifter(x, y)
         opt.zero_grad()
         loss.backward()
         opt.step()
     pred = lifter.sample(x).numpy()[:, 0]
-    assert mpjpe(pred * 1000, a["y"] * 1000).mean() < 20.0
+    assert mpjpe(pred * 1000, pose_3d * 1000).mean() < 20.0
 
 
 def test_bad_config_rejected():
@@ -172,7 +172,10 @@ def test_the_validation_split_never_overlaps_training():
     subjects = np.array(["S1"] * 4 + ["S8"] * 6)
     seqs = np.array(["Walking 1", "Walking", "Eating", "Eating 1", "Walking 1", "Walking", "Walking",
                      "Eating 1", "Eating", "Eating"])
-    train, val = split_validation({"subject": subjects, "seq": seqs}, val_frames=10, seed=0)
+    n = len(seqs)
+    rows = Rows(np.full((n, 17, 2), 500.0), np.zeros((n, 17, 3)), np.full((n, 2), 1000.0), seqs, np.arange(n),
+                extra={"subject": subjects, "seq": seqs})
+    train, val = split_validation(rows, val_frames=10, seed=0)
     assert set(train).isdisjoint(val) and len(train) + len(val) == 10
     # By hand: S8's sequences whose names do not end in " 1" (rows 5, 6, 8, 9) are validation.
     assert sorted(val.tolist()) == [5, 6, 8, 9]

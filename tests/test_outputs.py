@@ -152,7 +152,7 @@ import snappose3d.figures  # noqa: F401
 from snappose3d.inference import api, detect, media, predict  # noqa: F401
 from snappose3d.models.config import load_config
 from snappose3d.training.trainer import train
-from synthetic import synthetic_arrays
+from synthetic import synthetic_rows
 
 
 def prepare(job):
@@ -184,7 +184,7 @@ def run(job):
         except SystemExit as exc:
             return exc.code if isinstance(exc.code, int) else 1
         return 0
-    train(load_config(job["config"]), None, job["out"], arrays=synthetic_arrays(job["rows"]), resume=job["resume"])
+    train(load_config(job["config"]), None, job["out"], rows=synthetic_rows(job["rows"]), resume=job["resume"])
     return 0
 
 

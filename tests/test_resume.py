@@ -15,7 +15,7 @@ from snappose3d.models.checkpoint import FORMAT, load_lifter
 from snappose3d.models.config import load_config
 from snappose3d.training.trainer import train
 
-from synthetic import synthetic_arrays
+from synthetic import synthetic_rows
 
 RUN_FILES = ("config.json", "log.csv", "last.safetensors", "best.safetensors", "state.pt")
 MODEL = {"dim": 8, "p2c_layers": 1, "j2j_layers": 1, "p2c_heads": 1, "j2j_heads": 1, "train_timesteps": 100}
@@ -36,7 +36,7 @@ def finished_run(tmp_path_factory):
     """A finished 2-epoch run of the tiny config, trained once for the module."""
     root = tmp_path_factory.mktemp("runs")
     cfg = _toml(root / "tiny.toml")
-    train(load_config(cfg), None, root / "run", arrays=synthetic_arrays(200))
+    train(load_config(cfg), None, root / "run", rows=synthetic_rows(200))
     return root / "run", cfg
 
 
@@ -75,7 +75,7 @@ def test_resume_without_a_state_is_an_error_and_leaves_the_run(run):
     _one_error_line(res, f"cannot resume: {out / 'state.pt'} is missing")
     assert _snapshot(out) == before
     with pytest.raises(FileNotFoundError, match="state.pt is missing"):
-        train(load_config(cfg), None, out, resume=True, arrays=synthetic_arrays(200))
+        train(load_config(cfg), None, out, resume=True, rows=synthetic_rows(200))
     assert _snapshot(out) == before
 
 
@@ -108,7 +108,7 @@ def test_a_folder_holding_a_run_needs_resume_or_overwrite(run):
     assert (out / "best.safetensors").read_bytes() == before["best.safetensors"]
     # ... and with data, the old run is gone: one epoch, one log row, checkpoints of that epoch.
     train(load_config(_toml(out.parent / "one.toml", train_={"epochs": 1})), None, out, overwrite=True,
-          arrays=synthetic_arrays(200))
+          rows=synthetic_rows(200))
     assert [r["epoch"] for r in csv.DictReader((out / "log.csv").open())] == ["1"]
     with safe_open(str(out / "best.safetensors"), framework="pt") as fh:
         assert fh.metadata()["epoch"] == "1"
@@ -141,7 +141,7 @@ def test_state_with_other_tensor_shapes_is_an_error(run):
     res = _cli_train(wide, data, out, "--resume")
     _one_error_line(res, f"{out / 'state.pt'}: tensor", "has shape", "the config needs")
     with pytest.raises(ValueError, match=r"tensor '.+' has shape \(\d+.*\), the config needs"):
-        train(load_config(wide), None, out, resume=True, arrays=synthetic_arrays(200))
+        train(load_config(wide), None, out, resume=True, rows=synthetic_rows(200))
 
 
 def test_resume_with_another_config_is_an_error_naming_the_difference(run):
@@ -151,7 +151,7 @@ def test_resume_with_another_config_is_an_error_naming_the_difference(run):
     _one_error_line(res, "trained with another config", "train.lr 0.0006 vs 0.001")
     with pytest.raises(ValueError, match=r"model\.dim 8 vs 16"):
         train(load_config(_toml(out.parent / "wide.toml", model={"dim": 16})), None, out, resume=True,
-              arrays=synthetic_arrays(200))
+              rows=synthetic_rows(200))
     # The config.json of the run is the reference when the state does not say (an older state).
     st = torch.load(out / "state.pt", weights_only=False)
     del st["config"]
@@ -162,7 +162,7 @@ def test_resume_with_another_config_is_an_error_naming_the_difference(run):
         {k: v for k, v in before.items() if k != "state.pt"}
     # More epochs is what resuming is for.
     train(load_config(_toml(out.parent / "longer.toml", train_={"epochs": 3})), None, out, resume=True,
-          arrays=synthetic_arrays(200))
+          rows=synthetic_rows(200))
     assert [r["epoch"] for r in csv.DictReader((out / "log.csv").open())] == ["1", "2", "3"]
 
 

@@ -73,37 +73,38 @@ def test_virtual_cameras_keep_the_body_in_front_and_follow_their_ranges():
     v = sample_views(rng, world, model)
     dist = np.linalg.norm(v.centre, axis=-1)
     assert dist.min() >= model.distance_m[0] - 1e-9 and dist.max() <= model.distance_m[1] + 1e-9
-    np.testing.assert_allclose(np.linalg.norm(v.root, axis=-1), dist, rtol=1e-9)  # root at the distance
-    assert (v.root[:, 2] > 0).all()  # the root in front of every camera
+    np.testing.assert_allclose(np.linalg.norm(v.root_camera, axis=-1), dist, rtol=1e-9)  # root at the distance
+    assert (v.root_camera[:, 2] > 0).all()  # the root in front of every camera
     assert (np.einsum("nij,nik->njk", v.rotation, v.rotation) - np.eye(3)).__abs__().max() < 1e-9
     assert np.allclose(np.linalg.det(v.rotation), 1.0)
     elev = np.degrees(np.arcsin(v.centre[:, 2] / dist))
     assert elev.max() <= model.elevation_deg[1] + 1.0 + 1e-6
     assert (v.centre[:, 2] >= STAND[:, 2].min() + model.min_camera_height_m - 1e-9).all()  # above the floor
-    fov = np.degrees(2 * np.arctan(v.wh.max(-1) / 2 / v.f[:, 0]))
+    fov = np.degrees(2 * np.arctan(v.image_size.max(-1) / 2 / v.f[:, 0]))
     assert fov.min() >= model.fov_deg[0] - 1e-6 and fov.max() <= model.fov_deg[1] + 1e-6
     # Upright: world up seen in the camera points up the image (-y) within the roll clip plus the aim.
     up_cam = v.rotation[:, 2, :]  # world z in camera axes = third row of R
     tilt = np.degrees(np.arctan2(np.abs(up_cam[:, 0]), -up_cam[:, 1]))
     assert np.median(tilt) < model.roll_clip_deg
     # The root lands in the margin box; 2D is the pinhole projection of the camera-frame 3D.
-    root_px = v.k2d[:, 0]
-    assert (root_px >= model.root_margin * v.wh - 1e-6).all() and (root_px <= (1 - model.root_margin) * v.wh + 1e-6).all()
-    cam = v.p3d + v.root[:, None]
+    root_px = v.keypoints_2d[:, 0]
+    size = v.image_size
+    assert (root_px >= model.root_margin * size - 1e-6).all() and (root_px <= (1 - model.root_margin) * size + 1e-6).all()
+    cam = v.pose_3d + v.root_camera[:, None]
     for i in range(0, 5000, 997):
-        np.testing.assert_allclose(project(cam[i], v.f[i], v.c[i]), v.k2d[i], atol=1e-6)
+        np.testing.assert_allclose(project(cam[i], v.f[i], v.c[i]), v.keypoints_2d[i], atol=1e-6)
     # Visible means inside the image and in front.
-    inside = (v.k2d >= 0).all(-1) & (v.k2d < v.wh[:, None]).all(-1) & (cam[..., 2] > NEAR_M)
+    inside = (v.keypoints_2d >= 0).all(-1) & (v.keypoints_2d < v.image_size[:, None]).all(-1) & (cam[..., 2] > NEAR_M)
     assert np.array_equal(inside, v.visible)
     assert 0.5 < v.visible.all(1).mean() < 1.0  # mostly whole bodies, some cut by the border
     # Both orientations of image.
-    assert (v.wh[:, 0] > v.wh[:, 1]).any() and (v.wh[:, 0] < v.wh[:, 1]).any()
+    assert (v.image_size[:, 0] > v.image_size[:, 1]).any() and (v.image_size[:, 0] < v.image_size[:, 1]).any()
 
 
 def _person(n, rng):
     world = np.repeat(STAND[None], n, 0)
     v = sample_views(rng, world, CameraModel(distance_m=(3.0, 3.0), root_margin=0.4))
-    return v.k2d, v.visible
+    return v.keypoints_2d, v.visible
 
 
 def test_noise_jitter_offsets_gross_and_swaps_match_their_parameters():
@@ -182,15 +183,15 @@ def test_pose_stream_mixes_pools_and_cameras_and_bounds_hidden_joints():
     stream = PoseStream(pools, cfg, [(cam, np.zeros(3))], max_hidden=3)
     a = stream.sample(np.random.default_rng(5), 3000)
     b = stream.sample(np.random.default_rng(5), 3000)
-    assert np.array_equal(a.k2d, b.k2d) and np.array_equal(a.p3d, b.p3d)  # seeded
+    assert np.array_equal(a.keypoints_2d, b.keypoints_2d) and np.array_equal(a.pose_3d, b.pose_3d)  # seeded
     assert (~a.visible).sum(1).max() <= 3
-    np.testing.assert_allclose(a.p3d[:, 0], 0.0, atol=1e-12)  # root-relative targets
-    real = (a.wh == (1000, 1000)).all(1) & np.isclose(a.f[:, 0], 1100.0)
+    np.testing.assert_allclose(a.pose_3d[:, 0], 0.0, atol=1e-12)  # root-relative targets
+    real = (a.image_size == (1000, 1000)).all(1) & np.isclose(a.f[:, 0], 1100.0)
     assert 0.2 < real.mean() < 0.4  # the real camera's share (a virtual one is almost never exactly it)
     # Both pools drawn: the standing thigh is vertical in the world, the crouching one not, so
     # the angle between thigh and shin is 0 for one pool and clearly not for the other.
-    thigh = a.p3d[:, 2] - a.p3d[:, 1]
-    shin = a.p3d[:, 3] - a.p3d[:, 2]
+    thigh = a.pose_3d[:, 2] - a.pose_3d[:, 1]
+    shin = a.pose_3d[:, 3] - a.pose_3d[:, 2]
     cos = (thigh * shin).sum(-1) / np.linalg.norm(thigh, axis=-1) / np.linalg.norm(shin, axis=-1)
     assert 0.4 < np.mean(cos > 0.999) < 0.6
     with pytest.raises(ValueError, match="no poses"):

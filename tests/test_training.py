@@ -13,7 +13,7 @@ from snappose3d.models.checkpoint import load_lifter
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.training.trainer import train
 
-from synthetic import synthetic_arrays
+from synthetic import synthetic_rows
 
 TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100)
 
@@ -24,8 +24,8 @@ def _cfg(epochs: int) -> Config:
 
 
 def test_run_folder_checkpoints_and_log(tmp_path):
-    arrays = synthetic_arrays(200)
-    train(_cfg(2), None, tmp_path, arrays=arrays)
+    rows = synthetic_rows(200)
+    train(_cfg(2), None, tmp_path, rows=rows)
     for name in ("config.json", "log.csv", "last.safetensors", "best.safetensors", "state.pt"):
         assert (tmp_path / name).is_file(), name
     rows = list(csv.DictReader((tmp_path / "log.csv").open()))
@@ -35,10 +35,10 @@ def test_run_folder_checkpoints_and_log(tmp_path):
 
 
 def test_resume_continues_to_the_same_weights(tmp_path):
-    arrays = synthetic_arrays(200)
-    train(_cfg(3), None, tmp_path / "straight", arrays=arrays)
-    train(_cfg(1), None, tmp_path / "split", arrays=arrays)  # stops after epoch 1 ...
-    train(_cfg(3), None, tmp_path / "split", arrays=arrays, resume=True)  # ... and goes on
+    rows = synthetic_rows(200)
+    train(_cfg(3), None, tmp_path / "straight", rows=rows)
+    train(_cfg(1), None, tmp_path / "split", rows=rows)  # stops after epoch 1 ...
+    train(_cfg(3), None, tmp_path / "split", rows=rows, resume=True)  # ... and goes on
     a = load_file(str(tmp_path / "straight" / "last.safetensors"))
     b = load_file(str(tmp_path / "split" / "last.safetensors"))
     for k in a:
@@ -104,7 +104,7 @@ sys.path.insert(0, {tests!r})
 import torch
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.training.trainer import train
-from synthetic import synthetic_arrays
+from synthetic import synthetic_rows
 cfg = Config("t", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100),
              TrainConfig(epochs=6, batch_size=32, val_frames=16, val_hypotheses=2, val_steps=2, threads=1))
 if len(sys.argv) > 2 and sys.argv[2] == "--kill-at-step":
@@ -116,7 +116,7 @@ if len(sys.argv) > 2 and sys.argv[2] == "--kill-at-step":
             os.kill(os.getpid(), signal.SIGKILL)
         return original(self, *a, **k)
     torch.optim.Adam.step = step
-train(cfg, None, sys.argv[1], arrays=synthetic_arrays(1500), resume=sys.argv[2:] == ["--resume"])
+train(cfg, None, sys.argv[1], rows=synthetic_rows(1500), resume=sys.argv[2:] == ["--resume"])
 """
 
 
@@ -192,8 +192,8 @@ def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
 
     from snappose3d.data.synthesis import PoseStream, SynthesisConfig
 
-    arrays = synthetic_arrays(200)
-    world = np.asarray(arrays["y"])[:, :, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # camera y down -> world z up
+    rows = synthetic_rows(200)
+    world = np.asarray(rows.pose_3d)[:, :, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # camera y down -> world z up
     model = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
                         visibility=True, input_norm="crop", prediction_type="sample")
 
@@ -205,9 +205,9 @@ def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
     def stream():
         return PoseStream({"h36m": world}, SynthesisConfig(pools={"h36m": 1.0}), max_hidden=4)
 
-    train(cfg(2), None, tmp_path / "straight", arrays=arrays, stream=stream())
-    train(cfg(1), None, tmp_path / "split", arrays=arrays, stream=stream())
-    train(cfg(2), None, tmp_path / "split", arrays=arrays, stream=stream(), resume=True)
+    train(cfg(2), None, tmp_path / "straight", rows=rows, stream=stream())
+    train(cfg(1), None, tmp_path / "split", rows=rows, stream=stream())
+    train(cfg(2), None, tmp_path / "split", rows=rows, stream=stream(), resume=True)
     a = load_file(str(tmp_path / "straight" / "last.safetensors"))
     b = load_file(str(tmp_path / "split" / "last.safetensors"))
     for k in a:

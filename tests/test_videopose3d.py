@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import TINY_MODEL_TOML
 from snappose3d.camera import Camera
 from snappose3d.data.videopose3d import load_videopose3d
 
@@ -379,3 +380,67 @@ def test_synthetic_errors_name_the_problem(synthetic):
     # Pixels that are not pixels: Rows.check, with the file in the message.
     err(r"data_2d_h36m_norm\.npz: the keypoints of frame 0 span only",
         path_2d=with_2d(lambda a: a.__setitem__("Directions 1", [k / 1000.0 for k in a["Directions 1"]]), "norm"))
+
+
+# ---------------------------------------------------------------- train and evaluate from the files (CLI)
+
+TRAIN_SUBJECTS_BY_HAND = ("S1", "S5", "S6", "S7", "S8")  # the paper's protocol, written out here
+TEST_SUBJECTS_BY_HAND = ("S9", "S11")
+CLI_STRIDE = 400
+
+
+@pytest.fixture(scope="module")
+def all_subjects(h36m_dir, cache_dir, tmp_path_factory):
+    """Every subject, every 400th frame, gt and noisy 2D."""
+    out = tmp_path_factory.mktemp("vp3d_all")
+    run = subprocess.run([sys.executable, str(SCRIPT), "--data", str(h36m_dir), "--out", str(out),
+                          "--stride", str(CLI_STRIDE), "--detector-noise", "--cache-dir", str(cache_dir)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    return out
+
+
+def _rows_of(path: Path, subjects) -> int:
+    pos3d = read(path)["positions_3d"].item()
+    return sum(4 * len(world) for s in subjects for world in pos3d[s].values())
+
+
+def test_train_and_evaluate_from_videopose3d_files(all_subjects, h36m_dir, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from snappose3d.cli import main
+
+    files = ["--data-format", "videopose3d", "--data", str(all_subjects / "data_3d_h36m.npz"),
+             "--keypoints", str(all_subjects / "data_2d_h36m_noisy.npz"), "--cameras", str(h36m_dir / "cameras.pkl")]
+    toml = tmp_path / "tiny.toml"
+    toml.write_text('name = "tiny"\n' + TINY_MODEL_TOML + "[train]\nepochs = 1\nbatch_size = 16\nval_frames = 8\n"
+                    "val_hypotheses = 2\nval_steps = 2\nthreads = 1\n")
+    run = CliRunner().invoke(main, ["train", "--config", str(toml), *files, "--out", str(tmp_path / "run"),
+                                    "--device", "cpu"])
+    assert run.exit_code == 0, run.output
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    # One epoch over the training subjects' rows less S8's validation sequences (names not
+    # ending " 1"), in whole batches of 16.
+    pos3d = read(all_subjects / "data_3d_h36m.npz")["positions_3d"].item()
+    held = sum(4 * len(w) for name, w in pos3d["S8"].items() if not name.endswith(" 1"))
+    iterations = (_rows_of(all_subjects / "data_3d_h36m.npz", TRAIN_SUBJECTS_BY_HAND) - held) // 16
+    assert log[0].startswith("epoch,iteration") and log[1].split(",")[:2] == ["1", str(iterations)]
+
+    run = CliRunner().invoke(main, ["evaluate", "--checkpoint", str(tmp_path / "run" / "last.safetensors"),
+                                    "--dataset", "h36m", *files, "--out", str(tmp_path / "eval"), "-H", "2", "-K", "1",
+                                    "--device", "cpu"])
+    assert run.exit_code == 0, run.output
+    doc = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert doc["frames"] == _rows_of(all_subjects / "data_3d_h36m.npz", TEST_SUBJECTS_BY_HAND)  # every test frame
+    assert doc["report"]["format"] == "videopose3d" and doc["headline_mean"] == "mean_over_groups"
+    assert len([g for g in doc["scores"]["mpjpe"]["median"] if not g.startswith("mean_over")]) == 15  # the actions
+    assert [d["path"] for d in doc["provenance"]["data"]] == files[3::2]
+
+    for args, message in ((["--data-format", "videopose3d", "--data", files[3]], "needs --keypoints"),
+                          (["--keypoints", files[5], "--data", files[3]], "are for --data-format videopose3d")):
+        run = CliRunner().invoke(main, ["evaluate", *args, "--out", str(tmp_path / "bad")])
+        assert run.exit_code != 0 and message in run.output, run.output
+    run = CliRunner().invoke(main, ["evaluate", "--dataset", "3dhp", *files, "--out", str(tmp_path / "bad")])
+    assert run.exit_code == 1 and "use them with --dataset h36m" in run.output, run.output

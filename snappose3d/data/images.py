@@ -164,14 +164,12 @@ class ImageFrames(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.rows)
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        """All rows without images: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres."""
+    def to_rows(self) -> Rows:
+        """The checked :class:`Rows` of this dataset without images (``group`` the action,
+        ``frame`` the position in the split)."""
         r = self.records
-        wh = self.sizes(self.rows)
-        Rows(r["k2d"][self.rows], r["p3d"][self.rows], wh, r["action"][self.rows], self.rows).check(
-            f"{self.root} ({len(self.rows)} rows)")
-        return {"x": normalize_screen(r["k2d"][self.rows], wh[:, None, 0], wh[:, None, 1]).astype(np.float32),
-                "y": r["p3d"][self.rows].astype(np.float32)}
+        return Rows(r["k2d"][self.rows], r["p3d"][self.rows], self.sizes(self.rows), r["action"][self.rows],
+                    self.rows).check(f"{self.root} ({len(self.rows)} rows)")
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         row = int(self.rows[i])

@@ -53,10 +53,10 @@ class SynthesisConfig:
 
 @dataclass(frozen=True)
 class Samples:
-    k2d: np.ndarray  # (n, 17, 2) px, as a detector would give them
+    keypoints_2d: np.ndarray  # (n, 17, 2) px, as a detector would give them
     visible: np.ndarray  # (n, 17) bool
-    p3d: np.ndarray  # (n, 17, 3) camera frame, metres, root-relative (the target)
-    wh: np.ndarray  # (n, 2) px
+    pose_3d: np.ndarray  # (n, 17, 3) camera frame, metres, root-relative (the target)
+    image_size: np.ndarray  # (n, 2) px
     f: np.ndarray  # (n, 2) px
     c: np.ndarray  # (n, 2) px
 
@@ -106,14 +106,14 @@ class PoseStream:
         world = retarget(world, self.config.bodies.sample(rng, n))
         real = rng.random(n) < (self.config.real_camera_fraction if self.real_cameras else 0.0)
         views = sample_views(rng, world, self.config.cameras)
-        k2d, vis, p3d = views.k2d, views.visible, views.p3d
-        wh, f, c = views.wh, views.f, views.c
+        k2d, vis, p3d = views.keypoints_2d, views.visible, views.pose_3d
+        wh, f, c = views.image_size, views.f, views.c
         if real.any():
             r = self._real_views(rng, world[real])
             for a, b in ((k2d, r[0]), (vis, r[1]), (p3d, r[2]), (wh, r[3]), (f, r[4]), (c, r[5])):
                 a[real] = b
         k2d, vis = self.config.noise.apply(rng, k2d, vis)
-        return Samples(k2d=k2d, visible=vis, p3d=p3d, wh=wh, f=f, c=c)
+        return Samples(keypoints_2d=k2d, visible=vis, pose_3d=p3d, image_size=wh, f=f, c=c)
 
     def _real_views(self, rng: np.random.Generator, world: np.ndarray):
         """The poses on the floor in front of a random real camera's capture centre."""
@@ -143,7 +143,7 @@ class PoseStream:
 
 
 def _fields(s: Samples) -> tuple[np.ndarray, ...]:
-    return s.k2d, s.visible, s.p3d, s.wh, s.f, s.c
+    return s.keypoints_2d, s.visible, s.pose_3d, s.image_size, s.f, s.c
 
 
 def _replace(a: np.ndarray, rows: np.ndarray, values: np.ndarray) -> np.ndarray:

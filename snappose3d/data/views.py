@@ -49,11 +49,11 @@ class CameraModel:
 class Views:
     """``n`` poses seen by ``n`` cameras."""
 
-    k2d: np.ndarray  # (n, 17, 2) px, pinhole projection
-    p3d: np.ndarray  # (n, 17, 3) camera frame, metres, root-relative
-    root: np.ndarray  # (n, 3) camera-frame root, metres
+    keypoints_2d: np.ndarray  # (n, 17, 2) px, pinhole projection
+    pose_3d: np.ndarray  # (n, 17, 3) camera frame, metres, root-relative
+    root_camera: np.ndarray  # (n, 3) camera-frame root, metres
     visible: np.ndarray  # (n, 17) bool: inside the image and in front of the camera
-    wh: np.ndarray  # (n, 2) image width, height px
+    image_size: np.ndarray  # (n, 2) image width, height px
     f: np.ndarray  # (n, 2) focal lengths px
     c: np.ndarray  # (n, 2) principal point px
     rotation: np.ndarray  # (n, 3, 3) camera-to-world (columns: camera axes in world)
@@ -108,5 +108,5 @@ def sample_views(rng: np.random.Generator, world: np.ndarray, model: CameraModel
     k2d = xy * f[:, None] + c[:, None]
     inside = (k2d >= 0).all(-1) & (k2d[..., 0] < wh[:, None, 0]) & (k2d[..., 1] < wh[:, None, 1])
     root = cam[:, 0]
-    return Views(k2d=k2d, p3d=cam - root[:, None], root=root, visible=front & inside, wh=wh, f=f, c=c,
+    return Views(keypoints_2d=k2d, pose_3d=cam - root[:, None], root_camera=root, visible=front & inside, image_size=wh, f=f, c=c,
                  rotation=rot, centre=centre)

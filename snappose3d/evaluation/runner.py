@@ -51,10 +51,8 @@ def image_rows(data: str | Path, split: str, layout: str, stride: int = 1) -> tu
     from ..data.images import ImageFrames
 
     frames = ImageFrames(data, split, layout, images=False)
-    index = np.arange(0, len(frames), stride)
-    frames = frames.subset(index)
-    rec = frames.records
-    return Rows(rec["k2d"][index], rec["p3d"][index], frames.sizes(index), rec["action"][index], index), frames
+    frames = frames.subset(np.arange(0, len(frames), stride))
+    return frames.to_rows(), frames
 
 
 def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",

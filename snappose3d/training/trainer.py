@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from ..camera import lifter_inputs, rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
+from ..data.rows import Rows
 from ..data.synthesis import PoseStream
 from ..files import FolderLock, write_atomic
 from ..metrics import mpjpe
@@ -53,15 +54,48 @@ RUN_FILES = ("state.pt", "log.csv", "last.safetensors", "best.safetensors")
 RESUMABLE_CHANGES = ("train.epochs", "train.threads", "train.workers")
 
 
-def prepare_arrays(data: str | Path, subjects=TRAIN_SUBJECTS, cache_dir=None,
-                   input_norm: str = "screen") -> dict[str, np.ndarray]:
-    """Flat rows of all 4 cameras: ``x`` (N, 17, 2) normalised 2D, ``y`` (N, 17, 3) metres (in
-    the lifter's frame: the camera's, or for ``crop`` the virtual camera's)."""
-    v = H36MMocap(data, subjects=subjects, cache_dir=cache_dir, progress=True).views(subjects)
-    v.check(f"h36m {data}")  # the checks lift makes, for training alike
-    x, q = rows_inputs(v, input_norm)
-    return {"x": x, "y": rotate_rows(v.pose_3d, np.swapaxes(q, 1, 2)).astype(np.float32),  # into the lifter's frame
-            "frame": v.frame, "subject": v.extra["subject"], "seq": v.extra["seq"]}
+def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | None = None,
+                  cameras: str | Path | None = None, cache_dir=None) -> tuple[Rows, list]:
+    """The checked :class:`Rows` a run trains and validates on, and for an image model the
+    two :class:`~snappose3d.data.images.ImageFrames` (train split with flipping, validation
+    split without) whose crops it reads.
+
+    ``train.data`` "mocap" or "mixed" reads the training subjects of the Human3.6M mocap
+    folder ``data``, through all 4 cameras (for "mixed" these rows only validate); with
+    ``keypoints`` the same subjects come from VideoPose3D's files instead: ``data`` is
+    ``data_3d_h36m.npz``, ``keypoints`` a ``data_2d_h36m_<name>.npz`` (a detector's 2D, e.g.
+    CPN's, or the ground truth's) and ``cameras`` the ``cameras.pkl`` (default: beside
+    ``data``). "images" reads an image dataset's train then validation split, the latter
+    marked ``extra["validation"]``.
+    """
+    tc = config.train
+    if keypoints is not None:
+        if tc.data != "mocap":
+            raise ValueError(f"VideoPose3D files (--keypoints) give 2D/3D rows: train.data must be 'mocap', "
+                             f"not {tc.data!r}")
+        from ..data.videopose3d import load_videopose3d
+        cameras = Path(cameras) if cameras is not None else Path(data).parent / "cameras.pkl"
+        return load_videopose3d(data, keypoints, cameras, subjects=TRAIN_SUBJECTS), []
+    if tc.data == "images":
+        from ..data.images import ImageFrames
+
+        m = config.model
+        frames = [ImageFrames(data, tc.train_split, tc.layout, crop_size=m.image_size, images=m.uses_image,
+                              flip=tc.flip, seed=tc.seed),
+                  ImageFrames(data, tc.val_split, tc.layout, crop_size=m.image_size, images=m.uses_image)]
+        parts = [f.to_rows() for f in frames]
+        parts = [p.replace(extra={**p.extra, "validation": np.full(len(p), held)}) for p, held in zip(parts, (False, True))]
+        return Rows.concatenate(parts), frames if m.uses_image else []
+    rows = H36MMocap(data, subjects=TRAIN_SUBJECTS, cache_dir=cache_dir, progress=True).views(TRAIN_SUBJECTS)
+    return rows.check(f"h36m {data}"), []  # the checks lift makes, for training alike
+
+
+def lifter_arrays(rows: Rows, input_norm: str) -> tuple[np.ndarray, np.ndarray]:
+    """What the lifter trains on: ``pose_2d`` (N, 17, 2) float32 normalised by ``input_norm``
+    and ``pose_3d`` (N, 17, 3) float32 metres in the lifter's frame (the camera's, or for
+    ``crop`` the virtual camera's)."""
+    pose_2d, q = rows_inputs(rows, input_norm)
+    return pose_2d, rotate_rows(rows.pose_3d, np.swapaxes(q, 1, 2)).astype(np.float32)
 
 
 def is_validation(subject, name):
@@ -97,39 +131,21 @@ def stream_batch(stream: PoseStream, config: Config, rng: np.random.Generator, n
     s = stream.sample(rng, n)
     dropped = s.visible & hide_joints(rng, n, config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
     visible = np.where(((~dropped).sum(1) > tc.hide_max_joints)[:, None], s.visible, dropped)
-    x, q = lifter_inputs(s.k2d, s.wh, config.model.input_norm, visible, s.f, s.c)
-    y = rotate_rows(s.p3d, np.swapaxes(q, 1, 2))
-    return x.astype(np.float32), y.astype(np.float32), visible
+    pose_2d, q = lifter_inputs(s.keypoints_2d, s.image_size, config.model.input_norm, visible, s.f, s.c)
+    pose_3d = rotate_rows(s.pose_3d, np.swapaxes(q, 1, 2))
+    return pose_2d.astype(np.float32), pose_3d.astype(np.float32), visible
 
 
-def prepare_image_arrays(config: Config, data: str | Path) -> tuple[dict[str, np.ndarray], list]:
-    """The train split then the validation split of an image dataset as the flat rows of
-    :func:`prepare_arrays` (with ``val`` marking the latter), and, for an image model,
-    the two :class:`ImageFrames` (train with flipping, validation without)."""
-    from ..data.images import ImageFrames
-
-    m, tc = config.model, config.train
-    frames = [ImageFrames(data, tc.train_split, tc.layout, crop_size=m.image_size, images=m.uses_image,
-                          flip=tc.flip, seed=tc.seed),
-              ImageFrames(data, tc.val_split, tc.layout, crop_size=m.image_size, images=m.uses_image)]
-    parts = [f.arrays() for f in frames]
-    n_train = len(parts[0]["x"])
-    arrays = {k: np.concatenate([p[k] for p in parts]) for k in ("x", "y")}
-    arrays["frame"] = np.concatenate([np.arange(len(p["x"])) for p in parts])
-    arrays["val"] = np.arange(len(arrays["x"])) >= n_train
-    arrays["n_train"] = n_train
-    return arrays, frames if m.uses_image else []
-
-
-def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """(train rows, validation rows): S8's subaction-2 sequences (names not ending ' 1') are
-    held out, or the rows marked ``val`` (an image dataset's validation split)."""
-    if "val" in arrays:
-        held = arrays["val"]
+def split_validation(rows: Rows, val_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train rows, validation rows), positions in ``rows``: S8's subaction-2 sequences (names
+    not ending ' 1') are held out, or the rows marked ``extra["validation"]`` (an image
+    dataset's validation split); at most ``val_frames`` of them validate."""
+    if "validation" in rows.extra:
+        held = rows.extra["validation"]
         val_idx = np.flatnonzero(held)
         val_idx = np.sort(np.random.default_rng(seed).choice(val_idx, size=min(val_frames, len(val_idx)), replace=False))
         return np.flatnonzero(~held), val_idx
-    held = is_validation(arrays["subject"], arrays["seq"])
+    held = is_validation(rows.extra["subject"], rows.extra["seq"])
     val_idx = np.flatnonzero(held)
     if len(val_idx) == 0:  # e.g. a run without S8: hold out a random slice instead
         val_idx = np.random.default_rng(seed).choice(len(held), size=min(val_frames, len(held) // 10), replace=False)
@@ -139,12 +155,13 @@ def split_validation(arrays: dict[str, np.ndarray], val_frames: int, seed: int) 
     return np.flatnonzero(~held), val_idx
 
 
-def flip_batch(x: np.ndarray, y: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mirror the rows where ``mask`` holds: image x -> -x with left/right swapped, in 2D and 3D."""
-    x, y = x.copy(), y.copy()
-    x[mask] = flip_joints(x[mask])
-    y[mask] = flip_joints(y[mask])
-    return x, y
+def flip_batch(pose_2d: np.ndarray, pose_3d: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror the rows where ``mask`` holds: image x -> -x with left/right swapped, in 2D and 3D
+    (new arrays; the inputs are not modified)."""
+    pose_2d, pose_3d = pose_2d.copy(), pose_3d.copy()
+    pose_2d[mask] = flip_joints(pose_2d[mask])
+    pose_3d[mask] = flip_joints(pose_3d[mask])
+    return pose_2d, pose_3d
 
 
 def learning_rate(tc, epoch: int, iteration: int) -> float:
@@ -185,18 +202,18 @@ def load_initial_weights(lifter: Lifter, path: str | Path) -> list[str]:
     return load_state(lifter, path, allow_missing=True)
 
 
-def validate(lifter: Lifter, x: np.ndarray, y: np.ndarray, hypotheses: int, steps: int,
+def validate(lifter: Lifter, pose_2d: np.ndarray, pose_3d: np.ndarray, hypotheses: int, steps: int,
              batch: int = 256, frames=None, workers: int = 0) -> float:
     """MPJPE in mm of the mean of ``hypotheses`` samples (seed 0); an image model samples
-    ``frames`` (the ImageFrames of the same rows) instead of ``x``."""
+    ``frames`` (the ImageFrames of the same rows) instead of ``pose_2d``."""
     lifter.eval()
     if frames is not None:
         from ..models.frames import sample_frames
         pred = sample_frames(lifter, frames, hypotheses, steps, seed=0, batch_size=batch, workers=workers).mean(1)
     else:
-        pred = lifter.sample_numpy(x, hypotheses, steps, seed=0, batch_size=batch).mean(1)
+        pred = lifter.sample_numpy(pose_2d, hypotheses, steps, seed=0, batch_size=batch).mean(1)
     lifter.train()
-    return float(np.mean(mpjpe(pred * 1000, y * 1000)))
+    return float(np.mean(mpjpe(pred * 1000, pose_3d * 1000)))
 
 
 def epoch_seed(tc, epoch: int, rank: int) -> int:
@@ -236,7 +253,8 @@ def train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, inputs: tuple
 
 
 def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = False,
-          cache_dir: str | Path | None = None, arrays: dict[str, np.ndarray] | None = None,
+          cache_dir: str | Path | None = None, rows: Rows | None = None,
+          keypoints: str | Path | None = None, cameras: str | Path | None = None,
           max_iterations: int | None = None, init: str | Path | None = None,
           backbone_weights: str | Path | None = None, bandai: str | Path | None = None,
           stream: PoseStream | None = None, overwrite: bool = False,
@@ -248,12 +266,13 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     may change); without it, a folder that already holds a run (a state, a log or a
     checkpoint) is an error unless ``overwrite``, which deletes that run first. Rank 0
     holds the folder's lock (:class:`snappose3d.files.FolderLock`) for the whole run.
-    ``arrays`` (from :func:`prepare_arrays`) skips the data loading, for tests;
+    ``keypoints`` and ``cameras`` read Human3.6M from VideoPose3D's files (:func:`training_rows`);
+    ``rows`` (as :func:`training_rows` gives them) skips the data loading, for tests;
     ``max_iterations`` stops early (a smoke run) after that many iterations (optimiser updates); ``init`` is a
     checkpoint to fine-tune from (ignored when resuming, where state.pt has the weights);
     ``backbone_weights`` an official pose-HRNet state dict for an image model's backbone;
     ``bandai`` the Bandai motion folder of ``mixed`` data (default: beside ``data``);
-    ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``arrays``, for tests);
+    ``stream`` a ready :class:`PoseStream` for ``mixed`` data (with ``rows``, for tests);
     ``device`` auto, cpu, cuda or cuda:N (under torchrun a GPU run puts each process on
     ``cuda:LOCAL_RANK``). The lifter is returned on that device.
     """
@@ -269,11 +288,13 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     if resume:
         _require_state(Path(out))  # before the lock creates the folder; checked again under it
     with FolderLock(out) if rank == 0 else contextlib.nullcontext():
-        return _train(config, data, Path(out), resume, overwrite, cache_dir, arrays, max_iterations, init,
+        return _train(config, data, Path(out), resume, overwrite, cache_dir, rows, keypoints, cameras, max_iterations,
+                      init,
                       backbone_weights, bandai, stream, world, rank, dev)
 
 
-def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, arrays, max_iterations, init,
+def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, rows, keypoints, cameras,
+           max_iterations, init,
            backbone_weights, bandai, stream, world: int, rank: int, dev: torch.device) -> Lifter:
     tc = config.train
     if tc.threads > 0:
@@ -311,19 +332,19 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
 
     # The data comes after every check on the run folder and the model: those fail in seconds.
     image_frames = []
-    if arrays is None and tc.data == "images":
-        arrays, image_frames = prepare_image_arrays(config, data)
-    elif arrays is None:
-        arrays = prepare_arrays(data, cache_dir=cache_dir, input_norm=config.model.input_norm)
+    if rows is None:
+        rows, image_frames = training_rows(config, data, keypoints=keypoints, cameras=cameras, cache_dir=cache_dir)
     if stream is None and tc.data == "mixed":
         stream = mixed_stream(config, data, bandai, cache_dir)
-    train_idx, val_idx = split_validation(arrays, tc.val_frames, tc.seed)
+    train_idx, val_idx = split_validation(rows, tc.val_frames, tc.seed)
     # An image model validates on the crops of the same rows (they follow the train split's).
     val_frames = None
     if image_frames:
-        assert val_idx.min() >= arrays["n_train"]
-        val_frames = image_frames[1].subset(val_idx - arrays["n_train"])
-    x_all, y_all, frame = arrays["x"], arrays["y"], arrays["frame"]
+        n_train = len(image_frames[0])
+        assert val_idx.min() >= n_train
+        val_frames = image_frames[1].subset(val_idx - n_train)
+    pose_2d, pose_3d = lifter_arrays(rows, config.model.input_norm)
+    frame = rows.frame
 
     if rank == 0:
         for name in old_run:  # overwrite: deleted only now, once the new run has its data and model
@@ -342,20 +363,20 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
     for epoch in range(start_epoch, tc.epochs):
         rng = np.random.default_rng([tc.seed, epoch])
         phase = rng.integers(tc.frame_stride)
-        rows = train_idx[frame[train_idx] % tc.frame_stride == phase]
-        rows = rng.permutation(rows)
-        n_batches = len(rows) // tc.batch_size
+        order = train_idx[frame[train_idx] % tc.frame_stride == phase]  # this epoch's rows, in its order
+        order = rng.permutation(order)
+        n_batches = len(order) // tc.batch_size
         if stream is not None:  # drawn afresh each batch; the rows above only validate
-            rows, n_batches = rows[:0], tc.samples_per_epoch // tc.batch_size
-        flips = rng.random(len(rows)) < 0.5 if tc.flip else np.zeros(len(rows), bool)
+            order, n_batches = order[:0], tc.samples_per_epoch // tc.batch_size
+        flips = rng.random(len(order)) < 0.5 if tc.flip else np.zeros(len(order), bool)
         if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
             from ..data.images import mirrored
-            flips = mirrored(tc.seed, epoch, rows)
-        visible = hide_joints(rng, len(rows), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
+            flips = mirrored(tc.seed, epoch, order)
+        visible = hide_joints(rng, len(order), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
         gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
         lifter.train()
         t0, losses = time.time(), []
-        loader = _image_loader(image_frames[0], rows, tc, rank, per_rank, epoch, dev) if image_frames else None
+        loader = _image_loader(image_frames[0], order, tc, rank, per_rank, epoch, dev) if image_frames else None
         batches = iter(loader) if loader is not None else None
         bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
         for b in bar:
@@ -365,18 +386,18 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
                 batch = next(batches)
                 inputs = (batch["pose_2d"], batch["pose_3d"], None, batch["images"], batch["crop_joints"])
             elif stream is not None:  # every rank draws the whole batch (one stream), then takes its share
-                x, y, vis_b = stream_batch(stream, config, rng, tc.batch_size)
+                batch_2d, batch_3d, vis_b = stream_batch(stream, config, rng, tc.batch_size)
                 flip_b = rng.random(tc.batch_size) < 0.5 if tc.flip else np.zeros(tc.batch_size, bool)
                 sl = slice(rank * per_rank, (rank + 1) * per_rank)
-                x, y = flip_batch(x[sl], y[sl], flip_b[sl])
+                batch_2d, batch_3d = flip_batch(batch_2d[sl], batch_3d[sl], flip_b[sl])
                 vis_b = vis_b[sl]
                 vis_b = np.where(flip_b[sl, None], vis_b[:, list(FLIP_PERM)], vis_b)  # hidden joints swap sides too
-                inputs = (torch.from_numpy(x), torch.from_numpy(y), torch.from_numpy(vis_b))
+                inputs = (torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), torch.from_numpy(vis_b))
             else:
                 sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
-                x, y = flip_batch(x_all[rows[sl]], y_all[rows[sl]], flips[sl])
+                batch_2d, batch_3d = flip_batch(pose_2d[order[sl]], pose_3d[order[sl]], flips[sl])
                 vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
-                inputs = (torch.from_numpy(x), torch.from_numpy(y), vis)
+                inputs = (torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), vis)
             loss = train_step(model, opt, inputs, gen, dev)
             iteration += 1
             losses.append(loss.item())
@@ -388,7 +409,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
         val = float("nan")
         last_epoch = epoch == tc.epochs - 1 or (max_iterations is not None and iteration >= max_iterations)
         if rank == 0 and ((epoch + 1) % tc.val_every == 0 or last_epoch):
-            val = validate(lifter, x_all[val_idx], y_all[val_idx], tc.val_hypotheses, tc.val_steps,
+            val = validate(lifter, pose_2d[val_idx], pose_3d[val_idx], tc.val_hypotheses, tc.val_steps,
                            frames=val_frames, workers=tc.workers)
         if rank == 0:
             row = [epoch + 1, iteration, np.mean(losses) if losses else float("nan"), val,
