@@ -98,8 +98,14 @@ def load_h36m_cameras(path: str | Path) -> dict[tuple[str, str], Camera]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"Human3.6M camera file not found: {path}")
-    with path.open("rb") as fh:
-        raw = pickle.load(fh)
+    try:
+        with path.open("rb") as fh:
+            raw = pickle.load(fh)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable Human3.6M cameras.pkl ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: not a Human3.6M cameras.pkl (a {type(raw).__name__}, not a dict keyed "
+                         "(subject, camera id))")
     cams = {}
     for key, v in raw.items():
         try:

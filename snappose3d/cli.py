@@ -35,7 +35,10 @@ def _command_line() -> list[str]:
             argv += [str(v) for v in value] if isinstance(value, (list, tuple)) else [str(value)]
             continue
         name = max(param.opts, key=len)  # the long form
-        if getattr(param, "is_flag", False):
+        if getattr(param, "multiple", False):
+            for v in value or ():
+                argv += [name, str(v)]
+        elif getattr(param, "is_flag", False):
             if param.secondary_opts:
                 argv.append(name if value else max(param.secondary_opts, key=len))
             elif value:
@@ -52,7 +55,7 @@ def _data_format_options(command):
     """--data-format, --keypoints and --cameras, shared by train and evaluate."""
     for option in reversed([
         click.option("--data-format", type=click.Choice(DATA_FORMATS), default="folder", show_default=True,
-                     help="folder: --data is the Human3.6M folder (or an image dataset); videopose3d: --data is "
+                     help="folder: --data as described there; videopose3d (Human3.6M only): --data is "
                           "VideoPose3D's data_3d_h36m.npz and --keypoints its data_2d_h36m_<name>.npz."),
         click.option("--keypoints", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
                      help="videopose3d: the 2D file, e.g. data_2d_h36m_cpn_ft_h36m_dbb.npz or data_2d_h36m_gt.npz."),

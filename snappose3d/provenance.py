@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import datetime
 import hashlib
+import itertools
+import os
 import platform
 import shlex
 import subprocess
@@ -15,6 +17,7 @@ from pathlib import Path
 PACKAGES = ("snappose3d", "numpy", "torch", "onnxruntime", "diffusers", "timm", "ai-edge-litert", "opencv-python-headless",
             "mediapipe")
 HASH_LIMIT = 256 * 2 ** 20  # data files up to this size get a sha256 too; larger ones their size alone
+FOLDER_LIMIT = 10_000  # files of a data folder counted and sized
 CHUNK = 2 ** 20
 
 
@@ -34,11 +37,14 @@ def command_line(argv: list[str] | None = None) -> str:
 
 
 def describe_data(path: str | Path) -> dict:
-    """A data file (size, and sha256 up to HASH_LIMIT) or folder (file count and total size)."""
+    """A data file (size, and sha256 up to HASH_LIMIT) or folder (file count and total size;
+    a folder of more than FOLDER_LIMIT files, an image dataset, is counted that far)."""
     path = Path(path)
     if path.is_dir():
-        files = [p for p in path.rglob("*") if p.is_file()]
-        return {"path": str(path), "files": len(files), "bytes": sum(p.stat().st_size for p in files)}
+        files = list(itertools.islice((p for p in path.rglob("*") if p.is_file()), FOLDER_LIMIT + 1))
+        out = {"path": str(path), "files": min(len(files), FOLDER_LIMIT),
+               "bytes": sum(p.stat().st_size for p in files[:FOLDER_LIMIT])}
+        return {**out, "counted_up_to": FOLDER_LIMIT} if len(files) > FOLDER_LIMIT else out
     if not path.is_file():
         return {"path": str(path), "missing": True}
     size = path.stat().st_size
@@ -47,14 +53,16 @@ def describe_data(path: str | Path) -> dict:
 
 def _revision() -> dict | None:
     root = Path(__file__).resolve().parent.parent
+
+    def git(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10)
+
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                                capture_output=True, text=True, timeout=10)
+        top, commit, status = git("rev-parse", "--show-toplevel"), git("rev-parse", "HEAD"), git("status", "--porcelain")
     except (OSError, subprocess.SubprocessError):
         return None
-    if commit.returncode != 0:
-        return None  # an installed package, not a checkout
+    if top.returncode != 0 or commit.returncode != 0 or Path(top.stdout.strip()).resolve() != root:
+        return None  # an installed package, not a checkout of this project (perhaps inside another one)
     return {"commit": commit.stdout.strip(), "modified_files": len(status.stdout.splitlines())}
 
 
@@ -71,6 +79,7 @@ def record(*, models: dict[str, tuple[str | Path, dict | None]] | None = None,
             continue
     return {
         "command": command_line(argv),
+        "working_directory": os.getcwd(),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "models": {role: {"path": str(p), "sha256": sha256(p), **({"config": cfg} if cfg is not None else {})}
                    for role, (p, cfg) in (models or {}).items()},

@@ -81,8 +81,15 @@ def test_other_names_are_refused(spec):
 
 def test_each_torchrun_process_takes_the_gpu_of_its_local_rank(monkeypatch):
     monkeypatch.setenv("LOCAL_RANK", "1")
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 4)  # a machine with 4 GPUs
     assert rank_device(torch.device("cuda")) == torch.device("cuda", 1)
     assert rank_device(torch.device("cpu")) == torch.device("cpu")
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)  # each process given its own GPU by the launcher
+    assert rank_device(torch.device("cuda")) == torch.device("cuda", 0)
+    monkeypatch.setenv("LOCAL_RANK", "3")
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    with pytest.raises(ValueError, match="local rank 3 has no GPU: torch sees 2"):
+        rank_device(torch.device("cuda"))
     monkeypatch.delenv("LOCAL_RANK")
     assert rank_device(torch.device("cuda", 0)) == torch.device("cuda", 0)
 

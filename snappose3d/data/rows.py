@@ -19,7 +19,7 @@ from ..skeleton import NUM_JOINTS
 
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: no elementwise __eq__ or hash
 class Rows:
     """N rows of 17 joints in the Human3.6M order.
 
@@ -66,7 +66,9 @@ class Rows:
 
     def __getitem__(self, index) -> Rows:
         """The rows at ``index`` (a slice such as ``[::stride]``, integer positions or a bool
-        mask), every array alike."""
+        mask), every array alike; one integer gives one row, its row axis kept."""
+        if isinstance(index, (int, np.integer)):
+            index = [index]
         take = {f.name: (None if getattr(self, f.name) is None else getattr(self, f.name)[index])
                 for f in dataclasses.fields(self) if f.name != "extra"}
         return Rows(**take, extra={k: v[index] for k, v in self.extra.items()})
@@ -102,6 +104,12 @@ class Rows:
             for name, value in self.arrays().items():
                 if np.ndim(value) == 0 or len(value) != n:
                     raise ValueError(f"{name} has {len(value) if np.ndim(value) else 'no'} rows, keypoints_2d {n}")
+            for name in ("group", "frame"):
+                if np.ndim(getattr(self, name)) != 1:
+                    raise ValueError(f"{name} must have shape (N,), got {np.shape(getattr(self, name))}")
+            for name, width in (("f", 2), ("c", 2), ("k", 3), ("p", 2)):
+                if getattr(self, name) is not None:
+                    checks.array(name, getattr(self, name), (n, width))
             if (self.f is None) != (self.c is None):
                 raise ValueError("give both f and c (the intrinsics) or neither")
             if self.f is not None:

@@ -42,7 +42,10 @@ def _load_dicts(path: Path, keys: tuple[str, ...]) -> list[dict]:
         raise ValueError(f"{path}: not an npz archive of named arrays")
     with z:
         files = list(z.files)
-        out = {k: z[k] for k in keys if k in files}
+        try:
+            out = {k: z[k] for k in keys if k in files}
+        except (OSError, EOFError, ValueError, pickle.UnpicklingError, AttributeError, ImportError) as exc:
+            raise ValueError(f"{path}: its arrays cannot be read ({exc})") from exc
     missing = [k for k in keys if k not in out]
     if missing:
         raise ValueError(f"{path}: no {missing[0]!r} in it (keys: {', '.join(files) or 'none'})")

@@ -13,12 +13,14 @@ DEVICE_CHOICES = "auto, cpu, cuda or cuda:N"
 
 def resolve_device(spec: str | torch.device = "auto") -> torch.device:
     """``auto`` (a GPU when torch sees one, else the CPU), ``cpu``, ``cuda`` or ``cuda:N`` as a
-    torch device; a CUDA device that is not there, or any other name, is a ValueError."""
+    torch device, a GPU always with its index (``cuda`` is the current GPU, as
+    ``torch.cuda.set_device`` needs); a CUDA device that is not there, or any other name, is
+    a ValueError."""
     if isinstance(spec, torch.device):
         spec = str(spec)
     name = str(spec).strip().lower()
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        name = "cuda" if torch.cuda.is_available() else "cpu"
     if name == "cpu":
         return torch.device("cpu")
     kind, _, index = name.partition(":")
@@ -29,7 +31,7 @@ def resolve_device(spec: str | torch.device = "auto") -> torch.device:
                          "use --device cpu or auto")
     if index and int(index) >= torch.cuda.device_count():
         raise ValueError(f"device {spec!r}: there is no GPU {index} (torch sees {torch.cuda.device_count()})")
-    return torch.device(name)
+    return torch.device("cuda", int(index) if index else torch.cuda.current_device())
 
 
 def rank_device(device: torch.device) -> torch.device:
@@ -37,7 +39,13 @@ def rank_device(device: torch.device) -> torch.device:
     stays the CPU."""
     if device.type != "cuda" or "LOCAL_RANK" not in os.environ:
         return device
-    return torch.device("cuda", int(os.environ["LOCAL_RANK"]))
+    local, count = int(os.environ["LOCAL_RANK"]), torch.cuda.device_count()
+    if count == 1:  # a launcher that gives each process its own GPU (CUDA_VISIBLE_DEVICES): it is GPU 0
+        return torch.device("cuda", 0)
+    if local >= count:
+        raise ValueError(f"local rank {local} has no GPU: torch sees {count}; start at most {count} processes "
+                         "a machine")
+    return torch.device("cuda", local)
 
 
 def to_device(t: torch.Tensor, device: torch.device) -> torch.Tensor:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import datetime
 import io
 import json
 import os
@@ -52,6 +53,7 @@ LOG_FIELDS = ("epoch", "iteration", "loss", "val_mpjpe_mm", "lr", "samples_per_s
 RUN_FILES = ("state.pt", "log.csv", "last.safetensors", "best.safetensors")
 # The settings a resumed run may change (a longer run, another machine); any other is an error.
 RESUMABLE_CHANGES = ("train.epochs", "train.threads", "train.workers")
+DDP_TIMEOUT = datetime.timedelta(hours=1)
 
 
 def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | None = None,
@@ -281,21 +283,22 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     world = int(os.environ.get("WORLD_SIZE", "1"))
     dev = rank_device(resolve_device(device)) if world > 1 else resolve_device(device)
     if dev.type == "cuda":
-        torch.cuda.set_device(dev)  # NCCL and the barrier at the end use the current device
+        torch.cuda.set_device(dev)  # NCCL and the barriers use the current device
     if world > 1 and not dist.is_initialized():
-        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo")
+        # Rank 0 validates and saves alone at the end of each epoch while the others wait at
+        # a barrier: a timeout that outlasts an image model's validation and a large state.
+        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo", timeout=DDP_TIMEOUT)
     rank = dist.get_rank() if world > 1 else 0
     if resume:
         _require_state(Path(out))  # before the lock creates the folder; checked again under it
     with FolderLock(out) if rank == 0 else contextlib.nullcontext():
-        return _train(config, data, Path(out), resume, overwrite, cache_dir, rows, keypoints, cameras, max_iterations,
-                      init,
-                      backbone_weights, bandai, stream, world, rank, dev)
+        return _train(config, data, Path(out), resume, overwrite, cache_dir, rows, keypoints, cameras,
+                      max_iterations, init, backbone_weights, bandai, stream, world, rank, dev)
 
 
 def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, rows, keypoints, cameras,
-           max_iterations, init,
-           backbone_weights, bandai, stream, world: int, rank: int, dev: torch.device) -> Lifter:
+           max_iterations, init, backbone_weights, bandai, stream, world: int, rank: int,
+           dev: torch.device) -> Lifter:
     tc = config.train
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
@@ -428,6 +431,8 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
                                              "config": config.to_dict()})
             print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
                   f"({row[5]:.0f} samples/s)", flush=True)
+        if world > 1:
+            dist.barrier()  # the others wait here, not inside the next epoch's first all-reduce
         if last_epoch:
             break
     if world > 1:
