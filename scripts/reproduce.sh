@@ -92,3 +92,19 @@ if [ "${ABLATION:-0}" = 1 ]; then
     cp runs/synthetic_$v/log.csv docs/results/synthetic_$v/train_log.csv
   done
 fi
+# E: the paper's protocol from VideoPose3D's files (VP3D=1): write them from the mocap (gt 2D,
+# and detector-like 2D with scores), train the `cpu` config on S1, S5, S6, S7, S8 from the
+# noisy 2D (about 50 min on one thread), score it on S9 and S11 (every 100th frame, H = 20,
+# K = 2) with the noisy and with the ground-truth 2D. A researcher with the real files gives
+# --data data_3d_h36m.npz --keypoints data_2d_h36m_cpn_ft_h36m_dbb.npz instead.
+if [ "${VP3D:-0}" = 1 ]; then
+  python scripts/videopose3d_from_mocap.py --data "$DATA/h36m" --out runs/vp3d --detector-noise
+  snappose3d train --config cpu --data-format videopose3d --data runs/vp3d/data_3d_h36m.npz \
+    --keypoints runs/vp3d/data_2d_h36m_noisy.npz --cameras "$DATA/h36m/cameras.pkl" --out runs/vp3d_cpu
+  for kp in noisy gt; do
+    snappose3d evaluate --checkpoint runs/vp3d_cpu/best.safetensors --dataset h36m --data-format videopose3d \
+      --data runs/vp3d/data_3d_h36m.npz --keypoints runs/vp3d/data_2d_h36m_$kp.npz --cameras "$DATA/h36m/cameras.pkl" \
+      --stride 100 -K 2 --out docs/results/videopose3d_$kp
+  done
+  cp runs/vp3d_cpu/log.csv docs/results/videopose3d_noisy/train_log.csv
+fi

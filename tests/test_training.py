@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from click.testing import CliRunner
 from safetensors.torch import load_file
@@ -215,3 +216,31 @@ def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
     rows = list(csv.DictReader((tmp_path / "straight" / "log.csv").open()))
     assert [int(r["iteration"]) for r in rows] == [3, 6]  # 96 samples an epoch, batch 32
     assert load_lifter(tmp_path / "straight" / "last.safetensors").config.model.input_norm == "crop"
+
+
+def test_h36m_toolbox_files_validate_on_s8_second_subactions_of_the_train_split(tmp_path):
+    # H36M-Toolbox's own files hold S1, S5, S6, S7, S8 in h36m_train.pkl and the test subjects
+    # in h36m_validation.pkl: with val_split = train_split the run holds out the train split's
+    # S8 subaction-2 records, as it does for the mocap, and never reads the test subjects.
+    import pickle
+
+    from snappose3d.training.trainer import split_validation, training_rows
+
+    rows = synthetic_rows(8)
+    by_hand = [("S1", 1), ("S1", 2), ("S8", 1), ("S8", 2), ("S8", 2), ("S5", 2), ("S8", 1), ("S8", 2)]
+    records = [{"image": f"{i}.jpg", "joints_2d": rows.keypoints_2d[i], "joints_3d_camera": rows.pose_3d[i] * 1000 + [0, 0, 5000],
+                "width": 1000, "height": 1000, "subject": int(s[1:]), "subaction": sub, "action": 2}
+               for i, (s, sub) in enumerate(by_hand)]
+    (tmp_path / "annot").mkdir()
+    (tmp_path / "annot" / "h36m_train.pkl").write_bytes(pickle.dumps(records))
+    cfg = Config("toolbox", ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1),
+                 TrainConfig(data="images", val_split="train", val_frames=10))
+    got, frames = training_rows(cfg, tmp_path)
+    assert frames == [] and got.extra["validation"].tolist() == [False, False, False, True, True, False, False, True]
+    train, val = split_validation(got, 10, seed=0)
+    assert val.tolist() == [3, 4, 7] and train.tolist() == [0, 1, 2, 5, 6]
+    for r in records:
+        r.pop("subject")
+    (tmp_path / "annot" / "h36m_train.pkl").write_bytes(pickle.dumps(records))
+    with pytest.raises(ValueError, match="has none"):
+        training_rows(cfg, tmp_path)

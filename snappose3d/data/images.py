@@ -66,7 +66,8 @@ def image_size(path: str | Path) -> tuple[int, int]:
 def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str, np.ndarray]:
     """The annotations of ``split`` as arrays: ``image`` (N,) paths, ``k2d`` (N, 17, 2)
     pixels, ``p3d`` (N, 17, 3) root-relative camera metres, ``root`` (N, 3) camera metres,
-    ``wh`` (N, 2) image sizes (NaN where the records do not give them)."""
+    ``wh`` (N, 2) image sizes (NaN where the records do not give them), ``action``,
+    ``subject`` ('S9'; '' where not given) and ``subaction`` (0 where not given)."""
     path = annotation_path(root, split)
     if not path.is_file():
         raise FileNotFoundError(f"annotation file not found: {path}")
@@ -77,7 +78,7 @@ def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str
     if not isinstance(records, list) or not records:
         raise ValueError(f"{path}: expected a non-empty list of per-image dicts")
     need = LAYOUTS[layout].num_joints
-    k2d, cam3d, wh, names, actions = [], [], [], [], []
+    k2d, cam3d, wh, names, actions, subjects, subactions = [], [], [], [], [], [], []
     for i, r in enumerate(records):
         try:
             j2 = np.asarray(r["joints_2d"], np.float64)
@@ -101,10 +102,14 @@ def load_records(root: str | Path, split: str, layout: str = "h36m") -> dict[str
         cam3d.append(j3)
         wh.append((r.get("width", np.nan), r.get("height", np.nan)))
         actions.append(_action_name(r.get("action")))
+        subjects.append(f"S{int(r['subject'])}" if isinstance(r.get("subject"), (int, np.integer)) else
+                        str(r.get("subject", "")))
+        subactions.append(int(r.get("subaction", 0)))
     k2d = convert(np.stack(k2d), layout)
     xc = convert(np.stack(cam3d), layout) / 1000.0
     return {"image": np.array(names), "k2d": k2d, "p3d": xc - xc[:, :1], "root": xc[:, 0],
-            "wh": np.asarray(wh, np.float64), "action": np.array(actions)}
+            "wh": np.asarray(wh, np.float64), "action": np.array(actions), "subject": np.array(subjects),
+            "subaction": np.array(subactions, dtype=np.int64)}
 
 
 def _action_name(action) -> str:
@@ -166,10 +171,11 @@ class ImageFrames(torch.utils.data.Dataset):
 
     def to_rows(self) -> Rows:
         """The checked :class:`Rows` of this dataset without images (``group`` the action,
-        ``frame`` the position in the split)."""
+        ``frame`` the position in the split; ``subject`` and ``subaction`` in ``extra``)."""
         r = self.records
+        extra = {"subject": r["subject"][self.rows], "subaction": r["subaction"][self.rows]}
         return Rows(r["k2d"][self.rows], r["p3d"][self.rows], self.sizes(self.rows), r["action"][self.rows],
-                    self.rows).check(f"{self.root} ({len(self.rows)} rows)")
+                    self.rows, extra=extra).check(f"{self.root} ({len(self.rows)} rows)")
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         row = int(self.rows[i])

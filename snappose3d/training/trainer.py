@@ -68,7 +68,10 @@ def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | N
     ``data_3d_h36m.npz``, ``keypoints`` a ``data_2d_h36m_<name>.npz`` (a detector's 2D, e.g.
     CPN's, or the ground truth's) and ``cameras`` the ``cameras.pkl`` (default: beside
     ``data``). "images" reads an image dataset's train then validation split, the latter
-    marked ``extra["validation"]``.
+    marked ``extra["validation"]``; with ``train.val_split`` equal to ``train.train_split``
+    (H36M-Toolbox's own files, whose other split holds the test subjects) the validation
+    rows are the train split's S8 subaction-2 records instead. Either way an image row's
+    ``frame`` is its position in its split's ImageFrames.
     """
     tc = config.train
     if keypoints is not None:
@@ -85,9 +88,19 @@ def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | N
         frames = [ImageFrames(data, tc.train_split, tc.layout, crop_size=m.image_size, images=m.uses_image,
                               flip=tc.flip, seed=tc.seed),
                   ImageFrames(data, tc.val_split, tc.layout, crop_size=m.image_size, images=m.uses_image)]
-        parts = [f.to_rows() for f in frames]
-        parts = [p.replace(extra={**p.extra, "validation": np.full(len(p), held)}) for p, held in zip(parts, (False, True))]
-        return Rows.concatenate(parts), frames if m.uses_image else []
+        train = frames[0].to_rows()
+        if tc.val_split == tc.train_split:
+            held = (train.extra["subject"] == VAL_SUBJECT) & (train.extra["subaction"] == 2)
+            if not held.any():
+                raise ValueError(f"train.val_split = train.train_split = {tc.train_split!r} validates on that split's "
+                                 f"{VAL_SUBJECT} subaction-2 records, and it has none (records need 'subject' and "
+                                 "'subaction')")
+            rows = train.replace(extra={**train.extra, "validation": held})
+        else:
+            parts = [train, frames[1].to_rows()]
+            rows = Rows.concatenate([p.replace(extra={**p.extra, "validation": np.full(len(p), held)})
+                                     for p, held in zip(parts, (False, True))])
+        return rows, frames if m.uses_image else []
     rows = H36MMocap(data, subjects=TRAIN_SUBJECTS, cache_dir=cache_dir, progress=True).views(TRAIN_SUBJECTS)
     return rows.check(f"h36m {data}"), []  # the checks lift makes, for training alike
 
@@ -341,11 +354,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
         stream = mixed_stream(config, data, bandai, cache_dir)
     train_idx, val_idx = split_validation(rows, tc.val_frames, tc.seed)
     # An image model validates on the crops of the same rows (they follow the train split's).
-    val_frames = None
-    if image_frames:
-        n_train = len(image_frames[0])
-        assert val_idx.min() >= n_train
-        val_frames = image_frames[1].subset(val_idx - n_train)
+    val_frames = image_frames[1].subset(rows.frame[val_idx]) if image_frames else None
     pose_2d, pose_3d = lifter_arrays(rows, config.model.input_norm)
     frame = rows.frame
 
