@@ -133,10 +133,10 @@ INPUT_NORMS = ("screen", "person", "rays", "crop")
 ASSUMED_FOV_DEG = 60.0
 
 
-def assumed_intrinsics(wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def assumed_intrinsics(image_size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(..., 2) image sizes -> focal lengths (..., 2) and principal points (..., 2), px, of a
     centred pinhole with ``ASSUMED_FOV_DEG`` along the longer side."""
-    wh = np.asarray(wh, dtype=np.float64)
+    wh = np.asarray(image_size, dtype=np.float64)
     focal = wh.max(-1, keepdims=True) / 2 / np.tan(np.radians(ASSUMED_FOV_DEG) / 2)
     return np.broadcast_to(focal, wh.shape).copy(), wh / 2
 
@@ -218,16 +218,16 @@ def _rays(k2d: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], -1)
 
 
-def view_rotation(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+def view_rotation(keypoints_2d: np.ndarray, image_size: np.ndarray, mode: str, visible: np.ndarray | None = None,
                   f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
     """(N, 3, 3) rotations from the camera frame into the lifter's frame: for ``crop`` the
     virtual camera that looks at the centre of the person's box (a 3D point ``X`` becomes
     ``X @ Q.T``; an output ``Y`` goes back as ``Y @ Q``), the identity for the other modes."""
-    k2d = np.asarray(k2d, dtype=np.float64)
+    k2d = np.asarray(keypoints_2d, dtype=np.float64)
     n = len(k2d)
     if mode != "crop":
         return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (n, 2))
+    wh = np.broadcast_to(np.asarray(image_size, dtype=np.float64), (n, 2))
     vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
     f, c = _intrinsics(wh, f, c)
     centre, _ = _person_box(np.where(vis[..., None], k2d, 0.0), vis)
@@ -236,19 +236,19 @@ def view_rotation(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarra
     return rotation_between(d, np.broadcast_to([0.0, 0.0, 1.0], (n, 3)))
 
 
-def lifter_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+def lifter_inputs(keypoints_2d: np.ndarray, image_size: np.ndarray, mode: str, visible: np.ndarray | None = None,
                   f: np.ndarray | None = None, c: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(N, J, 2) px -> the (N, J, 2) lifter input by ``mode`` (``INPUT_NORMS``) and the
     (N, 3, 3) :func:`view_rotation` Q of the lifter's frame, computed once for both.
 
-    ``wh`` (N, 2) image sizes; ``visible`` (N, J) bool (hidden joints take no part in the
+    ``image_size`` (N, 2) px; ``visible`` (N, J) bool (hidden joints take no part in the
     person box and come out as 0); ``f``, ``c`` (N, 2) px intrinsics for ``rays`` and
     ``crop`` (None: :func:`assumed_intrinsics`). Returns new float64 arrays.
     """
     if mode not in INPUT_NORMS:
         raise ValueError(f"unknown input normalisation {mode!r}; known: {', '.join(INPUT_NORMS)}")
-    k2d = np.asarray(k2d, dtype=np.float64)
-    wh = np.broadcast_to(np.asarray(wh, dtype=np.float64), (len(k2d), 2))
+    k2d = np.asarray(keypoints_2d, dtype=np.float64)
+    wh = np.broadcast_to(np.asarray(image_size, dtype=np.float64), (len(k2d), 2))
     vis = np.ones(k2d.shape[:2], bool) if visible is None else np.asarray(visible, bool)
     k = np.where(vis[..., None], k2d, 0.0)
     q = view_rotation(k, wh, mode, vis, f, c)
@@ -265,10 +265,10 @@ def lifter_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarra
     return np.where(vis[..., None], out, 0.0), q
 
 
-def normalize_inputs(k2d: np.ndarray, wh: np.ndarray, mode: str, visible: np.ndarray | None = None,
+def normalize_inputs(keypoints_2d: np.ndarray, image_size: np.ndarray, mode: str, visible: np.ndarray | None = None,
                      f: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
     """The lifter input of :func:`lifter_inputs` alone, (N, J, 2)."""
-    return lifter_inputs(k2d, wh, mode, visible, f, c)[0]
+    return lifter_inputs(keypoints_2d, image_size, mode, visible, f, c)[0]
 
 
 def rotate_rows(points: np.ndarray, rotation: np.ndarray) -> np.ndarray:
