@@ -75,7 +75,7 @@ if [ "${BENCH:-0}" = 1 ]; then
 fi
 # D: the image-branch ablation on synthetic renders (ABLATION=1): render (about 4 min), train
 # pose only, context only and both side by side on one thread each (the image models about
-# 60 to 80 min), score each on the rendered S9/S11 test split, H = K = 20.
+# 40 min on 2 cores), score each on the rendered S9/S11 test split, H = K = 20.
 if [ "${ABLATION:-0}" = 1 ]; then
   SYN=${SYN:-runs/synthetic_data}
   snappose3d render-synthetic --data "$DATA/h36m" --out "$SYN" --split train --subjects S1,S5,S6,S7 --stride 64
