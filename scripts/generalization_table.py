@@ -91,7 +91,7 @@ def main() -> None:
     for key in opts.sets:
         dataset, path, stride = SETS[key]
         stride = opts.h36m_stride if key == "d" else stride
-        rows, report = load_rows(dataset, path, stride)
+        rows, report, _ = load_rows(dataset, path, stride)
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
             res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin)

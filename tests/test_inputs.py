@@ -228,7 +228,7 @@ def test_fuzz_evaluate_npz(tmp_path, n, wh, k_scale, seq_len, extra):
         arrays["visible"] = np.ones((n, 17))
     path = _npz(tmp_path, **arrays)
     try:
-        rows, _ = load_rows("npz", path)
+        rows, _, _ = load_rows("npz", path)
     except ValueError as exc:
         assert str(path) in str(exc)
         return

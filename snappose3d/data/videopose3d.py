@@ -89,7 +89,13 @@ def _keypoints(k: object, layout: str, frames: int, path: Path, where: str) -> t
     return convert(a[..., :2], layout), score
 
 
-def load_videopose3d(path_3d: str | Path, path_2d: str | Path, cameras: str | Path | dict[tuple[str, str], Camera],
+def camera_file(path_3d: str | Path, cameras: str | Path | None = None) -> Path:
+    """The ``cameras.pkl`` that goes with a 3D file: ``cameras`` if given, else the one beside it."""
+    return Path(cameras) if cameras is not None else Path(path_3d).parent / "cameras.pkl"
+
+
+def load_videopose3d(path_3d: str | Path, path_2d: str | Path,
+                     cameras: str | Path | dict[tuple[str, str], Camera] | None = None,
                      subjects: list[str] | tuple[str, ...] | None = None) -> Rows:
     """Every frame of every (subject, action, camera) of ``subjects`` (None: all of the 3D file)
     as :class:`Rows` like :meth:`H36MMocap.views` gives, in the files' subject and action order
@@ -98,11 +104,13 @@ def load_videopose3d(path_3d: str | Path, path_2d: str | Path, cameras: str | Pa
     the action (a key of ``h36m.ACTIONS``), ``frame`` 0-based in the file's sequence; in
     ``extra`` ``root_camera`` (N, 3) m, ``subject``, ``seq`` (the file's action name, e.g.
     'Directions 1'), ``camera`` (id) and, where the 2D has a third channel, ``score`` (N, 17).
-    ``cameras`` is the path of ``cameras.pkl`` or its dict from
+    ``cameras`` is the path of ``cameras.pkl`` (None: :func:`camera_file`) or its dict from
     :func:`snappose3d.camera.load_h36m_cameras`. Every action of the 3D file must be in the
     2D file; 2D actions without 3D are left out.
     """
     path_3d, path_2d = Path(path_3d), Path(path_2d)
+    if not isinstance(cameras, dict):
+        cameras = camera_file(path_3d, cameras)
     cams = load_h36m_cameras(cameras) if isinstance(cameras, (str, Path)) else cameras
     cam_source = str(cameras) if isinstance(cameras, (str, Path)) else "the cameras given"
     (pos3d,) = _load_dicts(path_3d, ("positions_3d",))

@@ -57,23 +57,26 @@ def image_rows(data: str | Path, split: str, layout: str, stride: int = 1) -> tu
 
 def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, split: str = "test",
               layout: str = "h36m", keypoints: str | Path | None = None,
-              cameras: str | Path | None = None) -> tuple[Rows, dict]:
-    """The checked :class:`Rows` of a dataset (every ``stride``-th) and a report of what was
-    loaded. ``keypoints`` (with ``dataset`` "h36m") reads Human3.6M from VideoPose3D's files
-    instead of the mocap folder: ``data`` is then ``data_3d_h36m.npz``, ``keypoints`` a
+              cameras: str | Path | None = None) -> tuple[Rows, dict, ImageFrames | None]:
+    """The checked :class:`Rows` of a dataset (every ``stride``-th), a report of what was
+    loaded and, for ``images``, the :class:`~snappose3d.data.images.ImageFrames` of the same
+    rows (None for the other datasets), which an image model samples from. ``keypoints``
+    (with ``dataset`` "h36m") reads Human3.6M from VideoPose3D's files instead of the mocap
+    folder: ``data`` is then ``data_3d_h36m.npz``, ``keypoints`` a
     ``data_2d_h36m_<name>.npz`` (a detector's 2D or the ground truth's) and ``cameras`` the
     ``cameras.pkl`` (default: beside ``data``); the test subjects S9 and S11, every frame."""
     data = Path(data)
+    frames = None
     if keypoints is not None and dataset != "h36m":
         raise ValueError(f"VideoPose3D files (--keypoints) hold Human3.6M: use them with --dataset h36m, not {dataset}")
     if keypoints is not None:
-        from ..data.videopose3d import load_videopose3d
-        cameras = Path(cameras) if cameras is not None else data.parent / "cameras.pkl"
+        from ..data.videopose3d import camera_file, load_videopose3d
+        cameras = camera_file(data, cameras)
         rows = load_videopose3d(data, keypoints, cameras, subjects=TEST_SUBJECTS)[::stride]
         report = {"stride": stride, "format": "videopose3d", "input_2d": f"{Path(keypoints).name} (every frame of "
                   f"{', '.join(TEST_SUBJECTS)}, all 4 cameras)", "cameras": str(cameras)}
     elif dataset == "images":
-        rows, _ = image_rows(data, split, layout, stride)
+        rows, frames = image_rows(data, split, layout, stride)
         report = {"split": split, "layout": layout, "stride": stride, "input_2d": "ground truth 2D of the records"}
     elif dataset in ("h36m", "h36ma"):
         mocap = H36MMocap(data, subjects=TEST_SUBJECTS, cache_dir=cache_dir, progress=True)
@@ -111,7 +114,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
         raise ValueError(f"{data}: no frames to evaluate")
     rows.check(f"{dataset} {data}")  # the checks lift makes, for scoring alike
     report["frames"] = len(rows)
-    return rows, report
+    return rows, report, frames
 
 
 def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,

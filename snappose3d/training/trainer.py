@@ -35,7 +35,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
-from ..camera import lifter_inputs, rotate_rows
+from ..camera import rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.rows import Rows
 from ..data.synthesis import PoseStream
@@ -79,7 +79,6 @@ def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | N
             raise ValueError(f"VideoPose3D files (--keypoints) give 2D/3D rows: train.data must be 'mocap', "
                              f"not {tc.data!r}")
         from ..data.videopose3d import load_videopose3d
-        cameras = Path(cameras) if cameras is not None else Path(data).parent / "cameras.pkl"
         return load_videopose3d(data, keypoints, cameras, subjects=TRAIN_SUBJECTS), []
     if tc.data == "images":
         from ..data.images import ImageFrames
@@ -146,9 +145,9 @@ def stream_batch(stream: PoseStream, config: Config, rng: np.random.Generator, n
     s = stream.sample(rng, n)
     dropped = s.visible & hide_joints(rng, n, config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
     visible = np.where(((~dropped).sum(1) > tc.hide_max_joints)[:, None], s.visible, dropped)
-    pose_2d, q = lifter_inputs(s.keypoints_2d, s.image_size, config.model.input_norm, visible, s.f, s.c)
-    pose_3d = rotate_rows(s.pose_3d, np.swapaxes(q, 1, 2))
-    return pose_2d.astype(np.float32), pose_3d.astype(np.float32), visible
+    rows = Rows(s.keypoints_2d, s.pose_3d, s.image_size, np.full(n, "stream"), np.arange(n), f=s.f, c=s.c,
+                visible=visible)
+    return (*lifter_arrays(rows, config.model.input_norm), visible)
 
 
 def split_validation(rows: Rows, val_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
