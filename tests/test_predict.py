@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from snappose3d.cli import main
-from snappose3d.inference.detect import BlazePoseDetector, KeypointFile, Person, Tracker
+from snappose3d.inference.detect import BlazePoseDetector, KeypointFile
 from snappose3d.inference.predict import SCHEMA_PATH
 from snappose3d.skeleton import JOINT_NAMES
 
@@ -59,24 +59,6 @@ def test_both_people_found_with_joints_in_their_boxes(detector):
         seen = person.scores >= 0.5
         assert seen.sum() >= 12
         assert _inside(person.keypoints[seen], box).all()
-
-
-def _person(box) -> Person:
-    return Person(np.zeros((17, 2)), np.ones(17), box)
-
-
-def test_tracker_follows_boxes_not_list_order():
-    tracker = Tracker()
-    left, right = (0, 0, 10, 20), (30, 0, 40, 20)
-    first = tracker([_person(right), _person(left)], 0, "v:0")
-    assert [p.track for p in first] == [0, 1] and first[0].box == left  # numbered left to right
-    # They cross: the detector lists them in another order and they moved by 2 px.
-    moved = tracker([_person((2, 0, 12, 20)), _person((28, 0, 38, 20))], 1, "v:1")
-    assert [(p.track, p.box[0]) for p in moved] == [(0, 2), (1, 28)]
-    # A newcomer far from both gets the next number; a gap in the frames starts afresh.
-    assert [p.track for p in tracker([_person((100, 0, 110, 20)), _person((28, 0, 38, 20))], 2, "v:2")] == [1, 2]
-    assert [p.track for p in tracker([_person((28, 0, 38, 20))], 5, "v:5")] == [0]
-    assert [p.track for p in tracker([_person(left)], 6, "photo.jpg")] == [0]
 
 
 def test_tracks_stay_on_their_person_through_a_video(detector):

@@ -9,3 +9,6 @@ K = 2 is ten times faster. ``snappose3d evaluate`` keeps the paper's K = 20 as i
 DEFAULT_HYPOTHESES = 20
 DEFAULT_STEPS = 2
 FALLBACK_FPS = 25.0  # the frame rate of a video whose container does not say (its mp4, viewer, motion files)
+# People looked at in a frame by default: more than a street scene or a team holds; a crowd
+# beyond it is counted (the detector's ``dropped``) and said.
+DEFAULT_MAX_PEOPLE = 20

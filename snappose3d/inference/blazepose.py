@@ -38,7 +38,7 @@ SCORE_CLIP = 100.0  # logits are clipped to +-this before the sigmoid
 NMS_MIN_IOU = 0.3  # weighted NMS merges boxes overlapping the best one by more than this
 # ROI (pose_detection_to_roi): centred on the hip centre, turned so the hip -> scale point
 # vector points up, its side twice that vector's length, enlarged by ROI_SCALE.
-HIP_CENTRE, BODY_SCALE_POINT = 0, 1
+HIP_CENTRE, BODY_SCALE_POINT, SHOULDER_CENTRE = 0, 1, 2
 ROI_TARGET_ANGLE = np.pi / 2
 ROI_SCALE = 1.25
 # Landmark model (pose_landmark_by_roi_cpu): the ROI cropped to a square, edges replicated.
@@ -112,6 +112,10 @@ class BlazePose:
         """Every person the detector finds (at most ``max_people``), best score first: the
         ROI the landmark model needs, and the detection score. ``region``: search this
         square of the image only (default: the whole image, as MediaPipe)."""
+        return [(roi, score) for roi, score, _ in self._detections(image_rgb, region)]
+
+    def _detections(self, image_rgb: np.ndarray, region: Roi | None) -> list[tuple[Roi, float, np.ndarray]]:
+        """:meth:`detect`, each with its (4, 2) keypoints px (DETECTOR_KEYPOINTS' order)."""
         image = _checked(image_rgb)
         h, w = image.shape[:2]
         # Letterboxing is a crop of the square around the whole image, black outside it;
@@ -132,7 +136,8 @@ class BlazePose:
         keep = (scores >= self.min_confidence) & (half >= 0).all(1)  # NaN or negative sizes dropped
         people = []
         for _, points, score in _weighted_nms(rects[keep], kps[keep], scores[keep])[:self.max_people]:
-            people.append((_roi_from(*_project(points[[HIP_CENTRE, BODY_SCALE_POINT]], frame)), score))
+            px = _project(points, frame)
+            people.append((_roi_from(px[HIP_CENTRE], px[BODY_SCALE_POINT]), score, px))
         return people
 
     def landmarks(self, image_rgb: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
@@ -161,11 +166,17 @@ class BlazePose:
     def align(self, image_rgb: np.ndarray, box: np.ndarray) -> Roi | None:
         """The landmark ROI of the person in ``box`` (x0, y0, x1, y1 px, from another person
         detector): the best detection in the square of side REGION_MARGIN x the box's longer
-        side around it whose hip centre lies in the box; None if there is none."""
+        side around it whose shoulder centre lies in the box; None if there is none.
+
+        The shoulders, not the hips: for a person cut by the image's edge the detector puts
+        the hip centre where it would be, outside the image and the box, and the ROI then
+        holds the whole body as the landmark model expects; a square on the box alone would
+        squeeze the body into the part in view (hips on the chest, legs invented below)."""
         x0, y0, x1, y1 = (float(v) for v in box[:4])
         region = Roi(((x0 + x1) / 2, (y0 + y1) / 2), REGION_MARGIN * max(x1 - x0, y1 - y0, 1.0), 0.0)
-        for roi, _ in self.detect(image_rgb, region):
-            if x0 <= roi.centre[0] <= x1 and y0 <= roi.centre[1] <= y1:
+        for roi, _, points in self._detections(image_rgb, region):
+            x, y = points[SHOULDER_CENTRE]
+            if x0 <= x <= x1 and y0 <= y <= y1:
                 return roi
         return None
 

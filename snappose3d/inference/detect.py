@@ -21,19 +21,22 @@ import numpy as np
 
 from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
+from . import DEFAULT_MAX_PEOPLE
+from .tracking import TRACK_MIN_IOU, Tracker, iou as _iou
 
 if TYPE_CHECKING:
     from .blazepose import Roi
 
-# People of consecutive video frames are the same person when their boxes overlap this much.
-TRACK_MIN_IOU = 0.3
-# A person the detector misses keeps their track number if found again within this many frames.
-TRACK_MEMORY = 10
 # BlazePose detections looked at when aligning a person in the region around their box: a more
 # prominent neighbour may score first there.
 ALIGN_CANDIDATES = 4
 # Two detections are one person when their pelvises lie within this fraction of the box height.
 SAME_PERSON = 0.1
+# A video is tiled for people too small for one pass every this many frames; people found
+# then are followed by their landmarks in between (a third of a second at 30 fps).
+TILE_EVERY = 10
+# A person the box detector misses is followed by their landmarks alone for this many frames.
+CARRY_FRAMES = 5
 # The keypoint layout of a file that names none, by its number of keypoints.
 DEFAULT_FILE_LAYOUTS = {17: "coco", 33: "mediapipe"}
 
@@ -44,9 +47,12 @@ class Person:
     scores: np.ndarray  # (17,) visibility in [0, 1]; derived joints take their sources' minimum
     box: tuple[float, float, float, float]  # x0, y0, x1, y1 px around the keypoints scoring > 0
     track: int | None = None  # the same number for the same person across a video's frames
+    score: float = 1.0  # the detector's confidence that this is a person, in [0, 1]
 
 
 class Detector(Protocol):
+    dropped: int  # people of the last frame beyond the detector's limit, not returned
+
     def __call__(self, image_rgb: np.ndarray, index: int, name: str) -> list[Person]: ...
 
 
@@ -70,55 +76,75 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
 
 
 class BlazePoseDetector:
-    """Every person of a frame: YOLOX-Nano finds them in one pass (:mod:`.yolox`), then
-    BlazePose (MediaPipe's detector and full landmark model, run by LiteRT; see
-    :mod:`.blazepose`) gives each person's landmarks in a rotated square around them.
+    """Every person of a frame: YOLOX-Nano finds them (:mod:`.yolox`; on a large frame also
+    in tiles of it), then BlazePose (MediaPipe's detector and full landmark model, run by
+    LiteRT; see :mod:`.blazepose`) gives each person's landmarks in a rotated square around them.
 
     The square comes, as in MediaPipe's video mode, from the person's own landmarks in the
-    previous frame of a video when their box there overlaps this one (IoU >= TRACK_MIN_IOU);
-    otherwise BlazePose's detector aligns the person in the region around their box (or, if
-    it finds no hip centre there, the square is upright on the box). People whose landmark
-    model pose flag is not above ``min_confidence`` are dropped, as MediaPipe drops them.
-    People keep their ``track`` number across a video's frames (:class:`Tracker`). There is
-    no smoothing: each frame's landmarks are the model's for that frame.
+    previous frame of a video: for the box that overlaps their last box (IoU >= TRACK_MIN_IOU),
+    which may then be as unsure as ``yolox.LOW_SCORE`` (hysteresis), or, when no box does,
+    from the landmarks alone (the person is kept only while the landmark model still finds
+    them there, for at most CARRY_FRAMES). Otherwise BlazePose's detector aligns the person
+    in the region around their box (or, if it finds no one there, the square is upright on
+    the box). People whose landmark model pose flag is not above ``min_confidence`` are
+    dropped, as MediaPipe drops them. Joints outside the image are given score 0: their
+    position is the model's guess. A video is tiled every TILE_EVERY frames (people found
+    in a tile are then followed by their landmarks); an image always. Boxes beyond
+    ``max_people`` are counted in :attr:`dropped`. People keep their ``track`` number
+    across a video's frames (:class:`Tracker`). There is no smoothing.
     """
 
-    def __init__(self, max_people: int = 4, min_confidence: float = 0.5, threads: int = 0):
+    def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
+                 tile: bool = True):
         from .blazepose import BlazePose
-        from .yolox import PersonBoxes
+        from .yolox import LOW_SCORE, PersonBoxes
 
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
             self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
-        self._boxes = PersonBoxes(threads)
-        self.max_people, self.min_confidence = max_people, min_confidence
+        self._boxes = PersonBoxes(threads, min_score=LOW_SCORE)
+        self.max_people, self.min_confidence, self.tile = max_people, min_confidence, tile
+        self.dropped = 0  # confident boxes of the last frame beyond max_people: not looked at
         self._tracks = Tracker()
-        self._rois: list[tuple[tuple[float, ...], Roi]] = []  # the last frame's (box, next ROI)
+        self._last: list[_Followed] = []  # the last frame's people, to follow into the next
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
         from .blazepose import ROI_SCALE, Roi  # noqa: F811 (the runtime import of the name typed above)
+        from .yolox import MIN_SCORE
 
         h, w = image_rgb.shape[:2]
-        previous = self._rois if self._tracks.follows(index, name) else []
-        people: list[Person] = []
-        self._rois = []
-        for x0, y0, x1, y1, _ in self._boxes(image_rgb)[:self.max_people]:
-            box = (x0, y0, x1, y1)
-            overlap = [_iou(box, b) for b, _ in previous]
+        follows = self._tracks.follows(index, name)
+        previous = [f for f in self._last if f.missed < CARRY_FRAMES] if follows else []
+        tiled = self.tile and (not follows or index % TILE_EVERY == 0)
+        boxes = self._boxes.tiled(image_rgb) if tiled else self._boxes(image_rgb)
+        # Candidates: (box, score, ROI or None, missed frames); boxes best first.
+        candidates: list[tuple[tuple[float, ...], float, Roi | None, int]] = []
+        for x0, y0, x1, y1, score in boxes:
+            box = (float(x0), float(y0), float(x1), float(y1))
+            overlap = [_iou(box, f.box) for f in previous]
             if overlap and max(overlap) >= TRACK_MIN_IOU:
-                roi = previous.pop(int(np.argmax(overlap)))[1]
-            else:
+                f = previous.pop(int(np.argmax(overlap)))
+                candidates.append((box, max(float(score), f.score), f.roi, 0))
+            elif score >= MIN_SCORE:
+                candidates.append((box, float(score), None, 0))
+        candidates += [(f.box, f.score, f.roi, f.missed + 1) for f in previous]  # not boxed this frame
+        self.dropped = max(0, len(candidates) - self.max_people)
+        people: list[Person] = []
+        self._last = []
+        for box, score, roi, missed in candidates[:self.max_people]:
+            if roi is None:
                 roi = self._pose.align(image_rgb, np.array(box))
-                if roi is None:
-                    roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
+            if roi is None:
+                x0, y0, x1, y1 = box
+                roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
             landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
             if flag <= self.min_confidence:
                 continue
             person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
             if person is not None and not any(_same_person(person, q) for q in people):
-                people.append(person)
-                self._rois.append((box, next_roi))
+                people.append(dataclasses.replace(person, score=score))
+                self._last.append(_Followed(person.box if missed else box, score, next_roi, missed))
         return self._tracks(people, index, name)
 
     def close(self) -> None:
@@ -131,43 +157,14 @@ class BlazePoseDetector:
         self.close()
 
 
-class Tracker:
-    """Track numbers for the people of a video's frames (named ``<stem>:<index>``).
+@dataclass(frozen=True)
+class _Followed:
+    """A person of the last frame, as the next frame looks for them."""
 
-    Each person is matched to the person of the last TRACK_MEMORY frames whose last box
-    overlaps theirs most (greedily, IoU >= TRACK_MIN_IOU), so that someone the detector
-    misses for a few frames keeps their number; the others get new numbers, left to right.
-    A frame that does not follow the previous one of the same video (or an image) starts
-    afresh. People are returned sorted by number.
-    """
-
-    def __init__(self):
-        self._known: dict[int, tuple[int, Person]] = {}  # track -> (frame index last seen, person)
-        self._last: tuple[str, int] | None = None
-        self._next = 0
-
-    def follows(self, index: int, name: str) -> bool:
-        """Whether frame ``index`` named ``name`` is the next frame of the last one's video."""
-        video = name.rpartition(":")[0] if ":" in name else None
-        return video is not None and self._last == (video, index - 1)
-
-    def __call__(self, people: list[Person], index: int, name: str) -> list[Person]:
-        video = name.rpartition(":")[0] if ":" in name else None
-        if not self.follows(index, name):
-            self._known, self._next = {}, 0
-        recent = [(t, p) for t, (seen, p) in self._known.items() if index - seen <= TRACK_MEMORY]
-        iou = np.array([[_iou(p.box, q.box) for _, q in recent] for p in people]).reshape(len(people), len(recent))
-        tracks: dict[int, int] = {}
-        while iou.size and iou.max() >= TRACK_MIN_IOU:  # the best-overlapping pair first
-            i, j = np.unravel_index(np.argmax(iou), iou.shape)
-            tracks[int(i)] = recent[j][0]
-            iou[i, :], iou[:, j] = -1.0, -1.0
-        for i in sorted(set(range(len(people))) - set(tracks), key=lambda i: people[i].box[0]):
-            tracks[i], self._next = self._next, self._next + 1
-        tracked = sorted((dataclasses.replace(p, track=tracks[i]) for i, p in enumerate(people)), key=lambda p: p.track)
-        self._known.update({p.track: (index, p) for p in tracked})
-        self._last = (video, index) if video is not None else None
-        return tracked
+    box: tuple[float, float, float, float]  # px: their box (YOLOX's, or their joints' when carried)
+    score: float
+    roi: Roi  # where the landmark model looks for them next
+    missed: int  # frames in a row without a box of theirs
 
 
 @contextlib.contextmanager
@@ -190,12 +187,6 @@ def _same_person(a: Person, b: Person) -> bool:
     """Two detections of one person: their pelvises lie close (SAME_PERSON of a's box height)."""
     size = max(a.box[3] - a.box[1], 1.0)
     return bool(np.linalg.norm(a.keypoints[0] - b.keypoints[0]) < SAME_PERSON * size)
-
-
-def _iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 class KeypointFile:
@@ -225,6 +216,7 @@ class KeypointFile:
             raise ValueError(f"{path}: not a regular file (a folder, FIFO or device is not read as keypoints)")
         self.by_name: dict[str, list[Person]] = {}
         self.by_index: dict[int, list[Person]] = {}
+        self.dropped = 0  # a file's people are all returned
         self._tracks = Tracker()  # a video's people keep their numbers, as the detector's do
         if path.suffix.lower() == ".json":
             self._read_json(path, layout)

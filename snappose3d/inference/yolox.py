@@ -18,12 +18,25 @@ INPUT_SIZE = 416
 PAD_GREY = 114  # YOLOX's letterbox fill
 STRIDES = (8, 16, 32)
 PERSON = 0  # COCO class index
-MIN_SCORE = 0.3  # objectness x person probability (YOLOX's demo threshold)
+MIN_SCORE = 0.3  # objectness x person probability (YOLOX's demo threshold): a new person
+LOW_SCORE = 0.1  # in a video, a box this confident may continue a person already found there
 NMS_IOU = 0.45
+# Tiles: at one pass over a 1080p frame a person 150 px tall is 30 px in the 416 px input,
+# too small for the nano model; squares of TILE_SIDE px (overlapping by TILE_OVERLAP of
+# their side) bring them to 100 px. Frames no larger than TILE_SIDE x TILE_MIN_RATIO get none;
+# on larger frames a tile is at least a TILE_FRACTION of the longer side, so that a photo of
+# 8000 px takes 12 tiles, not 200.
+TILE_SIDE = 640
+TILE_OVERLAP = 0.25
+TILE_MIN_RATIO = 1.25
+TILE_FRACTION = 1 / 3
+EDGE_FRACTION = 0.01  # a box this close to a tile's edge (of its side) touches it
+TILE_PERSON_MAX = 0.5  # a tile keeps the people at most this fraction of its height tall
 
 
 class PersonBoxes:
-    """``boxes = PersonBoxes()(image_rgb)``: (P, 5) x0, y0, x1, y1 px and score, best first."""
+    """``boxes = PersonBoxes()(image_rgb)``: (P, 5) x0, y0, x1, y1 px and score, best first;
+    ``tiled(image_rgb)`` adds the boxes found in tiles of the frame."""
 
     def __init__(self, threads: int = 0, min_score: float = MIN_SCORE):
         from .onnx import cpu_session
@@ -52,9 +65,43 @@ class PersonBoxes:
         centre = (out[keep, :2] + self._grid[keep]) * self._stride[keep]
         half = np.exp(out[keep, 2:4]) * self._stride[keep] / 2
         boxes = np.concatenate([centre - half, centre + half], axis=1) / scale
-        score = score[keep]
-        chosen = cv2.dnn.NMSBoxes(np.concatenate([boxes[:, :2], boxes[:, 2:] - boxes[:, :2]], axis=1).tolist(),
-                                  score.tolist(), self.min_score, NMS_IOU)
-        chosen = np.asarray(chosen, dtype=int).ravel()
-        chosen = chosen[np.argsort(-score[chosen], kind="stable")]
-        return np.concatenate([boxes[chosen], score[chosen, None]], axis=1).reshape(-1, 5)
+        return self._nms(np.concatenate([boxes, score[keep, None]], axis=1))
+
+    def tiled(self, image_rgb: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` over the whole frame and over each of its tiles (:func:`tiles`),
+        merged: a person cut by a tile's edge is whole in the frame's pass or a neighbour's."""
+        h, w = image_rgb.shape[:2]
+        whole = self(image_rgb)
+        found = [whole]
+        for x0, y0, x1, y1 in tiles(w, h):
+            b = self(image_rgb[y0:y1, x0:x1]) + np.array([x0, y0, x0, y0, 0.0])
+            # Tiles are for the people too small for the frame's pass: a larger box, or one at
+            # a tile's inner edge, is a part of someone the frame's pass or a neighbour holds whole.
+            edge = max(EDGE_FRACTION * (x1 - x0), 1.0)
+            cut = (((b[:, 0] <= x0 + edge) & (x0 > 0)) | ((b[:, 1] <= y0 + edge) & (y0 > 0))
+                   | ((b[:, 2] >= x1 - edge) & (x1 < w)) | ((b[:, 3] >= y1 - edge) & (y1 < h)))
+            large = (b[:, 3] - b[:, 1]) > TILE_PERSON_MAX * (y1 - y0)
+            found.append(b[~cut & ~large])
+        return self._nms(np.concatenate(found))
+
+    def _nms(self, boxes: np.ndarray) -> np.ndarray:
+        """(N, 5) boxes and scores -> those NMS keeps, best first."""
+        xywh = np.concatenate([boxes[:, :2], boxes[:, 2:4] - boxes[:, :2]], axis=1)
+        chosen = np.asarray(cv2.dnn.NMSBoxes(xywh.tolist(), boxes[:, 4].tolist(), self.min_score, NMS_IOU), int).ravel()
+        chosen = chosen[np.argsort(-boxes[chosen, 4], kind="stable")]
+        return boxes[chosen].reshape(-1, 5)
+
+
+def tiles(width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """(x0, y0, x1, y1) px: squares covering the frame (side TILE_SIDE, or TILE_FRACTION of
+    the longer side if that is more), evenly spread with at least TILE_OVERLAP of overlap;
+    none for a frame no larger than TILE_SIDE x TILE_MIN_RATIO."""
+    if max(width, height) <= TILE_SIDE * TILE_MIN_RATIO:
+        return []
+    side = max(TILE_SIDE, int(np.ceil(max(width, height) * TILE_FRACTION)))
+    step = side * (1 - TILE_OVERLAP)
+    starts = []
+    for size in (width, height):
+        n = int(np.ceil((size - side) / step)) + 1 if size > side else 1
+        starts.append([round(i * (size - side) / (n - 1)) if n > 1 else 0 for i in range(n)])
+    return [(x, y, min(x + side, width), min(y + side, height)) for y in starts[1] for x in starts[0]]

@@ -1,0 +1,139 @@
+"""The 2D front end: tiles, people beyond the limit counted, cut-off joints hidden, and the
+scoring of a front end on labelled images."""
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from snappose3d.evaluation.detection import Found, match, score
+from snappose3d.inference import yolox
+from snappose3d.inference.detect import BlazePoseDetector
+from snappose3d.skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
+
+SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
+J = {n: i for i, n in enumerate(JOINT_NAMES)}
+LEGS = [J[n] for n in ("r_knee", "r_ankle", "l_knee", "l_ankle")]
+
+
+def test_tiles_cover_a_1080p_frame_with_overlapping_squares():
+    # 1920 wide: 640 px squares, step at most 480 -> ceil(1280 / 480) + 1 = 4 starts spread
+    # evenly over 0..1280 (0, 426.7, 853.3, 1280); 1080 high: 2 starts (0, 440).
+    tiles = yolox.tiles(1920, 1080)
+    assert [t[0] for t in tiles[:4]] == [0, 427, 853, 1280]
+    assert sorted({t[1] for t in tiles}) == [0, 440]
+    assert all(t[2] - t[0] == 640 and t[3] - t[1] == 640 for t in tiles)
+
+
+def test_small_frames_get_no_tiles_and_huge_ones_few():
+    assert yolox.tiles(800, 600) == []  # 800 <= 640 x 1.25
+    tiles = yolox.tiles(8000, 6000)
+    # side ceil(8000 / 3) = 2667, step 2000: 4 starts across, 3 down
+    assert len(tiles) == 12
+    assert tiles[0] == (0, 0, 2667, 2667) and tiles[-1] == (5333, 3333, 8000, 6000)
+
+
+class _Scripted(yolox.PersonBoxes):
+    """YOLOX replaced by boxes given per crop origin: the tile logic alone under test."""
+
+    def __init__(self, by_size):
+        self.min_score = yolox.LOW_SCORE
+        self.by_size = by_size
+
+    def __call__(self, image_rgb):
+        return np.array(self.by_size.get(image_rgb.shape[:2], []), float).reshape(-1, 5)
+
+
+def test_tiled_keeps_small_people_of_tiles_and_drops_parts_of_large_ones():
+    image = np.zeros((1080, 1920, 3), np.uint8)
+    whole = [[1000, 100, 1300, 1000, 0.9]]  # a large person, found by the frame's pass
+    tile = [[100, 100, 160, 250, 0.8],  # someone small, 150 px tall in the tile: kept
+            [300, 50, 600, 600, 0.7],  # 550 px of a 640 px tile: part of a large person
+            [500, 100, 640, 300, 0.6]]  # at the tile's right (inner) edge: cut by the tile
+    boxes = _Scripted({(1080, 1920): whole, (640, 640): tile}).tiled(image)
+    # Every one of the 8 tiles reports the same three boxes at its own origin: the small
+    # person is kept 8 times (once per tile origin), the large part never, and the box at a
+    # tile's right edge only in the two tiles whose right edge is the frame's (x1 = 1920):
+    # there it is someone the frame cuts, not the tile.
+    heights = np.round(boxes[:, 3] - boxes[:, 1])
+    assert sorted(set(heights.tolist())) == [150.0, 200.0, 900.0]
+    assert len(boxes) == 1 + 8 + 2
+    assert (boxes[heights == 200, 2] == 1920).all()
+    small = boxes[np.isclose(boxes[:, 3] - boxes[:, 1], 150)]
+    assert sorted({(x0, y0) for x0, y0 in small[:, :2].tolist()}) == sorted(
+        {(100.0 + x, 100.0 + y) for x, y, _, _ in yolox.tiles(1920, 1080)})
+
+
+@pytest.fixture(scope="module")
+def photo():
+    return cv2.cvtColor(cv2.imread(str(SAMPLE)), cv2.COLOR_BGR2RGB)
+
+
+def test_people_beyond_the_limit_are_counted(photo):
+    with BlazePoseDetector(max_people=1) as d:
+        assert len(d(photo, 0, "x")) == 1
+        assert d.dropped == 1
+    with BlazePoseDetector() as d:
+        assert len(d(photo, 0, "x")) == 2
+        assert d.dropped == 0
+
+
+def test_people_cut_by_the_frame_keep_their_hips_and_hide_their_legs(photo):
+    # The bundled photo (960 x 544) cut below at y = 400 px: the woman's box (hand-measured,
+    # tests/test_predict.py) ends at 515, the man's at 665, so both are cut above the knees.
+    # Their legs must be hidden, not invented inside the picture, and the man's pelvis,
+    # at y ~ 449 px in the whole photo, below the cut, hidden rather than put on his chest.
+    cut = np.ascontiguousarray(photo[:400])
+    with BlazePoseDetector() as d:
+        whole = sorted(d(photo, 0, "whole"), key=lambda p: p.box[0])
+        people = sorted(d(cut, 0, "cut"), key=lambda p: p.box[0])
+    assert len(people) == 2
+    for p in people:
+        assert (p.scores[LEGS] < VISIBLE_THRESHOLD).all()
+    man, man_whole = people[1], whole[1]
+    assert man_whole.keypoints[J["pelvis"], 1] > 400
+    assert man.scores[J["pelvis"]] < VISIBLE_THRESHOLD or man.keypoints[J["pelvis"], 1] > 380
+    # The shoulders, in view, stay where they are in the whole photo (within 5 % of his height).
+    height = man_whole.box[3] - man_whole.box[1]
+    for j in (J["l_shoulder"], J["r_shoulder"]):
+        assert man.scores[j] >= VISIBLE_THRESHOLD
+        assert np.linalg.norm(man.keypoints[j] - man_whole.keypoints[j]) < 0.05 * height
+
+
+def _label(k, w=1000, h=1000):
+    k = np.asarray(k, float)
+    inside = (k[:, 0] >= 0) & (k[:, 0] < w) & (k[:, 1] >= 0) & (k[:, 1] < h)
+    return {"keypoints": k.tolist(), "in_view": inside.tolist(), "cut": (~inside).tolist(),
+            "height_px": float(np.max(k.max(0) - k.min(0)))}
+
+
+def _person(x, y, height):
+    """17 joints on a vertical line from (x, y) down to (x, y + height)."""
+    return np.stack([np.full(17, x), y + np.linspace(0, height, 17)], axis=1)
+
+
+def test_scoring_by_hand():
+    a = _person(100, 100, 160)  # 160 px tall, all in view
+    b = _person(500, 900, 320)  # 320 px, the lower 11 joints below the frame (y > 1000)
+    c = _person(800, 100, 60)  # 60 px: too small to count for recall
+    labels = [{"subset": "s", "people": [_label(a), _label(b), _label(c)], "ignore": [[700, 0, 1000, 50]]}]
+    # b's in-view joints: y = 900 + 20 i < 1000 -> i <= 4 (5 joints, < half: not eligible).
+    assert sum(labels[0]["people"][1]["in_view"]) == 5
+    shown = np.ones(17)
+    found_a = Found(a + [5.0, 0.0], shown, (100, 100, 105, 260))  # 5 px off: 5 / 160 = 0.03 of height
+    scores_b = np.where(np.asarray(labels[0]["people"][1]["cut"]), 0.0, 1.0)
+    scores_b[15] = 1.0  # one cut joint shown (invented)
+    found_b = Found(b.copy(), scores_b, (500, 900, 500, 1220))
+    false = Found(_person(300, 300, 100), shown, (300, 300, 300, 400))
+    ignored = Found(_person(850, 0, 40), shown, (840, 0, 860, 40))  # centre (850, 20) in the ignore box
+    assert match(labels[0]["people"], [false, found_b, found_a]) == [(0, 2), (1, 1)]
+    out = score(labels, [[found_a, found_b, false, ignored]])["all"]
+    assert out["eligible_people"] == 1 and out["recall"] == 1.0  # only a counts
+    assert out["false_people"] == 1 and out["false_per_100_images"] == 100.0
+    assert out["cut_joints"] == 12 and out["cut_hidden"] == pytest.approx(11 / 12)
+    assert out["in_view_joints"] == 17 + 5 and out["in_view_hidden"] == 0.0
+    # Median errors: every joint of a is 5 px off (5/160 of height); b's are exact, so the
+    # joints both show (0..4) have median(5, 0) = 2.5 px.
+    assert out["median_error_px"][0] == pytest.approx(2.5)
+    assert out["median_error_px"][10] == pytest.approx(5.0)
+    assert out["median_error_pct_height"][10] == pytest.approx(100 * 5 / 160)
