@@ -1,7 +1,9 @@
 """The practitioner's path, image to 3D: cold start, memory, frames per second and lifting
-throughput, the current runtime beside the previous one, measured in one run.
+throughput, the current runtime beside the previous one; and `snappose3d predict` end to end
+at its defaults, this working tree beside an older revision of the code; measured in one run.
 
-    python benchmarks/bench_predict.py [--frames 60] [--video PATH] [--threads 2]
+    python benchmarks/bench_predict.py [--frames 60] [--video PATH] [--threads 2] [--old-rev HEAD]
+                                       [--parts runtime,defaults]
 
 Current: BlazePose run by LiteRT (every person in one detector pass) and the shipped ONNX
 export run without torch. Previous: MediaPipe's own Pose, which finds one person a call
@@ -14,6 +16,18 @@ Frames: the Pose2Sim two-person video (``--video``, default the shared sample's 
 bundled photo, letterboxed to 640 x 480; the one-person frames are the same frames with
 everything left of the midpoint between the two people blanked out. Lifting: K = 2, H = 20,
 aggregation median, records as ``predict`` writes them; drawing off.
+
+End to end at the defaults (``--parts defaults``): ``predict`` with every default output (the
+JSON, the annotated MP4, the viewer) on two 1080p videos built from the same sample, at its
+size (1088 x 1920 portrait, 60 fps): two people, its first ``--frames`` frames; one person,
+its first ``--frames`` / 2 frames forward then backward, everything left of x = ONE_PERSON_X
+blanked out (the woman; the man is right of it in those frames). "old" is the code at
+``--old-rev``, run from a temporary ``git worktree`` of it (removed afterwards), "new" the
+working tree, each in a fresh process of this Python with the CLI's detector and model
+defaults; the time of each phase (the outermost one, where one calls another: the old
+viewer's second decoding of the video is the viewer's; the new code's resize of a frame, for
+its picture and its viewer JPEG, is drawing's) is measured by wrapping the functions that do
+it, over the ``predict`` call (model loading aside).
 """
 from __future__ import annotations
 
@@ -33,7 +47,10 @@ PHOTO = ROOT / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
 VIDEO = ROOT.parent / "shared" / "samples" / "pose2sim_multiperson" / "videos" / "cam03.mp4"
 SIZE = (640, 480)
 H, K = 20, 2
+ONE_PERSON_X = 352  # px: right of the woman's box, left of the man's, in the sample's first 30 frames
+PHASES = ("decode", "detect", "lift", "json", "draw", "encode", "viewer")
 TARGETS = {"cold_s": 2.5, "rss_mb": 400, "fps_1": 15, "fps_2": 10, "poses_per_s": 150}
+DEFAULTS_TARGETS = {"1 person": 10, "2 people": 6}  # frames/s of predict at the defaults, 1080p
 
 # The previous cold start: torch imported with the API, MediaPipe's blank-and-search detector.
 PREVIOUS_PREDICT = """
@@ -48,6 +65,7 @@ def detector(image, index, name):
     h, w = image.shape[:2]
     people = [person_from(p.image, p.visibility, "mediapipe", (w, h)) for p in det(image)]
     return sorted((p for p in people if p is not None), key=lambda p: p.box[0])
+detector.dropped = 0  # it looks at everyone it finds
 predict(Media(sys.argv[1]), sys.argv[2], SnapPose3D.load(), detector, progress=False)
 """
 
@@ -140,30 +158,39 @@ def stage_times(detector, model, frames: list[np.ndarray]) -> dict[str, float]:
 
 
 def detector_profile(detector, frames: list[np.ndarray]) -> dict[str, float]:
-    """Where the current detector's time goes, ms a frame: YOLOX, BlazePose's alignment
-    (only for people new to the track) and its landmark model (crop and refinement included)."""
-    parts = {"yolox": (detector, "_boxes"), "align": (detector._pose, "align"),
-             "landmarks": (detector._pose, "landmarks_and_roi")}
+    """Where the current detector's time goes, ms a frame: YOLOX (its whole-frame and tiled
+    passes), BlazePose's alignment (only for people new to the track) and its landmark model
+    (crop and refinement included)."""
+    boxes = type(detector._boxes)
+    parts = {"yolox": [(boxes, "__call__"), (boxes, "tiled")], "align": [(detector._pose, "align")],
+             "landmarks": [(detector._pose, "landmarks_and_roi")]}
     totals = {name: 0.0 for name in parts}
     calls = {name: 0 for name in parts}
-    originals = {name: getattr(obj, attr) for name, (obj, attr) in parts.items()}
+    active = {name: False for name in parts}  # a tiled pass calls the whole-frame one: counted once
+    originals = {(name, attr): getattr(obj, attr) for name, places in parts.items() for obj, attr in places}
 
-    def timed(name):
+    def timed(name, original):
         def run(*args, **kwargs):
-            t0 = time.perf_counter()
-            out = originals[name](*args, **kwargs)
-            totals[name] += time.perf_counter() - t0
-            calls[name] += 1
-            return out
+            if active[name]:
+                return original(*args, **kwargs)
+            active[name], t0 = True, time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                totals[name] += time.perf_counter() - t0
+                calls[name] += 1
+                active[name] = False
         return run
-    for name, (obj, attr) in parts.items():
-        setattr(obj, attr, timed(name))
+    for name, places in parts.items():
+        for obj, attr in places:
+            setattr(obj, attr, timed(name, originals[(name, attr)]))
     try:
         for i, f in enumerate(frames):
             detector(f, i, f"p:{i}")
     finally:
-        for name, (obj, attr) in parts.items():
-            setattr(obj, attr, originals[name])
+        for name, places in parts.items():
+            for obj, attr in places:
+                setattr(obj, attr, originals[(name, attr)])
     out = {f"{name}_ms": totals[name] * 1e3 / len(frames) for name in parts}
     out.update({f"{name}_calls": calls[name] / len(frames) for name in parts})
     return out
@@ -177,15 +204,172 @@ def lift_throughput(model, keypoints: np.ndarray, visible: np.ndarray, batch: in
     return batch / (time.perf_counter() - t0)
 
 
+# One `predict` at the defaults, timed by phase: run by this Python in a fresh process, with the
+# checkout to measure as its working directory (first on sys.path). Prints one JSON line.
+DEFAULTS_PREDICT = """
+import json, sys, time
+from collections import defaultdict
+import snappose3d
+from snappose3d import figures
+from snappose3d.inference import media, predict, viewer
+from snappose3d.inference.api import SnapPose3D
+from snappose3d.inference.detect import BlazePoseDetector
+seconds, active = defaultdict(float), [False]
+def timed(phase, fn):  # only the outermost phase counts
+    def run(*args, **kwargs):
+        if active[0]:
+            return fn(*args, **kwargs)
+        active[0], t0 = True, time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            seconds[phase] += time.perf_counter() - t0
+            active[0] = False
+    return run
+def timed_frames(fn):
+    def run(self):
+        frames = fn(self)
+        while True:
+            try:
+                frame = timed("decode", next)(frames)
+            except StopIteration:
+                return
+            yield frame
+    return run
+media.Media.__iter__ = timed_frames(media.Media.__iter__)
+predict.lift_people = timed("lift", predict.lift_people)
+for module in (figures, predict):
+    for name in ("render_people", "shrink"):  # the new code shrinks a frame once, for its picture and the viewer
+        if hasattr(module, name):
+            setattr(module, name, timed("draw", getattr(module, name)))
+for name in ("write", "close"):
+    setattr(media.VideoWriter, name, timed("encode", getattr(media.VideoWriter, name)))
+for name in ("write_viewer", "frame_jpeg"):
+    if hasattr(viewer, name):
+        setattr(viewer, name, timed("viewer", getattr(viewer, name)))
+for name in ("add", "finish", "replace", "commit"):
+    setattr(predict._JsonStream, name, timed("json", getattr(predict._JsonStream, name)))
+model, found = SnapPose3D.load(), BlazePoseDetector()
+class Timed:  # the detector with its calls timed, its attributes (e.g. dropped) as they are
+    call = staticmethod(timed("detect", found.__call__))
+    def __call__(self, *args):
+        return self.call(*args)
+    def __getattr__(self, name):
+        return getattr(found, name)
+source = media.Media(sys.argv[1])
+t0 = time.perf_counter()
+summary = predict.predict(source, sys.argv[2], model, Timed(), progress=False)
+wall = time.perf_counter() - t0
+print(json.dumps({"code": snappose3d.__file__, "frames": summary.frames, "people": summary.people, "wall": wall,
+                  "seconds": seconds}))
+"""
+
+
+def defaults_videos(video: Path, frames: int, folder: Path) -> dict[str, Path]:
+    """The two-person and one-person 1080p inputs (see the module's docstring), as mp4 files."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(video))
+    fps, bgr = cap.get(cv2.CAP_PROP_FPS), []
+    while len(bgr) < frames:
+        ok, image = cap.read()
+        if not ok:
+            break
+        bgr.append(image)
+    cap.release()
+    if len(bgr) < frames:
+        raise SystemExit(f"{video} has {len(bgr)} frames, fewer than --frames {frames}")
+    half = [f.copy() for f in bgr[:frames // 2]]
+    for f in half:
+        f[:, :ONE_PERSON_X] = 0
+    paths = {}
+    for label, sequence in (("1 person", half + half[::-1]), ("2 people", bgr)):
+        paths[label] = folder / f"{label.replace(' ', '_')}.mp4"
+        h, w = sequence[0].shape[:2]
+        writer = cv2.VideoWriter(str(paths[label]), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        for f in sequence:
+            writer.write(f)
+        writer.release()
+    return paths
+
+
+def run_defaults(tree: Path, video: Path, out: Path) -> dict:
+    res = subprocess.run([sys.executable, "-c", DEFAULTS_PREDICT, str(video), str(out)], cwd=tree, capture_output=True,
+                         text=True, env=dict(os.environ, PYTHONPATH=str(tree)))
+    if res.returncode != 0:
+        raise SystemExit(f"predict in {tree} failed: {res.stderr[-3000:]}")
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    if not Path(got["code"]).resolve().is_relative_to(tree.resolve()):
+        raise SystemExit(f"the run in {tree} imported {got['code']}")
+    return got
+
+
+def defaults_old_new(old_rev: str, video: Path, frames: int, folder: Path) -> None:
+    """``predict`` at its defaults, the code at ``old_rev`` beside the working tree's."""
+    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", old_rev], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    old_tree = folder / f"old-{rev}"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet", str(old_tree), rev], check=True)
+    try:
+        inputs = defaults_videos(video, frames, folder)
+        runs = {}
+        for label, path in inputs.items():  # old and new in turn, so that both see the machine alike
+            for name, tree in (("old", old_tree), ("new", ROOT)):
+                runs[(label, name)] = run_defaults(tree, path, folder / f"out-{name}-{path.stem}")
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old_tree)], check=True)
+    import cv2
+
+    cap = cv2.VideoCapture(str(inputs["2 people"]))
+    size = f"{int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))} x {int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))}"
+    cap.release()
+    print(f"\n`snappose3d predict` at the defaults (JSON, MP4, viewer), {frames} frames of {size}, the CLI's "
+          f"detector and model defaults; old = {old_rev} ({rev}), new = the working tree:")
+    columns = [*PHASES, "other", "total"]
+    for unit in ("ms a frame", "frames/s"):
+        print(f"  {unit:20s} {'people':>6s} " + " ".join(f"{c:>7s}" for c in columns))
+        for label in inputs:
+            row = {}
+            for name in ("old", "new"):
+                got = runs[(label, name)]
+                t = {p: got["seconds"].get(p, 0.0) for p in PHASES}
+                t["other"] = got["wall"] - sum(t.values())
+                t["total"] = got["wall"]
+                row[name] = {k: v / got["frames"] for k, v in t.items()}
+                cells = [v * 1e3 if unit == "ms a frame" else (1 / v if v > 0 else float("inf"))
+                         for v in row[name].values()]
+                print(f"  {label + ', ' + name:20s} {got['people'] / got['frames']:6.2f} "
+                      + " ".join(f"{c:7.1f}" for c in cells))
+            if unit == "frames/s":
+                ratios = [row["old"][k] / row["new"][k] if row["new"][k] > 0 else float("inf") for k in columns]
+                print(f"  {label + ', new/old':20s} {'':6s} " + " ".join(f"{'x' + format(r, '.2f'):>7s}" for r in ratios))
+    print("targets, new:")
+    for label, target in DEFAULTS_TARGETS.items():
+        fps = runs[(label, "new")]["frames"] / runs[(label, "new")]["wall"]
+        print(f"  {label:12s} {fps:8.1f} frames/s (target >= {target}): {'reached' if fps >= target else 'NOT reached'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--video", type=Path, default=VIDEO)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--old-rev", default="HEAD", help="the revision whose code is 'old' in the defaults' part")
+    ap.add_argument("--parts", default="runtime,defaults",
+                    help="runtime (the previous runtime beside the current), defaults (predict end to end, old beside new)")
     opts = ap.parse_args()
+    parts = set(opts.parts.split(","))
 
     folder = tempfile.TemporaryDirectory()
     tmp = Path(folder.name)
+    if "runtime" in parts:
+        runtimes(opts, tmp)
+    if "defaults" in parts:
+        defaults_old_new(opts.old_rev, opts.video, opts.frames, tmp)
+    folder.cleanup()
+
+
+def runtimes(opts: argparse.Namespace, tmp: Path) -> None:
     cold = cold_start(tmp)
     print(f"cold `snappose3d predict` of the bundled photo ({PHOTO.name}), fresh process:")
     for name, (wall, rss) in cold.items():
@@ -251,7 +435,6 @@ def main() -> None:
         print(f"  {key:12s} {got[key]:8.1f} (target {'<=' if key in ('cold_s', 'rss_mb') else '>='} {target}): "
               f"{'reached' if ok else 'NOT reached'}")
     mp.close()
-    folder.cleanup()
 
 
 if __name__ == "__main__":

@@ -108,3 +108,14 @@ if [ "${VP3D:-0}" = 1 ]; then
   done
   cp runs/vp3d_cpu/log.csv docs/results/videopose3d_noisy/train_log.csv
 fi
+# F: the front end (FRONT=1): the labelled person set (needs the Pose2Sim reference of G),
+# people found and joints hidden by the detector (about 7 min on one thread), and tracks per
+# person (docs/results/tracking; its "old" row ran the previous revision from a worktree).
+if [ "${FRONT:-0}" = 1 ]; then
+  P2S=${P2S:-../shared/samples/pose2sim_multiperson}
+  python scripts/make_person_set.py --data "$DATA" --samples "$(dirname "$P2S")" \
+    --reference runs/pose2sim/reference.npz --out runs/personset
+  python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label default
+  python scripts/measure_tracking.py --videos "$P2S/videos" --reference runs/pose2sim/reference.npz \
+    --frames "$DATA/h36m/real_frames" --out docs/results/tracking --label new
+fi

@@ -137,3 +137,20 @@ def test_scoring_by_hand():
     assert out["median_error_px"][0] == pytest.approx(2.5)
     assert out["median_error_px"][10] == pytest.approx(5.0)
     assert out["median_error_pct_height"][10] == pytest.approx(100 * 5 / 160)
+
+
+def test_predict_says_who_it_did_not_look_at(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from snappose3d.cli import main
+
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path), "--max-people", "1",
+                                    "--no-pictures", "--no-viewer"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / f"{SAMPLE.stem}.json").read_text())
+    frame = doc["frames"][0]
+    assert len(frame["people"]) == 1 and frame["people_dropped"] == 1
+    assert any("--max-people" in w for w in doc["warnings"])
+    assert "warning:" in res.output and "--max-people" in res.output

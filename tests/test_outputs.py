@@ -1,4 +1,5 @@
-"""Outputs land whole or not at all, and one run at a time writes into a folder.
+"""Outputs land whole or not at all, and one run at a time writes into a folder; the pictures
+and the viewer show each person by their track, and the smoothed poses where smoothed.
 
 The fault-injection tests kill ``snappose3d predict`` (a short video) and a tiny ``train``
 with SIGKILL, SIGINT and SIGTERM at seeded random moments and at chosen renames, then check
@@ -29,7 +30,12 @@ from click.testing import CliRunner
 
 from conftest import TINY_MODEL_TOML
 from snappose3d.cli import main
+from snappose3d.figures import NOT_LIFTED_MARK, PANEL_SIDE, PICTURE_MAX_SIDE, render_people
 from snappose3d.files import LOCK_NAME, AtomicFile, FolderBusy, FolderLock, write_atomic
+from snappose3d.inference.api import SnapPose3D
+from snappose3d.inference.detect import KeypointFile, Person
+from snappose3d.inference.media import Media
+from snappose3d.inference.predict import predict
 from snappose3d.models.checkpoint import load_lifter, load_training_state
 from snappose3d.training.trainer import LOG_FIELDS
 
@@ -484,3 +490,172 @@ def test_killed_training_leaves_old_or_new_complete_files(zygotes, tmp_path):
         for k, v in reference.items():
             torch.testing.assert_close(got[k], v, rtol=1e-5, atol=1e-6)
         assert _temporaries(out) == []
+
+
+# --- what the pictures and the viewer show -------------------------------------------------
+
+def _demo_person(which: int, track: int, scale: float = 0.3, shift=(0.0, 0.0)) -> Person:
+    """One of the bundled Human3.6M 2D poses, scaled and moved, as a detector's person."""
+    k2d = np.load(DEMO)["keypoints_2d"][which] * scale + shift
+    return Person(k2d, np.ones(17), (*k2d.min(0), *k2d.max(0)), track)
+
+
+class _Fixed:
+    """A detector that finds the same people in every frame."""
+
+    dropped = 0
+
+    def __init__(self, people: list[Person]):
+        self.people = people
+
+    def __call__(self, image, index, name):
+        return list(self.people)
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.fixture(scope="module")
+def model():
+    return SnapPose3D.load()
+
+
+def _record_texts(monkeypatch) -> list[str]:
+    texts: list[str] = []
+    original = cv2.putText
+
+    def put_text(img, text, *args, **kwargs):
+        texts.append(text)
+        return original(img, text, *args, **kwargs)
+    monkeypatch.setattr(cv2, "putText", put_text)
+    return texts
+
+
+def test_pictures_number_people_by_their_track(tmp_path, model, monkeypatch):
+    # Tracks 7 and 3, listed in that order: numbered 1, 2 by place they would read "1", "2".
+    woman, man = _demo_person(0, 7, shift=(0, 100)), _demo_person(3, 3, shift=(200, 100))
+    image = np.full((480, 640, 3), 120, np.uint8)
+    cv2.imwrite(str(tmp_path / "two.png"), image)
+    texts = _record_texts(monkeypatch)
+    predict(Media(tmp_path / "two.png"), tmp_path / "out", model, _Fixed([woman, man]), hypotheses=4, viewer=False)
+    labels = [t for t in texts if not t.startswith("3D")]  # the panel's caption aside
+    assert sorted(labels) == ["3", "3", "7", "7"]  # each on the frame and in the 3D panel
+    assert cv2.imread(str(tmp_path / "out" / "two.png")).shape == image.shape  # drawn at the input's size
+
+    # A person found but not lifted keeps their number, marked, on the frame; the 3D has only the other.
+    doc = json.loads((tmp_path / "out" / "two.json").read_text())
+    people = doc["frames"][0]["people"]
+    people[1].update(pose_3d=None, hypotheses=None, note="not lifted: a test")
+    texts.clear()
+    render_people(image, people)
+    assert sorted(t for t in texts if not t.startswith("3D")) == ["3 " + NOT_LIFTED_MARK, "7", "7"]
+    assert any("1 of 2 lifted" in t for t in texts)
+
+
+@pytest.mark.parametrize("size", [(1920, 1080), (1088, 1920), (640, 480), (300, 200)])
+def test_pictures_keep_the_input_aspect_ratio(size):
+    w, h = size
+    rgb = render_people(np.zeros((h, w, 3), np.uint8), [])
+    scale = min(1.0, PICTURE_MAX_SIDE / max(w, h))
+    assert rgb.shape == (round(h * scale), round(w * scale), 3)
+
+
+def _write_video(path: Path, frames: list[np.ndarray], fps: float = 10) -> None:
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    for f in frames:
+        writer.write(f)
+    writer.release()
+
+
+def _read_video(path: Path) -> list[np.ndarray]:
+    cap, frames = cv2.VideoCapture(str(path)), []
+    while (got := cap.read())[0]:
+        frames.append(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB))
+    cap.release()
+    return frames
+
+
+@pytest.fixture(scope="module")
+def jitter(tmp_path_factory):
+    """Eight frames (400 x 300, a gradient) of one person whose 2D jumps between two of the
+    demo's poses each frame, as a keypoint file: their lifted 3D jumps, their smoothed 3D does not."""
+    root = tmp_path_factory.mktemp("jitter")
+    ramp = np.linspace(40, 200, 400, dtype=np.uint8)
+    _write_video(root / "jitter.mp4", [np.dstack([np.tile(ramp, (300, 1))] * 3)] * 8)
+    k2d = np.load(DEMO)["keypoints_2d"][[0, 3]] * 0.3 + [100, 40]
+    kp = np.concatenate([k2d[np.arange(8) % 2][:, None], np.ones((8, 1, 17, 1))], -1)
+    np.savez(root / "kp.npz", keypoints=kp, layout="h36m")
+    return root
+
+
+DIFFERENT, MIN_DIFFERENT = 60, 50  # a pixel's channel moved this much, in this many pixels
+
+
+@pytest.mark.parametrize("mode", ["offline", "online"])
+def test_smoothed_video_draws_the_smoothed_poses(jitter, tmp_path, model, mode):
+    out = tmp_path / "out"
+    predict(Media(jitter / "jitter.mp4"), out, model, KeypointFile(jitter / "kp.npz"), hypotheses=4, smooth=mode,
+            viewer=False, progress=False)
+    doc = json.loads((out / "jitter.json").read_text())
+    drawn, frames = _read_video(out / "jitter.mp4"), _read_video(jitter / "jitter.mp4")
+    assert len(drawn) == len(frames) == len(doc["frames"]) == 8 and drawn[0].shape == frames[0].shape
+    side = round(PANEL_SIDE * min(frames[0].shape[:2]))  # the 3D panel, top right
+
+    def panel(rgb: np.ndarray) -> np.ndarray:
+        return rgb[:side, -side:].astype(float)
+    moved = 0
+    for got, image, frame in zip(drawn, frames, doc["frames"]):
+        smoothed, lifted = (panel(render_people(image, frame["people"], smoothed=s)) for s in (True, False))
+        differ = np.abs(smoothed - lifted).max(axis=-1) > DIFFERENT  # where the two drawings disagree
+        if differ.sum() < MIN_DIFFERENT:
+            continue
+        moved += 1
+        # There the MP4 (lossy) is much nearer the smoothed drawing than the lifted one.
+        near_smoothed, near_lifted = (np.abs(panel(got) - d)[differ].mean() for d in (smoothed, lifted))
+        assert near_smoothed < 0.5 * near_lifted, (frame["index"], near_smoothed, near_lifted)
+    assert moved >= 4  # smoothing moved the jumping poses visibly in most frames
+
+
+def _count_opens(monkeypatch) -> list[str]:
+    opened: list[str] = []
+    original = cv2.VideoCapture
+
+    def capture(*args, **kwargs):
+        opened.append(str(args[0]))
+        return original(*args, **kwargs)
+    monkeypatch.setattr(cv2, "VideoCapture", capture)
+    return opened
+
+
+def test_the_video_is_decoded_once_for_the_mp4_and_the_viewer(jitter, tmp_path, model, monkeypatch):
+    media = Media(jitter / "jitter.mp4")
+    opened = _count_opens(monkeypatch)
+    predict(media, tmp_path / "a", model, KeypointFile(jitter / "kp.npz"), hypotheses=4, progress=False)
+    assert len(opened) == 1  # the frame loop's; the viewer's frames were encoded in it
+    page = (tmp_path / "a" / "jitter.html").read_text()
+    assert page.count("data:image/jpeg;base64,") == 8
+    # Smoothed offline, the MP4 is drawn after the smoothing, from a second decoding (and only then).
+    opened.clear()
+    predict(Media(jitter / "jitter.mp4"), tmp_path / "b", model, KeypointFile(jitter / "kp.npz"), hypotheses=4,
+            smooth="offline", progress=False)
+    decodes = len(opened) - 1  # less the Media's first look at the file, made before the run
+    assert decodes == 3 and len(_read_video(tmp_path / "b" / "jitter.mp4")) == 8  # loop; the MP4's Media: look, decode
+    for folder, kwargs in (("c", dict(smooth="offline", pictures=False)), ("d", dict(pictures=False, viewer=False))):
+        opened.clear()
+        predict(Media(jitter / "jitter.mp4"), tmp_path / folder, model, KeypointFile(jitter / "kp.npz"), hypotheses=4,
+                progress=False, **kwargs)
+        assert len(opened) == 2  # the look and the loop
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == [LOCK_NAME, "jitter.json"]
+
+
+def test_every_phase_shows_its_progress(jitter, tmp_path, model, capsys):
+    kwargs = dict(hypotheses=4, smooth="offline", export=("csv",))
+    predict(Media(jitter / "jitter.mp4"), tmp_path / "a", model, KeypointFile(jitter / "kp.npz"), **kwargs)
+    shown = capsys.readouterr().err
+    for phase in ("jitter:", "jitter: JSON", "jitter: smoothing", "jitter: viewer", "jitter: export",
+                  "jitter: MP4, smoothed", "jitter: MP4"):
+        assert phase in shown, (phase, shown)
+    predict(Media(jitter / "jitter.mp4"), tmp_path / "b", model, KeypointFile(jitter / "kp.npz"), progress=False,
+            **kwargs)
+    assert capsys.readouterr().err == ""

@@ -14,7 +14,8 @@ import pytest
 from click.testing import CliRunner
 
 from snappose3d.cli import main
-from snappose3d.inference.viewer import MAX_SIDE, write_viewer
+from snappose3d.figures import NOT_LIFTED_MARK
+from snappose3d.inference.viewer import MAX_SIDE, frame_jpeg, write_viewer
 from snappose3d.skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
@@ -37,7 +38,7 @@ def photo(tmp_path_factory):
     """The bundled photo (two people) through predict, and its viewer."""
     out = tmp_path_factory.mktemp("photo")
     doc = _predict(SAMPLE, out)
-    return doc, write_viewer(doc, [_rgb(SAMPLE)], out / f"{SAMPLE.stem}.html")
+    return doc, write_viewer(doc, [frame_jpeg(_rgb(SAMPLE))], out / f"{SAMPLE.stem}.html")
 
 
 @pytest.fixture(scope="module")
@@ -54,10 +55,18 @@ def video(tmp_path_factory):
     doc = _predict(path, out, "-H", "8")
     cap, frames = cv2.VideoCapture(str(path)), []
     while (got := cap.read())[0]:
-        frames.append(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB))
+        frames.append(frame_jpeg(cv2.cvtColor(got[1], cv2.COLOR_BGR2RGB)))
     cap.release()
     assert len(frames) == len(doc["frames"]) == 5
     return doc, write_viewer(doc, iter(frames), out / "clip.html")
+
+
+@pytest.fixture(scope="module")
+def smoothed(tmp_path_factory, video):
+    """The same video through predict with --smooth: the page predict writes."""
+    out = tmp_path_factory.mktemp("smoothed")
+    doc = _predict(Path(video[0]["source"]), out, "-H", "8", "--smooth")
+    return doc, out / "clip.html"
 
 
 class _Page(HTMLParser):
@@ -114,6 +123,35 @@ def test_page_is_one_self_contained_file(which, request):
     assert not re.search(r"\bfetch\(|XMLHttpRequest|import\(|WebSocket|EventSource|\.src\s*=\s*['\"`]", code)
 
 
+def _page_doc(path: Path) -> dict:
+    return json.loads(_Page(path.read_text(encoding="utf-8")).scripts["snappose3d-doc"])
+
+
+def test_smoothed_poses_and_their_switch_only_when_smoothed(video, smoothed):
+    doc, path = smoothed
+    data = _page_doc(path)
+    assert data["smoothed"] is True and _switches(path) == ["show-hypotheses", "show-smoothed"]
+    for frame, src in zip(data["frames"], doc["frames"]):
+        for person, p in zip(frame["people"], src["people"]):  # mm, rounded
+            assert np.allclose(np.array(person["pose_3d_smoothed"]) / 1000, p["pose_3d_smoothed"], atol=6e-4)
+            assert np.allclose(np.array(person["root_smoothed"]) / 1000, p["root_camera_smoothed"], atol=6e-4)
+    plain = _page_doc(video[1])
+    assert plain["smoothed"] is False and _switches(video[1]) == ["show-hypotheses"]
+    assert not any("pose_3d_smoothed" in p for f in plain["frames"] for p in f["people"])
+
+
+def _switches(path: Path) -> list[str]:
+    return [a["id"] for tag, a in _Page(path.read_text(encoding="utf-8")).attrs if tag == "input" and a.get("type") == "checkbox"]
+
+
+def test_a_person_not_lifted_keeps_their_2d_and_note(photo, tmp_path):
+    doc = copy.deepcopy(photo[0])
+    doc["frames"][0]["people"][1].update(pose_3d=None, hypotheses=None, joint_std=None, note="not lifted: a test")
+    (woman, man) = _page_doc(write_viewer(doc, [], tmp_path / "one.html"))["frames"][0]["people"]
+    assert woman["pose_3d"] is not None and man["pose_3d"] is None and man["note"] == "not lifted: a test"
+    assert man["keypoints_2d"] == doc["frames"][0]["people"][1]["keypoints_2d"]
+
+
 def test_frames_may_be_missing_and_the_file_lands_whole(photo, tmp_path):
     doc, _ = photo
     path = write_viewer(doc, [], tmp_path / "blank.html")  # fewer frames than the document: drawn blank
@@ -151,6 +189,10 @@ class Viewer:
         self.page.on("requestfailed", lambda r: self.requests.append(f"failed: {r.url}"))
         self.page.on("request", lambda r: None if r.url in (path.as_uri(),) or r.url.startswith("data:")
                      else self.requests.append(r.url))
+        # Every text drawn on a canvas (the people's numbers among them), in window.drawnTexts.
+        self.page.add_init_script("window.drawnTexts = []; const fill = CanvasRenderingContext2D.prototype.fillText;"
+                                  "CanvasRenderingContext2D.prototype.fillText = function (t, ...a) {"
+                                  " window.drawnTexts.push(String(t)); return fill.call(this, t, ...a); };")
         self.page.goto(path.as_uri())
         self.page.wait_for_function("document.body.dataset.image !== 'loading'")
 
@@ -242,7 +284,8 @@ def test_video_slider_and_play_change_the_frame(browser, video):
 
 def test_no_image_and_a_person_not_lifted(browser, photo, tmp_path):
     doc = copy.deepcopy(photo[0])
-    man = doc["frames"][0]["people"][1]
+    woman, man = doc["frames"][0]["people"]
+    woman["track"], man["track"] = 7, 3  # numbered by track, not by place (1, 2)
     man.update(pose_3d=None, hypotheses=None, joint_std=None, confidence=None, note="not lifted: a test")
     man["keypoints_2d"][3] = [None, None]  # a joint without a position
     v = Viewer(browser, write_viewer(doc, [None], tmp_path / "blank.html"))
@@ -250,5 +293,40 @@ def test_no_image_and_a_person_not_lifted(browser, photo, tmp_path):
     assert v.page.evaluate("document.body.dataset.image") == "none"
     assert _changed(v.pixels("#view2d"), (230, 230, 230)) > 0.002  # the 2D of both on the blank canvas
     assert _changed(v.pixels(), BACKGROUND_3D) > 0.005  # the one lifted
-    assert "not lifted: a test" in v.page.locator("#notes").text_content()
+    assert v.page.locator("#notes").text_content() == "3: not lifted: a test"
+    labels = [t for t in v.page.evaluate("window.drawnTexts") if t in ("1", "2", "3", "7") or "only" in t]
+    assert sorted(set(labels)) == ["3 " + NOT_LIFTED_MARK, "7"]  # 2D: both; 3D: the woman alone
+    # The man's 2D is drawn dimmed: fainter than when he is lifted.
+    lifted = Viewer(browser, write_viewer(photo[0], [None], tmp_path / "both.html"))
+    x0, y0, x1, y1 = man["box"]
+    region = lambda px: px[int(y0 * px.shape[0] / 960):int(y1 * px.shape[0] / 960),  # noqa: E731
+                           int(x0 * px.shape[1] / 544):int(x1 * px.shape[1] / 544)]
+    dimmed, full = (_contrast(region(page.pixels("#view2d"))) for page in (v, lifted))
+    assert 0 < dimmed < 0.7 * full
     v.page.close()
+    lifted.page.close()
+
+
+def _contrast(px: np.ndarray) -> float:
+    """How far the pixels are from the blank canvas's grey, on average."""
+    return float(np.abs(px.astype(int) - 230).max(axis=-1).mean())
+
+
+def test_smoothed_switch_changes_the_3d_only(browser, smoothed):
+    v = Viewer(browser, smoothed[1])
+    assert v.errors == [] and v.requests == []
+    switch = v.page.locator("#show-smoothed")
+    assert switch.is_visible() and switch.is_checked()  # smoothed is what --smooth asked for
+    shown, shown_2d = v.pixels(), v.pixels("#view2d")
+    switch.uncheck()
+    lifted = v.pixels()
+    assert _changed(lifted, shown) > 0.001  # the lifted poses are elsewhere
+    assert _changed(v.pixels("#view2d"), shown_2d) < 1e-4  # the 2D is what the camera saw either way
+    switch.check()
+    assert _changed(v.pixels(), shown) < 1e-4
+    assert v.errors == []
+    v.page.close()
+
+
+def test_photo_page_has_no_smoothed_switch(photo_page):
+    assert photo_page.page.locator("#show-smoothed").count() == 0

@@ -35,6 +35,8 @@ SAME_PERSON = 0.1
 # A video is tiled for people too small for one pass every this many frames; people found
 # then are followed by their landmarks in between (a third of a second at 30 fps).
 TILE_EVERY = 10
+# A new box with this share of its area inside a person found already is a part of them.
+PART_OF = 0.8
 # A person the box detector misses is followed by their landmarks alone for this many frames.
 CARRY_FRAMES = 5
 # The keypoint layout of a file that names none, by its number of keypoints.
@@ -86,8 +88,10 @@ class BlazePoseDetector:
     from the landmarks alone (the person is kept only while the landmark model still finds
     them there, for at most CARRY_FRAMES). Otherwise BlazePose's detector aligns the person
     in the region around their box (or, if it finds no one there, the square is upright on
-    the box). People whose landmark model pose flag is not above ``min_confidence`` are
-    dropped, as MediaPipe drops them. Joints outside the image are given score 0: their
+    the box); when the landmark model does not find the person in that square, it looks once
+    more in the square its own guess of their hips and size gives. People whose landmark
+    model pose flag is not above ``min_confidence`` are then dropped, as MediaPipe drops them.
+    Joints outside the image are given score 0: their
     position is the model's guess. A video is tiled every TILE_EVERY frames (people found
     in a tile are then followed by their landmarks); an image always. Boxes beyond
     ``max_people`` are counted in :attr:`dropped`. People keep their ``track`` number
@@ -133,18 +137,30 @@ class BlazePoseDetector:
         people: list[Person] = []
         self._last = []
         for box, score, roi, missed in candidates[:self.max_people]:
+            fresh = roi is None  # not followed from the last frame
+            if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
+                continue  # a box on part of someone found already (a tile's view of them)
             if roi is None:
                 roi = self._pose.align(image_rgb, np.array(box))
             if roi is None:
                 x0, y0, x1, y1 = box
                 roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
             landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
+            if flag <= self.min_confidence and fresh:
+                # A square that missed the person (no alignment, or a wrong one) still has the
+                # model's guess of their hips and size: one more look there.
+                landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
             if flag <= self.min_confidence:
                 continue
             person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
-            if person is not None and not any(_same_person(person, q) for q in people):
-                people.append(dataclasses.replace(person, score=score))
-                self._last.append(_Followed(person.box if missed else box, score, next_roi, missed))
+            if person is None or any(_same_person(person, q) for q in people):
+                continue
+            # Someone followed without a box whose joints fall on a person boxed this frame is
+            # that person (they moved faster than the boxes overlap).
+            if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
+                continue
+            people.append(dataclasses.replace(person, score=score))
+            self._last.append(_Followed(person.box if missed else box, score, next_roi, missed))
         return self._tracks(people, index, name)
 
     def close(self) -> None:
@@ -181,6 +197,13 @@ def quiet_stderr() -> Iterator[None]:
         os.dup2(saved, 2)
         os.close(devnull)
         os.close(saved)
+
+
+def _inside_share(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """The share of box a's area that lies inside box b."""
+    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    area = (a[2] - a[0]) * (a[3] - a[1])
+    return inter / area if area > 0 else 0.0
 
 
 def _same_person(a: Person, b: Person) -> bool:

@@ -156,8 +156,10 @@ class VideoWriter:
         self._file = AtomicFile(self.path)
 
     def write(self, rgb: np.ndarray) -> None:
+        """Add a frame; an odd last row or column is left out (the codec takes even sizes only)."""
         import cv2
 
+        rgb = rgb[:rgb.shape[0] // 2 * 2, :rgb.shape[1] // 2 * 2]
         if self._writer is None:
             h, w = rgb.shape[:2]
             self._writer = cv2.VideoWriter(str(self._file.temporary), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))

@@ -11,7 +11,7 @@ a video (in the JSON) and each person's motion files (:mod:`snappose3d.motion`).
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import checks
 from ..camera import ASSUMED_FOV_DEG
+from ..figures import PICTURE_MAX_SIDE, person_number, render_people, shrink
 from ..files import AtomicFile, FolderLock, write_atomic
 from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
@@ -48,6 +49,8 @@ class Summary:
     lifted: int = 0
     skipped: list[tuple[str, str]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # e.g. a truncated input: also in the JSON
+    dropped: int = 0  # people beyond the detector's limit, over every frame
+    frames_dropping: int = 0  # frames that had such people
 
 
 def _round(a, decimals: int):
@@ -193,8 +196,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
              intrinsics: Intrinsics | None, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
     from tqdm import tqdm
 
-    from ..figures import render_people
-    from .viewer import write_viewer
+    from .viewer import frame_jpeg, write_viewer
 
     summary = Summary()
     header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
@@ -209,22 +211,29 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
     video = media.kind == "video"
     stream = writer = None
     online = OnlineTracks(media.fps or FALLBACK_FPS) if smooth == "online" else None
+    jpegs: list[bytes] = []  # the viewer's frames (tens of kB each), encoded while the loop has them
     if video:
         stream = _JsonStream(out / f"{media.name}.json", header)
         writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
     try:
         for batch in _batches(media, batch_frames if video else 1):
-            found = [detector(f.image, f.index, f.name) for f in batch]
+            found, dropped = [], []
+            for f in batch:
+                found.append(detector(f.image, f.index, f.name))
+                dropped.append(detector.dropped)  # people beyond --max-people: counted, never silent
             # A batch is one image, or frames of one video, which share their size.
             size = (batch[0].image.shape[1], batch[0].image.shape[0])
             records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed,
                                   aggregation, min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps],
                                   intrinsics)
-            for f, ps in zip(batch, found):
+            for f, ps, n_dropped in zip(batch, found, dropped):
                 people, records = records[:len(ps)], records[len(ps):]
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
-                         "image_size": [f.image.shape[1], f.image.shape[0]], "people": people}
+                         "image_size": [f.image.shape[1], f.image.shape[0]], "people": people,
+                         "people_dropped": n_dropped}
+                summary.dropped += n_dropped
+                summary.frames_dropping += n_dropped > 0
                 if online is not None:
                     online.add(people)
                 summary.frames += 1
@@ -232,22 +241,26 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                 summary.lifted += sum(p["pose_3d"] is not None for p in people)
                 if video:
                     stream.add(frame)
-                    if writer is not None:
-                        writer.write(render_people(f.image, people))
+                    drawn = writer is not None and smooth != "offline"  # offline: drawn once smoothed, at the end
+                    # One shrink of the frame for its picture and its viewer's JPEG (the big frame's resize costs most).
+                    small = shrink(f.image, PICTURE_MAX_SIDE) if viewer or drawn else None
+                    if viewer:
+                        jpegs.append(frame_jpeg(small))
+                    if drawn:
+                        writer.write(render_people(small, people, smoothed=online is not None,
+                                                   image_size=frame["image_size"]))
                 else:
                     stem = media.output_stem(f)
                     notes = [f"{f.name}: {why}" for name, why in media.truncated if name == f.name]
+                    if n_dropped:
+                        notes.append(_dropped_note(n_dropped, 1))
                     doc = dict(header, frames=[frame], truncated=f.truncated, warnings=notes)
                     summary.warnings += notes
                     summary.written.append(write_atomic(out / f"{stem}.json", json.dumps(doc)))
                     if pictures:
-                        import matplotlib.pyplot as plt
-
-                        with AtomicFile(out / f"{stem}.png") as tmp:
-                            plt.imsave(tmp, render_people(f.image, people), format="png")
-                        summary.written.append(out / f"{stem}.png")
+                        summary.written.append(write_atomic(out / f"{stem}.png", _png(render_people(f.image, people))))
                     if viewer:
-                        summary.written.append(write_viewer(doc, [f.image], out / f"{stem}.html"))
+                        summary.written.append(write_viewer(doc, [frame_jpeg(f.image)], out / f"{stem}.html"))
                     summary.written += write_motion(doc, out, stem, export)
                 bar.update(1)
     except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
@@ -260,29 +273,86 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         bar.close()
     try:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
         if stream is not None:
-            notes = [f"{name}: {why}" for name, why in media.truncated]
-            summary.warnings += notes
-            doc = stream.finish({"truncated": bool(notes), "warnings": notes},
-                                keep=smooth == "offline" or viewer or bool(export))
-            if smooth == "offline":
-                smooth_offline(doc, media.fps or FALLBACK_FPS)
-                stream.replace(json.dumps(doc))
-            stream.commit()
-            summary.written.insert(0, stream.path)
-            if viewer:
-                summary.written.append(write_viewer(doc, (f.image for f in Media(media.path)),
-                                                    out / f"{media.name}.html"))
-            summary.written += write_motion(doc, out, media.name, export)
+            _finish_video(media, out, stream, writer, jpegs, smooth, viewer, export, progress, summary)
     except BaseException:
         if stream is not None:
             stream.abandon()
         if writer is not None:
             writer.discard()
         raise
-    if writer is not None and writer.close():
-        summary.written.append(writer.path)
     summary.skipped = list(media.skipped)
     return summary
+
+
+def _dropped_note(people: int, frames: int) -> str:
+    return (f"{people} people beyond --max-people not looked at in {frames} frame(s) (each frame's "
+            "people_dropped); raise --max-people to find them")
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError(f"could not encode a {rgb.shape[1]}x{rgb.shape[0]} picture as PNG")
+    return buf.tobytes()
+
+
+def _finish_video(media: Media, out: Path, stream: _JsonStream, writer: VideoWriter | None, jpegs: list[bytes],
+                  smooth: str | None, viewer: bool, export: tuple[str, ...], progress: bool, summary: Summary) -> None:
+    """After a video's frame loop, each phase with its own progress bar: the JSON completed and
+    read back (when something reads it), smoothed (offline), landed; the viewer; the motion
+    files; the MP4 (drawn now when smoothed offline) put in place."""
+    from tqdm import tqdm
+
+    from .viewer import write_viewer
+
+    def phase(name: str, total: int | None, unit: str = "step") -> tqdm:
+        return tqdm(total=total, desc=f"{media.name}: {name}", unit=unit, disable=not progress)
+
+    fps = media.fps or FALLBACK_FPS
+    notes = [f"{name}: {why}" for name, why in media.truncated]
+    if summary.dropped:
+        notes.append(_dropped_note(summary.dropped, summary.frames_dropping))
+    summary.warnings += notes
+    with phase("JSON", 1) as bar:
+        doc = stream.finish({"truncated": bool(notes), "warnings": notes},
+                            keep=smooth == "offline" or viewer or bool(export))
+        bar.update(1)
+    if smooth == "offline":
+        with phase("smoothing", len(_tracks(doc)), "track") as bar:
+            smooth_offline(doc, fps, bar.update)
+        with phase("JSON, smoothed", 1) as bar:
+            stream.replace(json.dumps(doc))
+            bar.update(1)
+    stream.commit()
+    summary.written.insert(0, stream.path)
+    if viewer:
+        with phase("viewer", len(jpegs), "frame") as bar:
+            summary.written.append(write_viewer(doc, _counted(jpegs, bar.update), out / f"{media.name}.html"))
+    if export:
+        with phase("export", len(_tracks(doc)) * len(export), "file") as bar:
+            summary.written += write_motion(doc, out, media.name, export, bar.update)
+    if writer is None:
+        return
+    if smooth == "offline":
+        # The smoothed poses exist only now, and keeping every frame for them would take the
+        # memory of the whole decoded video: the MP4 is drawn from a second decoding instead.
+        with phase("MP4, smoothed", len(doc["frames"]), "frame") as bar:
+            for f, frame in zip(Media(media.path), doc["frames"]):
+                writer.write(render_people(f.image, frame["people"], smoothed=True))
+                bar.update(1)
+    with phase("MP4", 1) as bar:
+        if writer.close():
+            summary.written.append(writer.path)
+        bar.update(1)
+
+
+def _counted(items: Iterable, step: Callable[[int], object]) -> Iterator:
+    """``items``, calling ``step(1)`` as each is taken (a progress bar for a consumer that reads lazily)."""
+    for item in items:
+        step(1)
+        yield item
 
 
 def _tracks(doc: dict) -> dict:
@@ -294,7 +364,7 @@ def _tracks(doc: dict) -> dict:
         for k, p in enumerate(frame["people"]):
             if p["pose_3d"] is None:
                 continue
-            t = _track_key(p, k)
+            t = person_number(p, k)
             if t not in tracks:
                 tracks[t] = [np.full((n, NUM_JOINTS, 3), np.nan), np.full((n, NUM_JOINTS), np.nan),
                              np.full((n, 3), np.nan), np.full((n, 3), np.nan), []]
@@ -305,19 +375,15 @@ def _tracks(doc: dict) -> dict:
     return tracks
 
 
-def _track_key(person: dict, index: int) -> int:
-    """A person's track; for a detector that numbers no one, their place in the frame."""
-    return person["track"] if person["track"] is not None else index
-
-
 def _rms(std: np.ndarray) -> np.ndarray:
     """(F, 3) per-axis spread -> (F, 1): one noise level for the root's three coordinates."""
     return np.sqrt(np.mean(np.asarray(std) ** 2, axis=-1, keepdims=True))
 
 
-def smooth_offline(doc: dict, fps: float) -> None:
+def smooth_offline(doc: dict, fps: float, step: Callable[[int], object] | None = None) -> None:
     """Add ``pose_3d_smoothed`` and ``root_camera_smoothed`` to every lifted person of a video
-    document, each track smoothed over the whole video (in place: the document is ours)."""
+    document, each track smoothed over the whole video (in place: the document is ours);
+    ``step(1)`` is called after each track."""
     from ..smoothing import smooth
 
     for pose, std, root, root_std, where in _tracks(doc).values():
@@ -326,6 +392,8 @@ def smooth_offline(doc: dict, fps: float) -> None:
         for i, k in where:
             doc["frames"][i]["people"][k].update(pose_3d_smoothed=_round(pose_s[i], 4),
                                                  root_camera_smoothed=_round(root_s[i], 4))
+        if step is not None:
+            step(1)
 
 
 class OnlineTracks:
@@ -338,7 +406,7 @@ class OnlineTracks:
     def add(self, people: list[dict]) -> None:
         from ..smoothing import OnlineSmoother
 
-        seen = {_track_key(p, k): p for k, p in enumerate(people) if p["pose_3d"] is not None}
+        seen = {person_number(p, k): p for k, p in enumerate(people) if p["pose_3d"] is not None}
         for t in set(seen) - set(self.filters):
             self.filters[t] = (OnlineSmoother(self.fps), OnlineSmoother(self.fps))
         for t, (pose_f, root_f) in self.filters.items():
@@ -352,14 +420,18 @@ class OnlineTracks:
             p.update(pose_3d_smoothed=_round(pose_s, 4), root_camera_smoothed=_round(root_s[0], 4))
 
 
-def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...]) -> list[Path]:
+def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...],
+                 step: Callable[[int], object] | None = None) -> list[Path]:
     """Each lifted person's motion files (``<stem>_track<k>.<ext>``, k the track): the smoothed
-    pose and root where the document has them, else the lifted ones, placed in the camera frame."""
+    pose and root where the document has them, else the lifted ones, placed in the camera frame;
+    ``step(1)`` is called after each file."""
     from .. import motion
 
+    if not formats:
+        return []
     written = []
     fps = doc["fps"] or FALLBACK_FPS
-    for t, (pose, _, root, _, where) in _tracks(doc).items() if formats else ():
+    for t, (pose, _, root, _, where) in _tracks(doc).items():
         if "pose_3d_smoothed" in doc["frames"][where[0][0]]["people"][where[0][1]]:
             for i, k in where:
                 p = doc["frames"][i]["people"][k]
@@ -368,4 +440,6 @@ def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...]) -> l
             path = out / f"{stem}_track{t}.{ext}"
             getattr(motion, f"write_{ext}")(path, pose, fps, root=root)  # each lands whole
             written.append(path)
+            if step is not None:
+                step(1)
     return written

@@ -9,6 +9,12 @@
   const sk = doc.skeleton, N = doc.frames.length;
   const view2d = $("view2d"), view3d = $("view3d"), slider = $("slider"), play = $("play");
   const showHyp = $("show-hypotheses"), legend = $("legend");
+  // The smoothed poses (and roots) where the document has them and the switch is on, else the lifted ones.
+  const showSmooth = $("show-smoothed");
+  const smoothing = () => Boolean(showSmooth && showSmooth.checked);
+  const poseOf = (p, smooth) => (smooth && p.pose_3d_smoothed ? p.pose_3d_smoothed : p.pose_3d);
+  const rootOf = (p, smooth) => (smooth && p.root_smoothed ? p.root_smoothed : p.root);
+  const DIMMED = 0.45; // the 2D of a person not lifted
   const BG3D = "#fafafa", GRID = "#d4d4d4", AXIS = "#a8a8a8", JOINT = "#222";
   const boneColour = sk.bones.map(([, c]) =>
     sk.right.includes(c) ? sk.colours.right : sk.left.includes(c) ? sk.colours.left : sk.colours.centre);
@@ -46,22 +52,27 @@
   const cameraSpace = lifted.length > 0 && lifted.every((p) => p.root);
   const median = (a) => { const b = [...a].sort((u, v) => u - v); return b.length ? b[Math.floor(b.length / 2)] : 0; };
   const centre = cameraSpace ? [0, 1, 2].map((k) => median(lifted.map((p) => p.root[k]))) : [0, 0, 0];
-  function placed(frame) {
+  function placed(frame, smooth) {
     const people = frame.people.map((p, n) => ({ p, n })).filter(({ p }) => p.pose_3d);
     people.sort((a, b) => (a.p.track ?? 1e9) - (b.p.track ?? 1e9) || (a.p.box?.[0] ?? 0) - (b.p.box?.[0] ?? 0));
-    return people.map((e, i) => ({ ...e, shift: cameraSpace
-      ? [(e.p.root[0] - centre[0]) / 1000, -(e.p.root[1] - centre[1]) / 1000, (e.p.root[2] - centre[2]) / 1000]
-      : [i - (people.length - 1) / 2, 0, 0] }));
+    return people.map((e, i) => {
+      const r = rootOf(e.p, smooth);
+      return { ...e, pose: poseOf(e.p, smooth), shift: cameraSpace
+        ? [(r[0] - centre[0]) / 1000, -(r[1] - centre[1]) / 1000, (r[2] - centre[2]) / 1000]
+        : [i - (people.length - 1) / 2, 0, 0] };
+    });
   }
-  // One floor and one grid for the whole document: the floor at the median lowest joint (y
-  // down in the camera frame), the grid wide and deep enough for every person placed.
-  const shifts = doc.frames.flatMap((f) => placed(f).map((e) => e.shift));
-  const lowest = doc.frames.flatMap((f) => placed(f).map(({ p, shift }) =>
+  // One floor and one grid for the whole document (from the lifted poses, so that switching
+  // to the smoothed ones moves nothing else): the floor at the median lowest joint (y down in
+  // the camera frame), the grid wide and deep enough for every person placed.
+  const shifts = doc.frames.flatMap((f) => placed(f, false).map((e) => e.shift));
+  const lowest = doc.frames.flatMap((f) => placed(f, false).map(({ p, shift }) =>
     shift[1] - Math.max(...p.pose_3d.map((q) => q[1])) / 1000));
   const floorY = lowest.length ? median(lowest) : -0.9;
   const half = Math.max(1, maximum(shifts.map((v) => Math.abs(v[0]))) + 0.75);
   const deep = Math.max(1, maximum(shifts.map((v) => Math.abs(v[2]))) + 0.75);
-  const label = (p, n) => String(p.track ?? n + 1);
+  // A person's number: their track, as in the pictures and the motion files' names (else their place in the frame).
+  const label = (p, n) => String(p.track ?? n);
 
   // Canvases are sized in CSS px and drawn at the device's pixel ratio, so lines stay sharp.
   function fit(canvas, w, h) {
@@ -99,6 +110,7 @@
     f.people.forEach((p, n) => {
       const ok = (j) => p.visible[j] && p.keypoints_2d[j] && p.keypoints_2d[j][0] !== null && p.keypoints_2d[j][1] !== null;
       const xy = (j) => [p.keypoints_2d[j][0] * s, p.keypoints_2d[j][1] * s];
+      ctx.globalAlpha = p.pose_3d ? 1 : DIMMED;
       ctx.lineWidth = 3;
       sk.bones.forEach(([a, b], k) => {
         if (!ok(a) || !ok(b)) return;
@@ -109,7 +121,8 @@
       p.keypoints_2d.forEach((_, j) => {
         if (ok(j)) { ctx.beginPath(); ctx.arc(...xy(j), 2.5, 0, 2 * Math.PI); ctx.fill(); }
       });
-      if (p.box) tag(ctx, label(p, n), p.box[0] * s, p.box[1] * s);
+      ctx.globalAlpha = 1;
+      if (p.box) tag(ctx, p.pose_3d ? label(p, n) : `${label(p, n)} ${doc.not_lifted_mark}`, p.box[0] * s, p.box[1] * s);
     });
   }
   function tag(ctx, text, x, y) {
@@ -152,12 +165,14 @@
     for (let g = -half; g <= half + 1e-9; g += 0.5) gridLine(g, [g, floorY, -deep], [g, floorY, deep]);
     for (let g = -deep; g <= deep + 1e-9; g += 0.5) gridLine(g, [-half, floorY, g], [half, floorY, g]);
     if (!f) return;
-    const people = placed(f);
+    const smooth = smoothing(), people = placed(f, smooth);
     if (showHyp.checked) {
       ctx.globalAlpha = 0.7;
-      for (const { p, shift } of people) {
+      for (const { p, pose, shift } of people) {
+        // Around the pose drawn: a smoothed pose takes the frame's hypotheses along.
+        const moved = (q, j) => q.map((v, k) => v + pose[j][k] - p.pose_3d[j][k]);
         (p.hypotheses || []).forEach((hyp) => hyp.forEach((q, j) => {
-          const s = P(...world(q, shift));
+          const s = P(...world(moved(q, j), shift));
           if (!s) return;
           ctx.fillStyle = colour((p.joint_std?.[j] ?? 0) / stdMax);
           ctx.beginPath(); ctx.arc(s[0], s[1], 1.8, 0, 2 * Math.PI); ctx.fill();
@@ -167,27 +182,28 @@
     }
     // Bones far to near (painter's order), then the joints and the labels on top.
     const bones = [];
-    for (const { p, shift } of people) {
-      const pts = p.pose_3d.map((q) => P(...world(q, shift)));
+    for (const { pose, shift } of people) {
+      const pts = pose.map((q) => P(...world(q, shift)));
       sk.bones.forEach(([a, b], k) => { if (pts[a] && pts[b]) bones.push([pts[a], pts[b], boneColour[k]]); });
     }
     bones.sort((u, v) => v[0][2] + v[1][2] - u[0][2] - u[1][2]);
     ctx.lineWidth = 3;
     ctx.lineCap = "round";
     for (const [a, b, c] of bones) { ctx.strokeStyle = c; line(a, b); }
-    for (const { p, n, shift } of people) {
+    for (const { p, n, pose, shift } of people) {
       ctx.fillStyle = JOINT;
-      for (const q of p.pose_3d) {
+      for (const q of pose) {
         const s = P(...world(q, shift));
         if (s) { ctx.beginPath(); ctx.arc(s[0], s[1], 2.5, 0, 2 * Math.PI); ctx.fill(); }
       }
-      const h = P(...world(p.pose_3d[HEAD], shift));
+      const h = P(...world(pose[HEAD], shift));
       if (h) tag(ctx, label(p, n), h[0] + 6, h[1] - 6);
     }
     ctx.fillStyle = "#666";
     ctx.font = "12px system-ui, sans-serif";
     const frameName = cameraSpace ? "camera space, centred on the median root" : "root-relative, side by side";
-    ctx.fillText(`${frameName}, y up; grid 0.5 m; ${people.length} of ${f.people.length} lifted`, 8, H - 8);
+    ctx.fillText(`${smooth ? "smoothed, " : ""}${frameName}, y up; grid 0.5 m; ${people.length} of ${f.people.length} lifted`,
+      8, H - 8);
   }
 
   function drawLegend() {
@@ -237,6 +253,7 @@
     });
   }
   showHyp.addEventListener("change", () => { drawLegend(); draw3d(); });
+  if (showSmooth) showSmooth.addEventListener("change", () => draw3d());
 
   // Drag rotates (pointer events: mouse, pen and touch alike), the wheel zooms.
   let drag = null;

@@ -2,9 +2,11 @@
 
 Left, each frame with its 2D skeletons; right, the lifted people in 3D (drag rotates, the
 wheel zooms), with each joint's hypotheses as a point cloud coloured by its spread; a
-slider and play button for a video. The page script (``viewer.js`` beside this module) and
-the frames (JPEG data URIs) are written into the page, so that it opens from a disk, a mail
-or an archive, offline. The frames are streamed into the file: only one is encoded at a time.
+slider and play button for a video; a switch between the lifted and the smoothed poses where
+the document has both. People found but not lifted are drawn dimmed, their note under the
+views. The page script (``viewer.js`` beside this module) and the frames (JPEG data URIs,
+:func:`frame_jpeg`, encoded by the caller while it has each frame: predict decodes a video
+once) are written into the page, so that it opens from a disk, a mail or an archive, offline.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..figures import NOT_LIFTED_MARK, SIDE_COLOURS, shrink
 from ..files import AtomicFile
 from ..skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
 from . import FALLBACK_FPS
@@ -23,9 +26,10 @@ from . import FALLBACK_FPS
 MAX_SIDE = 640  # px, the longer side of an embedded frame: ~30-60 kB a frame at JPEG quality 80
 JPEG_QUALITY = 80
 SCRIPT_PATH = Path(__file__).with_name("viewer.js")
-# The colours of figures.py (matplotlib's tab:blue, tab:red and grey 0.3), so the page and the PNG agree.
-COLOURS = {"left": "#1f77b4", "right": "#d62728", "centre": "#4d4d4d"}
+COLOURS = SIDE_COLOURS  # the pictures' colours, so that the page and the PNG agree
 
+# Only in a page whose document has smoothed poses: shows them (checked) or the lifted ones.
+SMOOTHED_SWITCH = '\n<label><input id="show-smoothed" type="checkbox" checked> smoothed</label>'
 _PAGE_HEAD = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
@@ -48,7 +52,7 @@ footer {{ padding: 0 12px 12px; }}
 <span>frame <span id="frame-index">0</span> <span id="frame-info"></span></span>
 <span id="player" hidden><button id="play" type="button">play</button>
 <input id="slider" type="range" min="0" max="0" value="0" step="1" aria-label="frame"></span>
-<label><input id="show-hypotheses" type="checkbox" checked> hypotheses</label>
+<label><input id="show-hypotheses" type="checkbox" checked> hypotheses</label>{smoothed_switch}
 <canvas id="legend" width="240" height="40" title="per-joint spread of the hypotheses"></canvas>
 <span class="hint">3D: drag to rotate, wheel to zoom, double-click to reset</span></header>
 <main><canvas id="view2d"></canvas><canvas id="view3d"></canvas></main>
@@ -77,31 +81,30 @@ def _page_data(doc: dict) -> dict:
                "people": [{"track": p.get("track"), "box": p.get("box"), "keypoints_2d": p["keypoints_2d"],
                            "visible": p["visible"], "pose_3d": _mm(p.get("pose_3d")), "root": _mm(p.get("root_camera")),
                            "hypotheses": _mm(p.get("hypotheses")), "joint_std": _mm(p.get("joint_std")),
-                           "note": p.get("note")} for p in f["people"]]}
+                           "note": p.get("note"),
+                           **({"pose_3d_smoothed": _mm(p["pose_3d_smoothed"]),
+                               "root_smoothed": _mm(p.get("root_camera_smoothed"))} if "pose_3d_smoothed" in p else {})}
+                          for p in f["people"]]}
               for f in doc["frames"]]
     return {"source": Path(doc.get("source", "")).name, "kind": doc.get("kind", "image"),
             "fps": doc.get("fps") or FALLBACK_FPS,
+            "smoothed": any("pose_3d_smoothed" in p for f in frames for p in f["people"]),
+            "not_lifted_mark": NOT_LIFTED_MARK,
             "skeleton": {"joint_names": list(JOINT_NAMES), "bones": [list(b) for b in BONES], "left": list(LEFT),
                          "right": list(RIGHT), "colours": COLOURS},
             "frames": frames}
 
 
-def _jpeg_uri(image: np.ndarray | None) -> str | None:
-    """An RGB uint8 frame -> a JPEG data URI, its longer side cut to MAX_SIDE (the page scales
-    the 2D from image_size to whatever size the frame is drawn at)."""
-    if image is None:
-        return None
+def frame_jpeg(image: np.ndarray) -> bytes:
+    """An RGB uint8 frame as the page embeds it: a JPEG of JPEG_QUALITY, its longer side cut
+    to MAX_SIDE (the page scales the 2D from image_size to whatever size the frame is drawn at)."""
     import cv2
 
-    h, w = image.shape[:2]
-    scale = MAX_SIDE / max(h, w)
-    bgr = cv2.cvtColor(np.ascontiguousarray(image, dtype=np.uint8), cv2.COLOR_RGB2BGR)
-    if scale < 1:
-        bgr = cv2.resize(bgr, (max(1, round(w * scale)), max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
-    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    small = shrink(np.ascontiguousarray(image, dtype=np.uint8), MAX_SIDE)
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(small, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
-        raise ValueError(f"could not encode a {w}x{h} frame as JPEG")
-    return "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode("ascii")
+        raise ValueError(f"could not encode a {image.shape[1]}x{image.shape[0]} frame as JPEG")
+    return buf.tobytes()
 
 
 def _script_json(data: dict) -> str:
@@ -109,22 +112,24 @@ def _script_json(data: dict) -> str:
     return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("<", "\\u003c")
 
 
-def write_viewer(doc: dict, frames: Iterable[np.ndarray | None], path: str | Path) -> Path:
+def write_viewer(doc: dict, frames: Iterable[bytes | None], path: str | Path) -> Path:
     """Write the viewer of ``doc`` (a ``snappose3d predict`` document, as its JSON loads) to
-    ``path`` and return it. ``frames`` yields the RGB uint8 image of each of ``doc``'s frames
-    in order, or None for a frame drawn without its image (so does a frame past the end of
-    ``frames``); it is read lazily, one frame at a time. The file lands whole (AtomicFile)."""
+    ``path`` and return it. ``frames`` yields the JPEG of each of ``doc``'s frames in order
+    (:func:`frame_jpeg`), or None for a frame drawn without its image (so does a frame past the
+    end of ``frames``); it is read lazily, one frame at a time. The file lands whole (AtomicFile)."""
     path = Path(path)
     script = SCRIPT_PATH.read_text(encoding="utf-8")
     assert "</script" not in script.lower()  # it is inlined as is
-    images = iter(frames)
+    jpegs = iter(frames)
     data = _page_data(doc)
+    switch = SMOOTHED_SWITCH if data["smoothed"] else ""
     with AtomicFile(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(_PAGE_HEAD.format(title=html.escape(data["source"] or "snappose3d")))
+        fh.write(_PAGE_HEAD.format(title=html.escape(data["source"] or "snappose3d"), smoothed_switch=switch))
         fh.write(f'<script id="snappose3d-doc" type="application/json">{_script_json(data)}</script>\n')
         for i in range(len(doc["frames"])):
-            uri = _jpeg_uri(next(images, None))
-            if uri is not None:  # the page looks these up by id; a frame without one is drawn on a blank canvas
+            jpeg = next(jpegs, None)
+            if jpeg is not None:  # the page looks these up by id; a frame without one is drawn on a blank canvas
+                uri = "data:image/jpeg;base64," + base64.b64encode(jpeg).decode("ascii")
                 fh.write(f'<script id="frame-{i}" type="text/plain">{uri}</script>\n')
         fh.write(f"<script>\n{script}</script>\n</body></html>\n")
     return path
