@@ -109,7 +109,7 @@ class BlazePoseDetector:
             self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
         self._boxes = PersonBoxes(threads, min_score=LOW_SCORE)
         self.max_people, self.min_confidence, self.tile = max_people, min_confidence, tile
-        self.dropped = 0  # confident boxes of the last frame beyond max_people: not looked at
+        self.dropped = 0  # candidates of the last frame (boxes, people followed) beyond max_people: not looked at
         self._tracks = Tracker()
         self._last: list[_Followed] = []  # the last frame's people, to follow into the next
 
