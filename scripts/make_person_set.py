@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from snappose3d.data.pose2sim import load_reference, project_points
+from snappose3d.inference.tracking import iou
 from snappose3d.skeleton import FLIP_PERM, JOINT_NAMES, convert
 
 SEED = 20261216
@@ -223,7 +224,7 @@ def mosaic(rng: np.random.Generator, src: Sources, count: int, edge: bool) -> tu
             else:
                 x, y = rng.uniform(0, max(w - width, 1)), rng.uniform(0, max(h - height, 1))
             box = np.array([x, y, x + width, y + height])
-            if all(_iou(box, b) < 0.2 for b in boxes):
+            if all(iou(box, b) < 0.2 for b in boxes):
                 break
         else:
             continue
@@ -236,12 +237,6 @@ def mosaic(rng: np.random.Generator, src: Sources, count: int, edge: bool) -> tu
             covered |= _sample(alpha, kp) > COVERED
         labels.append(person(kp, (w, h), covered))
     return canvas, labels
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def _sample(alpha: np.ndarray, k: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ import numpy as np
 from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
-from .tracking import TRACK_MIN_IOU, Tracker, iou as _iou
+from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou
 
 if TYPE_CHECKING:
     from .blazepose import Roi
@@ -201,9 +201,8 @@ def quiet_stderr() -> Iterator[None]:
 
 def _inside_share(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     """The share of box a's area that lies inside box b."""
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
     area = (a[2] - a[0]) * (a[3] - a[1])
-    return inter / area if area > 0 else 0.0
+    return intersection(a, b) / area if area > 0 else 0.0
 
 
 def _same_person(a: Person, b: Person) -> bool:

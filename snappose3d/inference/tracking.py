@@ -188,9 +188,14 @@ def _overlap_and_pose(a: list[Person], b: list[Person]) -> tuple[np.ndarray, np.
     return overlap, np.where(n > 0, oks, np.nan)
 
 
+def intersection(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """The area two (x0, y0, x1, y1) boxes share, px^2."""
+    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
 def iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     """Intersection over union of two (x0, y0, x1, y1) boxes."""
-    inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = intersection(a, b)
     union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
     return inter / union if union > 0 else 0.0
 

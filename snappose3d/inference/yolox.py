@@ -71,8 +71,7 @@ class PersonBoxes:
         """:meth:`__call__` over the whole frame and over each of its tiles (:func:`tiles`),
         merged: a person cut by a tile's edge is whole in the frame's pass or a neighbour's."""
         h, w = image_rgb.shape[:2]
-        whole = self(image_rgb)
-        found = [whole]
+        found = [self(image_rgb)]
         for x0, y0, x1, y1 in tiles(w, h):
             b = self(image_rgb[y0:y1, x0:x1]) + np.array([x0, y0, x0, y0, 0.0])
             # Tiles are for the people too small for the frame's pass: a larger box, or one at
