@@ -23,6 +23,7 @@ from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
 from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou
+from .yolox import LOW_SCORE, MIN_SCORE, PersonBoxes  # tracking imports it already
 
 if TYPE_CHECKING:
     from .blazepose import Roi
@@ -101,7 +102,6 @@ class BlazePoseDetector:
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
                  tile: bool = True):
         from .blazepose import BlazePose
-        from .yolox import LOW_SCORE, PersonBoxes
 
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
@@ -115,7 +115,6 @@ class BlazePoseDetector:
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
         from .blazepose import ROI_SCALE, Roi  # noqa: F811 (the runtime import of the name typed above)
-        from .yolox import MIN_SCORE
 
         h, w = image_rgb.shape[:2]
         follows = self._tracks.follows(index, name)
