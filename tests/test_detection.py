@@ -8,7 +8,7 @@ import pytest
 
 from snappose3d.evaluation.detection import Found, match, score
 from snappose3d.inference import yolox
-from snappose3d.inference.detect import BlazePoseDetector
+from snappose3d.inference.detect import BOX_EVERY, BlazePoseDetector
 from snappose3d.skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
@@ -76,6 +76,38 @@ def test_people_beyond_the_limit_are_counted(photo):
     with BlazePoseDetector() as d:
         assert len(d(photo, 0, "x")) == 2
         assert d.dropped == 0
+
+
+class _Counting:
+    """The detector's YOLOX, recording which pass each frame asked for."""
+
+    def __init__(self, boxes):
+        self.boxes, self.calls = boxes, []
+
+    def __call__(self, image_rgb):
+        self.calls.append("frame")
+        return self.boxes(image_rgb)
+
+    def tiled(self, image_rgb):
+        self.calls.append("tiled")
+        return self.boxes.tiled(image_rgb)
+
+
+def test_video_people_are_followed_by_their_landmarks_between_box_passes(photo):
+    # The photo as a still video of 2 BOX_EVERY + 1 frames, then blank frames. Frame 0 starts
+    # the video (the tiled pass; the photo is too small for tiles); while the two people are
+    # followed, YOLOX looks again at frames BOX_EVERY and 2 BOX_EVERY only, and both people
+    # are found in every frame. In the first blank frame (not a box frame) the landmarks lose
+    # them; with no one followed YOLOX then looks at every frame.
+    n = 2 * BOX_EVERY + 1
+    with BlazePoseDetector() as d:
+        d._boxes = counting = _Counting(d._boxes)
+        found = [d(photo, i, f"still.mp4:{i}") for i in range(n)]
+        assert counting.calls == ["tiled", "frame", "frame"]
+        assert [sorted(p.track for p in people) for people in found] == [[0, 1]] * n
+        blank = np.zeros_like(photo)
+        assert [d(blank, i, f"still.mp4:{i}") for i in range(n, n + 3)] == [[], [], []]
+        assert counting.calls == ["tiled", "frame", "frame", "frame", "frame"]
 
 
 def test_people_cut_by_the_frame_keep_their_hips_and_hide_their_legs(photo):

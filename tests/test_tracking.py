@@ -6,7 +6,7 @@ tell who is who; every number below is worked out by hand.
 import numpy as np
 
 from snappose3d.inference.detect import Person
-from snappose3d.inference.tracking import HIGH_SCORE, LOW_SCORE, TRACK_MEMORY, Tracker
+from snappose3d.inference.tracking import HIGH_SCORE, LOW_SCORE, TRACK_MEMORY, Tracker, same_person
 
 # The 17 H36M joints as fractions (x, y) of a box: pelvis, right leg, left leg, spine,
 # thorax, neck, head, left arm, right arm.
@@ -121,6 +121,21 @@ def test_a_person_detected_twice_gets_one_track():
         people = tracker([twice, c, a], i, f"v:{i}")
         assert _tracks(people) == {a.box[0]: 0, c.box[0]: 1}
         assert [p.score for p in people] == [0.9, 0.7]
+
+
+def test_part_of_a_person_fitted_as_a_small_person_is_that_person():
+    # A tile's box on A's upper body, fitted as a small person: A's joints 7-16 (spine up, the
+    # arms; box 0-100 x 0-200 px of A's 100 x 400) moved 20 px right, the rest unseen. Their
+    # boxes' IoU is (80 x 200) / (40,000 + 20,000 - 16,000) = 0.36, but the 10 joints they
+    # share lie 20 px apart: OKS exp(-20^2 / (2 (0.1 x 400)^2)) = 0.88 at A's scale, so it is A
+    # again (dropped) though IoU and OKS average only 0.62.
+    a = _person(0, w=100, h=400)
+    scores = np.r_[np.zeros(7), np.ones(10)]
+    part = Person(a.keypoints + [20, 0], scores, (20.0, 0.0, 120.0, 200.0), score=0.5)
+    assert same_person(a, part) and same_person(part, a)
+    assert not same_person(a, _person(150, w=100, h=400))  # someone beside A
+    people = Tracker()([part, a], 0, "v:0")
+    assert [(p.box, p.track) for p in people] == [(a.box, 0)]
 
 
 def test_a_low_score_detection_continues_a_track_but_starts_none():

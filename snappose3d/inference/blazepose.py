@@ -14,6 +14,7 @@ The models are MediaPipe's own (``snappose3d/weights/blazepose``, Apache 2.0; se
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,8 +85,8 @@ class BlazePose:
 
     ``min_confidence`` is both MediaPipe thresholds: a detection's minimum score and the
     landmark model's pose flag a person needs (``min_detection_confidence`` and
-    ``min_tracking_confidence``, both 0.5 by default there). ``threads`` = 0 keeps LiteRT's
-    default. Not thread-safe: the interpreters hold their tensors.
+    ``min_tracking_confidence``, both 0.5 by default there). ``threads`` = 0 uses every
+    core. Not thread-safe: the interpreters hold their tensors.
     """
 
     def __init__(self, max_people: int = 4, min_confidence: float = 0.5, threads: int = 0):
@@ -98,8 +99,9 @@ class BlazePose:
         for model in (DETECTOR_MODEL, LANDMARK_MODEL):
             if not model.is_file():
                 raise FileNotFoundError(f"a BlazePose model is missing: {model} (reinstall snappose3d)")
-        self._detector = Interpreter(model_path=str(DETECTOR_MODEL), num_threads=threads or None)
-        self._landmarker = Interpreter(model_path=str(LANDMARK_MODEL), num_threads=threads or None)
+        threads = threads or os.cpu_count() or 1  # LiteRT's own default is one thread
+        self._detector = Interpreter(model_path=str(DETECTOR_MODEL), num_threads=threads)
+        self._landmarker = Interpreter(model_path=str(LANDMARK_MODEL), num_threads=threads)
         for it in (self._detector, self._landmarker):
             it.allocate_tensors()
         self._anchors = _anchor_centres()

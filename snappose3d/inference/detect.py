@@ -22,7 +22,7 @@ import numpy as np
 from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
-from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou
+from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou, same_person
 from .yolox import LOW_SCORE, MIN_SCORE, PersonBoxes  # tracking imports it already
 
 if TYPE_CHECKING:
@@ -31,11 +31,13 @@ if TYPE_CHECKING:
 # BlazePose detections looked at when aligning a person in the region around their box: a more
 # prominent neighbour may score first there.
 ALIGN_CANDIDATES = 4
-# Two detections are one person when their pelvises lie within this fraction of the box height.
-SAME_PERSON = 0.1
-# A video is tiled for people too small for one pass every this many frames; people found
-# then are followed by their landmarks in between (a third of a second at 30 fps).
-TILE_EVERY = 10
+# In a video, people are followed by their own landmarks from frame to frame (MediaPipe's
+# video mode), so the box detector looks for new people every BOX_EVERY frames only (a
+# sixth of a second at 30 fps), and every frame while no one is followed; in tiles, for
+# people too small for its pass over the whole frame, every TILE_EVERY frames (a multiple
+# of BOX_EVERY: one second at 30 fps).
+BOX_EVERY = 5
+TILE_EVERY = 30
 # A new box with this share of its area inside a person found already is a part of them.
 PART_OF = 0.8
 # A person the box detector misses is followed by their landmarks alone for this many frames.
@@ -87,14 +89,16 @@ class BlazePoseDetector:
     previous frame of a video: for the box that overlaps their last box (IoU >= TRACK_MIN_IOU),
     which may then be as unsure as ``yolox.LOW_SCORE`` (hysteresis), or, when no box does,
     from the landmarks alone (the person is kept only while the landmark model still finds
-    them there, for at most CARRY_FRAMES). Otherwise BlazePose's detector aligns the person
+    them there, for at most CARRY_FRAMES frames in which YOLOX looked and did not box them).
+    While someone is followed, YOLOX looks for new people every BOX_EVERY frames only. Otherwise BlazePose's detector aligns the person
     in the region around their box (or, if it finds no one there, the square is upright on
     the box); when the landmark model does not find the person in that square, it looks once
     more in the square its own guess of their hips and size gives. People whose landmark
     model pose flag is not above ``min_confidence`` are then dropped, as MediaPipe drops them.
-    Joints outside the image are given score 0: their
-    position is the model's guess. A video is tiled every TILE_EVERY frames (people found
-    in a tile are then followed by their landmarks); an image always. Boxes beyond
+    Joints outside the image are given score 0: their position is the model's guess. Of two
+    detections of one person (:func:`.tracking.same_person`) the first is kept. A video is
+    tiled every TILE_EVERY frames (people found in a tile are then followed by their
+    landmarks); an image always. Boxes beyond
     ``max_people`` are counted in :attr:`dropped`. People keep their ``track`` number
     across a video's frames (:class:`Tracker`). There is no smoothing.
     """
@@ -119,10 +123,15 @@ class BlazePoseDetector:
         h, w = image_rgb.shape[:2]
         follows = self._tracks.follows(index, name)
         previous = [f for f in self._last if f.missed < CARRY_FRAMES] if follows else []
-        tiled = self.tile and (not follows or index % TILE_EVERY == 0)
-        boxes = self._boxes.tiled(image_rgb) if tiled else self._boxes(image_rgb)
-        # Candidates: (box, score, ROI or None, missed frames); boxes best first.
-        candidates: list[tuple[tuple[float, ...], float, Roi | None, int]] = []
+        boxed = not previous or index % BOX_EVERY == 0
+        if not boxed:
+            boxes = np.empty((0, 5))
+        elif self.tile and (not follows or index % TILE_EVERY == 0):
+            boxes = self._boxes.tiled(image_rgb)
+        else:
+            boxes = self._boxes(image_rgb)
+        # Candidates: (this frame's box or None, score, ROI or None, missed frames); boxes best first.
+        candidates: list[tuple[tuple[float, ...] | None, float, Roi | None, int]] = []
         for x0, y0, x1, y1, score in boxes:
             box = (float(x0), float(y0), float(x1), float(y1))
             overlap = [_iou(box, f.box) for f in previous]
@@ -131,7 +140,8 @@ class BlazePoseDetector:
                 candidates.append((box, max(float(score), f.score), f.roi, 0))
             elif score >= MIN_SCORE:
                 candidates.append((box, float(score), None, 0))
-        candidates += [(f.box, f.score, f.roi, f.missed + 1) for f in previous]  # not boxed this frame
+        # Not boxed this frame: missed by the box detector, or it did not look.
+        candidates += [(None, f.score, f.roi, f.missed + boxed) for f in previous]
         self.dropped = max(0, len(candidates) - self.max_people)
         people: list[Person] = []
         self._last = []
@@ -152,14 +162,14 @@ class BlazePoseDetector:
             if flag <= self.min_confidence:
                 continue
             person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
-            if person is None or any(_same_person(person, q) for q in people):
+            if person is None or any(same_person(person, q) for q in people):
                 continue
             # Someone followed without a box whose joints fall on a person boxed this frame is
             # that person (they moved faster than the boxes overlap).
             if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
                 continue
             people.append(dataclasses.replace(person, score=score))
-            self._last.append(_Followed(person.box if missed else box, score, next_roi, missed))
+            self._last.append(_Followed(person.box if box is None else box, score, next_roi, missed))
         return self._tracks(people, index, name)
 
     def close(self) -> None:
@@ -176,7 +186,7 @@ class BlazePoseDetector:
 class _Followed:
     """A person of the last frame, as the next frame looks for them."""
 
-    box: tuple[float, float, float, float]  # px: their box (YOLOX's, or their joints' when carried)
+    box: tuple[float, float, float, float]  # px: their box (YOLOX's, or their joints' in a frame without one)
     score: float
     roi: Roi  # where the landmark model looks for them next
     missed: int  # frames in a row without a box of theirs
@@ -202,12 +212,6 @@ def _inside_share(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     """The share of box a's area that lies inside box b."""
     area = (a[2] - a[0]) * (a[3] - a[1])
     return intersection(a, b) / area if area > 0 else 0.0
-
-
-def _same_person(a: Person, b: Person) -> bool:
-    """Two detections of one person: their pelvises lie close (SAME_PERSON of a's box height)."""
-    size = max(a.box[3] - a.box[1], 1.0)
-    return bool(np.linalg.norm(a.keypoints[0] - b.keypoints[0]) < SAME_PERSON * size)
 
 
 class KeypointFile:

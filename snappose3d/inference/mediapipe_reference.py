@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .detect import SAME_PERSON, quiet_stderr
+from .detect import quiet_stderr
 
 # Legacy Pose ships only its "full" landmark model (complexity 1) in the wheel; the lite (0)
 # and heavy (2) ones are downloaded on first use, which fails offline.
@@ -17,6 +17,8 @@ MEDIAPIPE_COMPLEXITY = 1
 # (filled with mid grey), so that a fringe of them left in the image is not found again.
 MASK_DILATION_PX = 9
 BLANK_GREY = 127
+# A person found again (blanking failed) has their hips within this fraction of their height.
+SAME_HIPS = 0.1
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class MediaPipeLandmarks:
                 person = Landmarks(lm[:, :2], lm[:, 2], wl)
                 # Blanking failed to remove them (same hips found again): stop.
                 size = max(np.ptp(lm[:, 1]), 1.0)
-                if any(np.linalg.norm(person.image[23:25].mean(0) - q.image[23:25].mean(0)) < SAME_PERSON * size
+                if any(np.linalg.norm(person.image[23:25].mean(0) - q.image[23:25].mean(0)) < SAME_HIPS * size
                        for q in people):
                     break
                 people.append(person)

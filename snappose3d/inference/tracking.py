@@ -41,9 +41,13 @@ LOW_SCORE = LOW_BOX_SCORE
 # exp(-1/2); a frame's motion and jitter (hundredths) count little, another person's joints
 # (tenths away) nothing.
 POSE_SIGMA = 0.1
-# Two detections of one frame whose IoU and OKS average this much are one person detected
-# twice: the less confident is dropped. People side by side or crossing overlap, but their
-# joints lie apart.
+# Two detections of one frame are one person detected twice (the less confident is dropped)
+# when their joints agree to DUPLICATE_POSE (OKS at the taller one's scale: joints about an
+# eighth of its height apart; a tile's box on part of someone, fitted as a small whole person,
+# lies on their joints), or their IoU and OKS average DUPLICATE_SIMILARITY (a second fit in
+# the same place; without joints in common, the IoU alone). People side by side or crossing
+# overlap, but their joints lie apart.
+DUPLICATE_POSE = 0.5
 DUPLICATE_SIMILARITY = 0.7
 # The motion filter's noise, in box heights and frames: ByteTrack's weights, 1/20 of the
 # height for a measurement's sd and 1/160 for the sd of the velocity's change per frame.
@@ -100,7 +104,7 @@ class Tracker:
     set, sorted by number: every detection scoring at least HIGH_SCORE (a new one gets the
     next number, new ones left to right, from 0 in each video), and those scoring at least
     LOW_SCORE only when they continue a track found in the previous frame; the others, and
-    the less confident of two detections of one person (DUPLICATE_SIMILARITY), are not
+    the less confident of two detections of one person (:func:`same_person`), are not
     returned. A person missed for up to TRACK_MEMORY frames keeps their number when found
     again where their motion predicts. A frame that does not follow the previous one
     of the same video (or an image) starts afresh.
@@ -152,15 +156,21 @@ def _match(tracks: list[_Track], people: list[Person]) -> dict[int, _Track]:
 
 
 def _without_duplicates(people: list[Person]) -> list[Person]:
-    """The people, most confident first, less any as alike as DUPLICATE_SIMILARITY to one kept."""
+    """The people, most confident first, less any that is :func:`same_person` as one kept."""
     kept: list[Person] = []
     for p in sorted(people, key=lambda p: -p.score):
-        if kept:
-            overlap, pose = _overlap_and_pose([p], kept)
-            if (np.where(np.isnan(pose), overlap, (overlap + pose) / 2) >= DUPLICATE_SIMILARITY).any():
-                continue  # the same place and the same pose (the same place alone without joints)
-        kept.append(p)
+        if not any(same_person(p, q) for q in kept):
+            kept.append(p)
     return kept
+
+
+def same_person(a: Person, b: Person) -> bool:
+    """Whether two detections of one frame are one person (DUPLICATE_POSE, DUPLICATE_SIMILARITY)."""
+    taller, other = (a, b) if _height(a.box) >= _height(b.box) else (b, a)
+    overlap, pose = (float(v[0, 0]) for v in _overlap_and_pose([taller], [other]))
+    if np.isnan(pose):
+        return overlap >= DUPLICATE_SIMILARITY
+    return pose >= DUPLICATE_POSE or (overlap + pose) / 2 >= DUPLICATE_SIMILARITY
 
 
 def similarity(a: list[Person], b: list[Person]) -> np.ndarray:
