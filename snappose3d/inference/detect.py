@@ -90,17 +90,17 @@ class BlazePoseDetector:
     which may then be as unsure as ``yolox.LOW_SCORE`` (hysteresis), or, when no box does,
     from the landmarks alone (the person is kept only while the landmark model still finds
     them there, for at most CARRY_FRAMES frames in which YOLOX looked and did not box them).
-    While someone is followed, YOLOX looks for new people every BOX_EVERY frames only. Otherwise BlazePose's detector aligns the person
-    in the region around their box (or, if it finds no one there, the square is upright on
-    the box); when the landmark model does not find the person in that square, it looks once
-    more in the square its own guess of their hips and size gives. People whose landmark
-    model pose flag is not above ``min_confidence`` are then dropped, as MediaPipe drops them.
-    Joints outside the image are given score 0: their position is the model's guess. Of two
-    detections of one person (:func:`.tracking.same_person`) the first is kept. A video is
-    tiled every TILE_EVERY frames (people found in a tile are then followed by their
-    landmarks); an image always. Boxes beyond
-    ``max_people`` are counted in :attr:`dropped`. People keep their ``track`` number
-    across a video's frames (:class:`Tracker`). There is no smoothing.
+    While someone is followed, YOLOX looks for new people every BOX_EVERY frames only.
+    Otherwise BlazePose's detector aligns the person in the region around their box (or, if
+    it finds no one there, the square is upright on the box); when the landmark model does
+    not find the person in that square, it looks once more in the square its own guess of
+    their hips and size gives. People whose landmark model pose flag is not above
+    ``min_confidence`` are then dropped, as MediaPipe drops them. Joints outside the image
+    are given score 0: their position is the model's guess. Of two detections of one person
+    (:func:`.tracking.same_person`) the first is kept. A video is tiled every TILE_EVERY
+    frames (people found in a tile are then followed by their landmarks); an image always.
+    Boxes beyond ``max_people`` are counted in :attr:`dropped`. People keep their ``track``
+    number across a video's frames (:class:`Tracker`). There is no smoothing.
     """
 
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
