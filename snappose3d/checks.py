@@ -21,6 +21,11 @@ FAR_OUTSIDE = 0.5
 # A pose whose visible keypoints span less than this many pixels (both ways) is no pose in
 # pixels: normalised coordinates span at most 1.
 MIN_EXTENT_PX = 2.0
+# A focal length is refused when the field of view it gives along the image's longer side is
+# outside these degrees: narrower than any telephoto lens, or wider than a pinhole camera can
+# see (fisheye images need undistorting first). 1e-9 px or 1e12 px are focal lengths in
+# another unit (metres, or a matrix read wrongly).
+MIN_FOV_DEG, MAX_FOV_DEG = 0.5, 170.0
 
 
 def count(name: str, value: object, minimum: int = 1) -> int:
@@ -52,6 +57,52 @@ def pairs(name: str, value: ArrayLike, frames: int, unit: str = "(x, y) px") -> 
     if a.shape not in ((2,), (frames, 2)):
         raise ValueError(f"{name} must be {unit} or ({frames}, 2), got shape {a.shape}")
     return np.broadcast_to(a, (frames, 2)).copy()
+
+
+def camera_matrix(value: object) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((fx, fy), (cx, cy)) px from a 3 x 3 intrinsic matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]]
+    (skew s ignored); the transpose (MATLAB's convention, cx and cy in the bottom row) is refused
+    with a message saying so, rather than read as cx = cy = 0."""
+    m = array("the intrinsic matrix", value, (3, 3))
+    if not np.isfinite(m).all():
+        raise ValueError(f"the intrinsic matrix must be finite, got {m.tolist()}")
+    if np.allclose(m[:, 2], [0, 0, 1]) and not np.allclose(m[2], [0, 0, 1]):
+        raise ValueError(f"the intrinsic matrix {m.tolist()} is transposed (MATLAB's convention, cx and cy in "
+                         "its bottom row): give its transpose, [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    if not np.allclose(m[2], [0, 0, 1]) or m[1, 0] != 0:
+        raise ValueError(f"not an intrinsic matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]]: {m.tolist()}")
+    return (float(m[0, 0]), float(m[1, 1])), (float(m[0, 2]), float(m[1, 2]))
+
+
+def camera(value: object) -> tuple[np.ndarray, np.ndarray]:
+    """One camera's intrinsics, (2,) f and (2,) c px: ((fx, fy), (cx, cy)), a mapping with
+    fx, fy, cx and cy, or a 3 x 3 intrinsic matrix (:func:`camera_matrix`)."""
+    if isinstance(value, dict):
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in value]
+        if missing:
+            raise ValueError(f"intrinsics as a mapping need fx, fy, cx and cy (px); {', '.join(missing)} missing")
+        f, c = (value["fx"], value["fy"]), (value["cx"], value["cy"])
+    elif np.shape(value) == (3, 3):
+        f, c = camera_matrix(value)
+    elif np.shape(value) == (2, 2):
+        f, c = value
+    else:
+        raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px, a mapping with fx, fy, cx, cy or a 3 x 3 "
+                         f"matrix; got {value!r}")
+    f, c = intrinsics(f, c, 1)
+    return f[0], c[0]
+
+
+def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:
+    """Refuse focal lengths (px) whose field of view along the image's longer side lies outside
+    MIN_FOV_DEG to MAX_FOV_DEG."""
+    side = max(image_size)
+    for fi in np.atleast_1d(np.asarray(f, dtype=np.float64)).ravel():
+        fov = float(np.degrees(2 * np.arctan(side / 2 / fi)))
+        if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
+            raise ValueError(f"a focal length of {fi:g} px gives a {fov:.3g} degree field of view across this "
+                             f"{image_size[0]:g} x {image_size[1]:g} px image (plausible: {MIN_FOV_DEG:g} to "
+                             f"{MAX_FOV_DEG:g}); focal lengths are in pixels, for this image's size")
 
 
 def image_sizes(wh: ArrayLike, frames: int, name: str = "image_size") -> np.ndarray:
@@ -95,6 +146,8 @@ def intrinsics(f: ArrayLike, c: ArrayLike, frames: int) -> tuple[np.ndarray, np.
     """Focal lengths and principal points, (2,) or (N, 2) px each -> (N, 2), (N, 2); f > 0."""
     out = []
     for name, v in (("focal length f", f), ("principal point c", c)):
+        if any(isinstance(x, (bool, np.bool_)) for x in np.asarray(v, dtype=object).ravel()):
+            raise ValueError(f"{name} must be numbers of pixels, got booleans {v!r}")
         a = pairs(name, v, frames)
         if not np.isfinite(a).all():
             raise ValueError(f"{name} must be finite, got {a[~np.isfinite(a).all(1)][0].tolist()}")

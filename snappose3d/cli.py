@@ -328,9 +328,10 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
               help="Joints the detector scores below this are hidden from the lifter (0: every position inside the image).")
 @click.option("--pictures/--no-pictures", default=True, show_default=True)
 @click.option("--viewer/--no-viewer", default=True, show_default=True, help="Write <name>.html, the 3D viewer.")
-@click.option("--intrinsics", default=None, metavar="FX,FY,CX,CY|FILE",
+@click.option("--intrinsics", default=None, metavar="FX,FY,CX,CY|FILE[#NAME]",
               help="The camera's intrinsics in px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 'matrix' "
-                   "(as Pose2Sim's calibration; its first camera). Without: a 60 degree field of view is assumed.")
+                   "(FILE#NAME: its table NAME, e.g. a camera of Pose2Sim's calibration). Without: a 60 degree "
+                   "field of view is assumed.")
 @click.option("--smooth", type=click.Choice(["offline", "online"]), is_flag=False, flag_value="offline", default=None,
               help="Videos: smooth each person's pose and root over time, driven by the hypotheses' spread "
                    "(--smooth: the whole video; --smooth online: causal, frame by frame).")
@@ -379,10 +380,15 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
 
 
 def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
-    """--intrinsics: "fx,fy,cx,cy" px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 matrix."""
+    """--intrinsics: "fx,fy,cx,cy" px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 matrix,
+    at its top level or in one table (``FILE#TABLE`` picks one of several, e.g. a camera of a
+    Pose2Sim calibration)."""
     import json
 
-    path = Path(value)
+    from . import checks
+
+    name, _, table_name = value.partition("#")
+    path = Path(name)
     if path.is_file():
         try:
             if path.suffix.lower() == ".toml":
@@ -394,35 +400,36 @@ def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
         except (OSError, ValueError, UnicodeDecodeError) as exc:
             raise click.BadParameter(f"{path}: not a readable JSON or TOML file ({exc})",
                                      param_hint="--intrinsics") from exc
-        tables = [doc] + [v for v in doc.values() if isinstance(v, dict)] if isinstance(doc, dict) else []
-        for t in tables:
-            try:
-                if "matrix" in t:
-                    m = [[float(x) for x in row] for row in t["matrix"]]
-                    fx, fy, cx, cy = m[0][0], m[1][1], m[0][2], m[1][2]
-                elif all(k in t for k in ("fx", "fy", "cx", "cy")):
-                    fx, fy, cx, cy = (float(t[k]) for k in ("fx", "fy", "cx", "cy"))
-                else:
-                    continue
-            except (TypeError, ValueError, IndexError) as exc:
-                raise click.BadParameter(f"{path}: intrinsics are not numbers ({exc})",
-                                         param_hint="--intrinsics") from exc
-            break
-        else:
+        tables = {"": doc} if isinstance(doc, dict) else {}
+        if isinstance(doc, dict):
+            tables.update((k, v) for k, v in doc.items() if isinstance(v, dict))
+        cameras = {k: t for k, t in tables.items() if "matrix" in t or all(n in t for n in ("fx", "fy", "cx", "cy"))}
+        if table_name:
+            if table_name not in cameras:
+                raise click.BadParameter(f"{path}: no camera {table_name!r} in it (cameras: "
+                                         f"{', '.join(k for k in cameras if k) or 'none'})", param_hint="--intrinsics")
+            cameras = {table_name: cameras[table_name]}
+        if not cameras:
             raise click.BadParameter(f"{path}: no fx, fy, cx, cy or 'matrix' in it", param_hint="--intrinsics")
+        if len(cameras) > 1:  # Pose2Sim's calibration holds every camera: which one filmed this is not ours to guess
+            raise click.BadParameter(f"{path} holds {len(cameras)} cameras ({', '.join(cameras)}): pick the one "
+                                     f"that filmed this input, as {path}#{next(iter(cameras))}",
+                                     param_hint="--intrinsics")
+        table = next(iter(cameras.values()))
+        camera = table["matrix"] if "matrix" in table else {k: table[k] for k in ("fx", "fy", "cx", "cy")}
+        where = f"{path}: "
     else:
         try:
             fx, fy, cx, cy = (float(v) for v in value.split(","))
         except ValueError as exc:
             raise click.BadParameter(f"four numbers fx,fy,cx,cy (px) or a file, got {value!r}",
                                      param_hint="--intrinsics") from exc
-    from .checks import intrinsics as check
-
+        camera, where = ((fx, fy), (cx, cy)), ""
     try:
-        check((fx, fy), (cx, cy), 1)
+        f, c = checks.camera(camera)
     except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--intrinsics") from exc
-    return (fx, fy), (cx, cy)
+        raise click.BadParameter(where + str(exc), param_hint="--intrinsics") from exc
+    return (float(f[0]), float(f[1])), (float(c[0]), float(c[1]))
 
 
 if __name__ == "__main__":  # pragma: no cover

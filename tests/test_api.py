@@ -1,5 +1,7 @@
 import json
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -162,6 +164,34 @@ def test_lift_rejects_or_returns_never_crashes(tiny_ckpt_path, n, k, c, value, w
         return
     assert out.pose_3d.shape == (n, 17, 3) and out.hypotheses.shape == (n, 2, 17, 3)
     assert np.isfinite(out.pose_3d).all()
+
+
+@pytest.mark.parametrize("layout, joints", [("h36m", 17), ("mediapipe", 33)])
+def test_an_empty_batch_lifts_to_empty_arrays(tiny_ckpt_path, layout, joints):
+    out = _cached_model(tiny_ckpt_path).lift(np.zeros((0, joints, 2)), (640, 480), hypotheses=3, steps=1,
+                                             layout=layout)
+    assert out.pose_3d.shape == (0, 17, 3) and out.hypotheses.shape == (0, 3, 17, 3)
+    assert out.joint_std.shape == (0, 17) and out.confidence.shape == (0,) and out.visible.shape == (0, 17)
+    assert out.root_camera.shape == (0, 3) and out.root_camera_std.shape == (0, 3)
+    assert out.pose_3d_camera.shape == (0, 17, 3)
+
+
+def test_intrinsics_in_every_form_give_the_same_roots_and_impossible_ones_are_refused(tiny_ckpt_path, sample):
+    model = _cached_model(tiny_ckpt_path)
+    k2d, size = sample["keypoints_2d"][:2], (1000, 1002)
+    roots = [model.lift(k2d, size, 2, 1, intrinsics=intr).root_camera for intr in (
+        ((1145.0, 1143.0), (512.0, 515.0)), {"fx": 1145.0, "fy": 1143.0, "cx": 512.0, "cy": 515.0},
+        np.array([[1145.0, 0, 512.0], [0, 1143.0, 515.0], [0, 0, 1]]))]
+    np.testing.assert_array_equal(roots[0], roots[1])
+    np.testing.assert_array_equal(roots[0], roots[2])
+    for intr, message in [(((True, True), (512, 515)), "booleans"),
+                          (((1e-9, 1e-9), (512, 515)), "180 degree field of view"),
+                          (((1e12, 1e12), (512, 515)), "field of view"),
+                          (np.array([[1145.0, 0, 0], [0, 1143.0, 0], [512.0, 515.0, 1]]), "transposed"),
+                          ({"fx": 1145.0, "fy": 1143.0, "cx": 512.0}, "cy missing"),
+                          ([1145.0, 1143.0, 512.0, 515.0], "((fx, fy), (cx, cy))")]:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            model.lift(k2d, size, 2, 1, intrinsics=intr)
 
 
 _MODELS: dict = {}

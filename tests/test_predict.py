@@ -257,6 +257,24 @@ def short_video(tmp_path_factory):
     return path
 
 
+@pytest.mark.parametrize("frames, warning", [
+    (4, "2 input frame(s) have no entry in the keypoint file (first: walk:4)"),
+    (9, "3 of the keypoint file's 9 frames match no input frame (first: 6)"),
+])
+def test_a_keypoint_file_of_another_length_than_its_video_is_said(tmp_path, short_video, frames, warning):
+    # The 6-frame video with an npz of the man's keypoints for `frames` frames.
+    kp = np.repeat(_coco_keypoints(MAN)[None], frames, axis=0)
+    path = tmp_path / "kp.npz"
+    np.savez(path, keypoints=kp)
+    res = CliRunner().invoke(main, ["predict", str(short_video), "--out", str(tmp_path / "o"), "--keypoints",
+                                    str(path), "--no-pictures", "--no-viewer", "-H", "2"])
+    assert res.exit_code == 0, res.output
+    assert f"warning: {warning}" in res.output
+    doc = json.loads((tmp_path / "o" / "walk.json").read_text())
+    assert any(warning in w for w in doc["warnings"]) and not doc["truncated"]  # the video itself is whole
+    assert [len(f["people"]) for f in doc["frames"]] == [1] * min(frames, 6) + [0] * max(0, 6 - frames)
+
+
 @pytest.mark.parametrize("mode", ["offline", "online"])
 def test_video_with_intrinsics_smoothing_exports_and_viewer(tmp_path, short_video, mode):
     out = tmp_path / "o"
@@ -317,11 +335,35 @@ def test_intrinsics_from_a_calibration_file(tmp_path):
     assert doc["intrinsics"] == {"fx": 910.0, "fy": 905.0, "cx": 270.0, "cy": 481.0}
 
 
+def test_a_calibration_of_several_cameras_needs_one_named(tmp_path):
+    calib = tmp_path / "calib.toml"
+    calib.write_text('[cam_01]\nmatrix = [[1000.0, 0.0, 270.0], [0.0, 1000.0, 480.0], [0.0, 0.0, 1.0]]\n'
+                     '[cam_02]\nmatrix = [[910.0, 0.0, 271.0], [0.0, 905.0, 481.0], [0.0, 0.0, 1.0]]\n')
+    args = ["predict", str(SAMPLE), "--out", str(tmp_path / "o"), "--no-pictures", "--no-viewer", "--intrinsics"]
+    res = CliRunner().invoke(main, [*args, str(calib)])
+    assert res.exit_code != 0 and "holds 2 cameras (cam_01, cam_02)" in res.output, res.output
+    assert not (tmp_path / "o" / f"{SAMPLE.stem}.json").exists()
+    res = CliRunner().invoke(main, [*args, f"{calib}#cam_03"])
+    assert res.exit_code != 0 and "no camera 'cam_03'" in res.output, res.output
+    res = CliRunner().invoke(main, [*args, f"{calib}#cam_02"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "o" / f"{SAMPLE.stem}.json").read_text())
+    assert doc["intrinsics"] == {"fx": 910.0, "fy": 905.0, "cx": 271.0, "cy": 481.0}
+
+
 @pytest.mark.parametrize("args, message", [
     (["--smooth"], "needs a video"), (["--export", "fbx"], "unknown export format fbx"),
     (["--intrinsics", "900,900,272"], "four numbers"), (["--intrinsics", "0,900,272,480"], "must be positive"),
+    # The sample is 544 x 960: 1e-9 px sees 180 degrees, 1e12 px 5e-8 degrees.
+    (["--intrinsics", "1e-9,1e-9,272,480"], "180 degree field of view"),
+    (["--intrinsics", "1e12,1e12,272,480"], "field of view"),
+    (["--intrinsics", "TRANSPOSED"], "is transposed (MATLAB's convention"),
 ])
 def test_bad_predict_options(tmp_path, args, message):
+    if "TRANSPOSED" in args:  # a matrix file in MATLAB's layout: cx, cy in the bottom row
+        calib = tmp_path / "k.json"
+        calib.write_text(json.dumps({"matrix": [[900, 0, 0], [0, 900, 0], [272, 480, 1]]}))
+        args = [str(calib) if a == "TRANSPOSED" else a for a in args]
     res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path / "o"), *args])
     assert res.exit_code != 0 and message in res.output, res.output
 

@@ -12,7 +12,7 @@ from .. import checks
 from ..camera import assumed_intrinsics, lifter_inputs, root_position, rotate_rows
 from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
-from ..skeleton import JOINT_NAMES, LAYOUTS, VISIBLE_THRESHOLD, convert, convert_scores
+from ..skeleton import JOINT_NAMES, LAYOUTS, NUM_JOINTS, VISIBLE_THRESHOLD, convert, convert_scores
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
@@ -112,7 +112,9 @@ class SnapPose3D:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).
 
         ``image_size`` is (width, height) in pixels. ``aggregation`` is average, median,
-        random or (with ``intrinsics=((fx, fy), (cx, cy))``) reprojection. ``visible`` is
+        random or (with intrinsics) reprojection. ``intrinsics``: ((fx, fy), (cx, cy)) px, a
+        mapping with fx, fy, cx and cy, or a 3 x 3 intrinsic matrix, for images of
+        ``image_size`` (a field of view over 170 or under 0.5 degrees is refused). ``visible`` is
         an (N, K) mask, booleans or scores (a joint scoring below VISIBLE_THRESHOLD is
         hidden); a hidden joint's coordinates are ignored and may be NaN, and a derived
         joint is hidden when one of its sources is. ``images``: for a model with the image
@@ -127,6 +129,8 @@ class SnapPose3D:
         vis = self._check_visible(visible, keypoints_2d, layout)
         k2d = self._check_keypoints(keypoints_2d, layout)
         w, h = checks.image_sizes(image_size, 1)[0]
+        if f is not None:
+            checks.focal_for_image(f, (w, h))
         checks.keypoints(k2d, np.broadcast_to([w, h], (len(k2d), 2)), vis)
         hidden_count = (~vis).sum(1)
         if hidden_count.max(initial=0) > self.max_hidden_joints:
@@ -137,6 +141,10 @@ class SnapPose3D:
                                  "and needs all 17 joints")
             raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
+        if len(k2d) == 0:  # an empty batch (a frame with no one in it) lifts to empty arrays
+            return LiftResult(pose_3d=np.zeros((0, NUM_JOINTS, 3)), hypotheses=np.zeros((0, hypotheses, NUM_JOINTS, 3)),
+                              joint_std=np.zeros((0, NUM_JOINTS)), confidence=np.zeros(0), visible=vis,
+                              root_camera=np.zeros((0, 3)), root_camera_std=np.zeros((0, 3)))
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
@@ -169,12 +177,8 @@ class SnapPose3D:
             raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         if intrinsics is None:
             return hypotheses, steps, seed, None, None
-        try:
-            f, c = intrinsics
-            f, c = checks.intrinsics(f, c, 1)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px: {exc}") from exc
-        return hypotheses, steps, seed, f[0], c[0]
+        f, c = checks.camera(intrinsics)
+        return hypotheses, steps, seed, f, c
 
     @property
     def uses_image(self) -> bool:

@@ -114,9 +114,9 @@ class BlazePose:
         """Every person the detector finds (at most ``max_people``), best score first: the
         ROI the landmark model needs, and the detection score. ``region``: search this
         square of the image only (default: the whole image, as MediaPipe)."""
-        return [(roi, score) for roi, score, _ in self._detections(image_rgb, region)]
+        return [(roi, score) for roi, score, _ in self.detections(image_rgb, region)]
 
-    def _detections(self, image_rgb: np.ndarray, region: Roi | None) -> list[tuple[Roi, float, np.ndarray]]:
+    def detections(self, image_rgb: np.ndarray, region: Roi | None) -> list[tuple[Roi, float, np.ndarray]]:
         """:meth:`detect`, each with its (4, 2) keypoints px (DETECTOR_KEYPOINTS' order)."""
         image = _checked(image_rgb)
         h, w = image.shape[:2]
@@ -176,7 +176,7 @@ class BlazePose:
         squeeze the body into the part in view (hips on the chest, legs invented below)."""
         x0, y0, x1, y1 = (float(v) for v in box[:4])
         region = Roi(((x0 + x1) / 2, (y0 + y1) / 2), REGION_MARGIN * max(x1 - x0, y1 - y0, 1.0), 0.0)
-        for roi, _, points in self._detections(image_rgb, region):
+        for roi, _, points in self.detections(image_rgb, region):
             x, y = points[SHOULDER_CENTRE]
             if x0 <= x <= x1 and y0 <= y <= y1:
                 return roi

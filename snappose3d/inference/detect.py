@@ -15,18 +15,16 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from .. import checks
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
+from .blazepose import ROI_SCALE, SHOULDER_CENTRE, BlazePose, Roi
 from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou, same_person
-from .yolox import LOW_SCORE, MIN_SCORE, PersonBoxes  # tracking imports it already
-
-if TYPE_CHECKING:
-    from .blazepose import Roi
+from .yolox import LOW_SCORE, MIN_SCORE, PersonBoxes, tiles  # tracking imports it already
 
 # BlazePose detections looked at when aligning a person in the region around their box: a more
 # prominent neighbour may score first there.
@@ -40,6 +38,9 @@ BOX_EVERY = 5
 TILE_EVERY = 30
 # A new box with this share of its area inside a person found already is a part of them.
 PART_OF = 0.8
+# BlazePose's detections of the frame and of its tiles whose shoulder centres lie within this
+# fraction of the larger ROI's side are one person.
+PROPOSAL_REPEAT = 0.1
 # A person the box detector misses is followed by their landmarks alone for this many frames.
 CARRY_FRAMES = 5
 # The keypoint layout of a file that names none, by its number of keypoints.
@@ -59,6 +60,10 @@ class Detector(Protocol):
     dropped: int  # people of the last frame beyond the detector's limit, not returned
 
     def __call__(self, image_rgb: np.ndarray, index: int, name: str) -> list[Person]: ...
+
+    def notes(self) -> list[str]:
+        """What the run should warn about once it has seen every frame (none by default)."""
+        return []
 
 
 def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
@@ -104,34 +109,29 @@ class BlazePoseDetector:
     """
 
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
-                 tile: bool = True):
-        from .blazepose import BlazePose
-
+                 tile: bool = True, proposals: bool = True):
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
             self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
         self._boxes = PersonBoxes(threads, min_score=LOW_SCORE)
-        self.max_people, self.min_confidence, self.tile = max_people, min_confidence, tile
+        self.max_people, self.min_confidence, self.tile, self.proposals = max_people, min_confidence, tile, proposals
         self.dropped = 0  # candidates of the last frame (boxes, people followed) beyond max_people: not looked at
         self._tracks = Tracker()
         self._last: list[_Followed] = []  # the last frame's people, to follow into the next
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
-        from .blazepose import ROI_SCALE, Roi  # noqa: F811 (the runtime import of the name typed above)
-
-        h, w = image_rgb.shape[:2]
         follows = self._tracks.follows(index, name)
         previous = [f for f in self._last if f.missed < CARRY_FRAMES] if follows else []
         boxed = not previous or index % BOX_EVERY == 0
+        tiled = boxed and self.tile and (not follows or index % TILE_EVERY == 0)
         if not boxed:
             boxes = np.empty((0, 5))
-        elif self.tile and (not follows or index % TILE_EVERY == 0):
-            boxes = self._boxes.tiled(image_rgb)
         else:
-            boxes = self._boxes(image_rgb)
+            boxes = self._boxes.tiled(image_rgb) if tiled else self._boxes(image_rgb)
         # Candidates: (this frame's box or None, score, ROI or None, missed frames); boxes best first.
         candidates: list[tuple[tuple[float, ...] | None, float, Roi | None, int]] = []
+        weak: list[tuple[float, ...]] = []  # boxes too unsure to be someone new on their own
         for x0, y0, x1, y1, score in boxes:
             box = (float(x0), float(y0), float(x1), float(y1))
             overlap = [_iou(box, f.box) for f in previous]
@@ -140,37 +140,79 @@ class BlazePoseDetector:
                 candidates.append((box, max(float(score), f.score), f.roi, 0))
             elif score >= MIN_SCORE:
                 candidates.append((box, float(score), None, 0))
+            else:
+                weak.append(box)
         # Not boxed this frame: missed by the box detector, or it did not look.
         candidates += [(None, f.score, f.roi, f.missed + boxed) for f in previous]
-        self.dropped = max(0, len(candidates) - self.max_people)
         people: list[Person] = []
         self._last = []
         for box, score, roi, missed in candidates[:self.max_people]:
-            fresh = roi is None  # not followed from the last frame
-            if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
-                continue  # a box on part of someone found already (a tile's view of them)
-            if roi is None:
-                roi = self._pose.align(image_rgb, np.array(box))
-            if roi is None:
-                x0, y0, x1, y1 = box
-                roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
-            landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
-            if flag <= self.min_confidence and fresh:
-                # A square that missed the person (no alignment, or a wrong one) still has the
-                # model's guess of their hips and size: one more look there.
-                landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
-            if flag <= self.min_confidence:
-                continue
-            person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
-            if person is None or any(same_person(person, q) for q in people):
-                continue
-            # Someone followed without a box whose joints fall on a person boxed this frame is
-            # that person (they moved faster than the boxes overlap).
-            if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
-                continue
-            people.append(dataclasses.replace(person, score=score))
-            self._last.append(_Followed(person.box if box is None else box, score, next_roi, missed))
+            self._look(image_rgb, box, score, roi, missed, people)
+        unseen = [box for box, *_ in candidates[self.max_people:] if box is not None]
+        self.dropped = max(0, len(candidates) - self.max_people)
+        if tiled and self.proposals:
+            # BlazePose's own detector over the frame and its tiles: people YOLOX was unsure of
+            # (cut by the frame, dark, or small), looked at where both detectors see someone:
+            # a box YOLOX scored below MIN_SCORE holding the detection's shoulder centre.
+            for roi, score, points in self._proposals(image_rgb):
+                x, y = points[SHOULDER_CENTRE]
+                if any(b[0] <= x <= b[2] and b[1] <= y <= b[3] for b in [q.box for q in people] + unseen):
+                    continue  # on someone found already, or boxed and counted as dropped
+                if not any(b[0] <= x <= b[2] and b[1] <= y <= b[3] for b in weak):
+                    continue  # BlazePose alone: as likely a face in a poster or a part of someone
+                if len(people) >= self.max_people:
+                    self.dropped += 1
+                    continue
+                self._look(image_rgb, None, score, roi, 0, people)
         return self._tracks(people, index, name)
+
+    def _look(self, image_rgb: np.ndarray, box: tuple[float, ...] | None, score: float, roi: Roi | None,
+              missed: int, people: list[Person]) -> None:
+        """Look for one candidate's landmarks; a person found (not one of ``people`` already) is
+        added to ``people`` and followed into the next frame."""
+        fresh = roi is None  # not followed from the last frame, nor proposed by BlazePose
+        if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
+            return  # a box on part of someone found already (a tile's view of them)
+        if roi is None:
+            roi = self._pose.align(image_rgb, np.array(box))
+        if roi is None:
+            x0, y0, x1, y1 = box
+            roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
+        landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
+        if flag <= self.min_confidence and fresh:
+            # A square that missed the person (no alignment, or a wrong one) still has the
+            # model's guess of their hips and size: one more look there.
+            landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
+        if flag <= self.min_confidence:
+            return
+        h, w = image_rgb.shape[:2]
+        person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
+        if person is None or any(same_person(person, q) for q in people):
+            return
+        # Someone followed without a box whose joints fall on a person boxed this frame is
+        # that person (they moved faster than the boxes overlap).
+        if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
+            return
+        people.append(dataclasses.replace(person, score=score))
+        self._last.append(_Followed(person.box if box is None else box, score, next_roi, missed))
+
+    def _proposals(self, image_rgb: np.ndarray) -> list[tuple[Roi, float, np.ndarray]]:
+        """BlazePose's detections over the whole frame and each of its tiles (``yolox.tiles``),
+        best first, without repeats (a shoulder centre within a tenth of a larger ROI's side
+        of one kept)."""
+        h, w = image_rgb.shape[:2]
+        regions = [None] + [Roi(((x0 + x1) / 2, (y0 + y1) / 2), float(max(x1 - x0, y1 - y0)), 0.0)
+                            for x0, y0, x1, y1 in tiles(w, h)]
+        found = sorted((d for r in regions for d in self._pose.detections(image_rgb, r)), key=lambda d: -d[1])
+        kept: list[tuple[Roi, float, np.ndarray]] = []
+        for roi, score, points in found:
+            if not any(np.linalg.norm(points[SHOULDER_CENTRE] - k[2][SHOULDER_CENTRE])
+                       < PROPOSAL_REPEAT * max(roi.size, k[0].size) for k in kept):
+                kept.append((roi, score, points))
+        return kept
+
+    def notes(self) -> list[str]:
+        return []
 
     def close(self) -> None:
         pass
@@ -230,7 +272,8 @@ class KeypointFile:
     ``layout`` (default: the file's, else ``DEFAULT_FILE_LAYOUTS``: ``coco`` for 17 joints
     and ``mediapipe`` for 33) names the keypoint order (``skeleton.LAYOUTS``). People get
     track numbers as the detector's do (:class:`Tracker`: left to right, followed through a
-    video's frames).
+    video's frames). :meth:`notes` says when the file and the input do not cover the same
+    frames (a file of another video, or one cut short).
     """
 
     def __init__(self, path: str | Path, layout: str | None = None):
@@ -243,6 +286,10 @@ class KeypointFile:
         self.by_index: dict[int, list[Person]] = {}
         self.dropped = 0  # a file's people are all returned
         self._tracks = Tracker()  # a video's people keep their numbers, as the detector's do
+        self._frames: set = set()  # the frames the file describes (names or indices), people or not
+        self._asked: set = set()  # the input frames looked up
+        self._missing: list[str] = []  # input frames the file does not describe
+        self._named = False  # frames matched by name (else by index)
         if path.suffix.lower() == ".json":
             self._read_json(path, layout)
         elif path.suffix.lower() == ".npz":
@@ -251,8 +298,25 @@ class KeypointFile:
             raise ValueError(f"{path}: keypoints must be a COCO-style .json or an .npz file")
 
     def __call__(self, image_rgb: np.ndarray | None, index: int, name: str) -> list[Person]:
-        people = self.by_name.get(Path(name).stem, []) if self.by_name else self.by_index.get(index, [])
+        key = Path(name).stem if self._named else index
+        self._asked.add(key)
+        if key not in self._frames:
+            self._missing.append(name)
+        people = self.by_name.get(key, []) if self._named else self.by_index.get(key, [])
         return self._tracks(sorted(people, key=lambda p: p.box[0]), index, name)
+
+    def notes(self) -> list[str]:
+        """The input frames the file does not describe, and the file's frames no input frame
+        matched: either means the file belongs to another input, or one of them is cut short."""
+        notes = []
+        if self._missing:
+            notes.append(f"{len(self._missing)} input frame(s) have no entry in the keypoint file (first: "
+                         f"{self._missing[0]}); they are recorded with no people")
+        unused = sorted(self._frames - self._asked, key=str)
+        if unused:
+            notes.append(f"{len(unused)} of the keypoint file's {len(self._frames)} frames match no input frame "
+                         f"(first: {unused[0]}); is it the file of another input?")
+        return notes
 
     @staticmethod
     def _layout(k: int, layout: str | None, path: Path) -> str:
@@ -299,6 +363,9 @@ class KeypointFile:
                 self.by_name.setdefault(names[image_id], []).append(person)
             else:
                 self.by_index.setdefault(image_id, []).append(person)
+        # A dataset describes its images, with people or not; a results list every frame up to its last.
+        self._named = bool(names)
+        self._frames = set(names.values()) if names else set(range(max(self.by_index, default=-1) + 1))
 
     def _read_npz(self, path: Path, layout: str | None) -> None:
         try:
@@ -327,6 +394,8 @@ class KeypointFile:
                 self.by_name[names[f]] = people
             else:
                 self.by_index[f] = people
+        self._named = names is not None
+        self._frames = set(names) if names is not None else set(range(len(kp)))
 
     def close(self) -> None:
         pass

@@ -11,7 +11,9 @@ a video (in the JSON) and each person's motion files (:mod:`snappose3d.motion`).
 from __future__ import annotations
 
 import json
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +41,9 @@ UNITS = {"track": "id, the same for the same person across a video's frames",
 SMOOTHING = ("offline", "online")
 Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
 EXPORTS = ("bvh", "trc", "csv")
+# A video's pictures (its MP4 frame and viewer JPEG) are made in a background thread beside
+# the next frames' detection and lifting (OpenCV releases the GIL); at most this many wait.
+PICTURES_AHEAD = 4
 
 
 @dataclass
@@ -70,6 +75,8 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     Joints scoring below ``min_visibility``, or 0 (no position), are hidden from the lifter;
     a person hiding more joints than the model takes, or whose keypoints the lifter refuses
     (e.g. far outside the image), is recorded with ``pose_3d`` null and a note."""
+    if intrinsics is not None:  # the camera's fault, not a person's: the run stops here
+        checks.focal_for_image(intrinsics[0], image_size)
     records, liftable = [], []
     for p in people:
         visible = (p.scores >= min_visibility) & (p.scores > 0)
@@ -216,6 +223,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         stream = _JsonStream(out / f"{media.name}.json", header)
         writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
+    pictures = _InOrder(PICTURES_AHEAD)
     try:
         for batch in _batches(media, batch_frames if video else 1):
             found, dropped = [], []
@@ -242,13 +250,10 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                 if video:
                     stream.add(frame)
                     drawn = writer is not None and smooth != "offline"  # offline: drawn once smoothed, at the end
-                    # One shrink of the frame for its picture and its viewer's JPEG (the big frame's resize costs most).
-                    small = shrink(f.image, PICTURE_MAX_SIDE) if viewer or drawn else None
-                    if viewer:
-                        jpegs.append(frame_jpeg(small))
-                    if drawn:
-                        writer.write(render_people(small, people, smoothed=online is not None,
-                                                   image_size=frame["image_size"]))
+                    if viewer or drawn:
+                        done = pictures.add(_video_pictures, f.image, people, viewer, writer if drawn else None,
+                                            online is not None)
+                        jpegs += [j for j in done if j is not None]
                 else:
                     stem = media.output_stem(f)
                     notes = [f"{f.name}: {why}" for name, why in media.truncated if name == f.name]
@@ -263,7 +268,9 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                         summary.written.append(write_viewer(doc, [frame_jpeg(f.image)], out / f"{stem}.html"))
                     summary.written += write_motion(doc, out, stem, export)
                 bar.update(1)
+        jpegs += [j for j in pictures.finish() if j is not None]
     except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
+        pictures.abandon()
         if stream is not None:
             stream.abandon()
         if writer is not None:
@@ -271,9 +278,12 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         raise
     finally:
         bar.close()
+    source_notes = detector.notes()  # e.g. a keypoint file that does not cover the same frames
     try:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
         if stream is not None:
-            _finish_video(media, out, stream, writer, jpegs, smooth, viewer, export, progress, summary)
+            _finish_video(media, out, stream, writer, jpegs, smooth, viewer, export, progress, summary, source_notes)
+        else:
+            summary.warnings += source_notes
     except BaseException:
         if stream is not None:
             stream.abandon()
@@ -282,6 +292,51 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         raise
     summary.skipped = list(media.skipped)
     return summary
+
+
+class _InOrder:
+    """Calls run one after another in a background thread; :meth:`add` returns the results of
+    those done beyond the ``ahead`` still allowed to wait, in the order they were added (and
+    raises what one of them raised)."""
+
+    def __init__(self, ahead: int):
+        self.ahead, self.pending = ahead, deque()
+        self.pool: ThreadPoolExecutor | None = None  # started at the first call
+
+    def add(self, fn: Callable, *args) -> list:
+        if self.pool is None:
+            self.pool = ThreadPoolExecutor(1, thread_name_prefix="snappose3d-pictures")
+        self.pending.append(self.pool.submit(fn, *args))
+        return [self._next() for _ in range(len(self.pending) - self.ahead)]
+
+    def finish(self) -> list:
+        """The results of every call still waiting."""
+        done = [self._next() for _ in range(len(self.pending))]
+        self.abandon()
+        return done
+
+    def abandon(self) -> None:
+        """Drop the calls not started; wait for the one running."""
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+        self.pending.clear()
+
+    def _next(self):
+        future: Future = self.pending.popleft()
+        return future.result()
+
+
+def _video_pictures(image: np.ndarray, people: list[dict], viewer: bool, writer: VideoWriter | None,
+                    smoothed: bool) -> bytes | None:
+    """A video frame's viewer JPEG (with ``viewer``) and, with ``writer``, its MP4 frame,
+    from one shrink of the frame (the big frame's resize costs most)."""
+    from .viewer import frame_jpeg
+
+    small = shrink(image, PICTURE_MAX_SIDE)
+    if writer is not None:
+        writer.write(render_people(small, people, smoothed=smoothed, image_size=(image.shape[1], image.shape[0])))
+    return frame_jpeg(small) if viewer else None
 
 
 def _dropped_note(people: int, frames: int) -> str:
@@ -299,7 +354,8 @@ def _png(rgb: np.ndarray) -> bytes:
 
 
 def _finish_video(media: Media, out: Path, stream: _JsonStream, writer: VideoWriter | None, jpegs: list[bytes],
-                  smooth: str | None, viewer: bool, export: tuple[str, ...], progress: bool, summary: Summary) -> None:
+                  smooth: str | None, viewer: bool, export: tuple[str, ...], progress: bool, summary: Summary,
+                  source_notes: list[str]) -> None:
     """After a video's frame loop, each phase with its own progress bar: the JSON completed and
     read back (when something reads it), smoothed (offline), landed; the viewer; the motion
     files; the MP4 (drawn now when smoothed offline) put in place."""
@@ -311,12 +367,12 @@ def _finish_video(media: Media, out: Path, stream: _JsonStream, writer: VideoWri
         return tqdm(total=total, desc=f"{media.name}: {name}", unit=unit, disable=not progress)
 
     fps = media.fps or FALLBACK_FPS
-    notes = [f"{name}: {why}" for name, why in media.truncated]
+    notes = [f"{name}: {why}" for name, why in media.truncated] + source_notes
     if summary.dropped:
         notes.append(_dropped_note(summary.dropped, summary.frames_dropping))
     summary.warnings += notes
     with phase("JSON", 1) as bar:
-        doc = stream.finish({"truncated": bool(notes), "warnings": notes},
+        doc = stream.finish({"truncated": bool(media.truncated), "warnings": notes},
                             keep=smooth == "offline" or viewer or bool(export))
         bar.update(1)
     if smooth == "offline":
