@@ -14,7 +14,7 @@ import warnings
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from .skeleton import JOINT_NAMES
+from .skeleton import JOINT_NAMES, bone_lengths
 
 # Keypoints may leave the image (a cropped limb) but not by more than this fraction of its size.
 FAR_OUTSIDE = 0.5
@@ -26,6 +26,9 @@ MIN_EXTENT_PX = 2.0
 # see (fisheye images need undistorting first). 1e-9 px or 1e12 px are focal lengths in
 # another unit (metres, or a matrix read wrongly).
 MIN_FOV_DEG, MAX_FOV_DEG = 0.5, 170.0
+# 3D poses are metres: a person's median bone (Human3.6M's 16, adults about 0.25 m) outside
+# these is in another unit (millimetres give about 250).
+MEDIAN_BONE_M = (0.05, 1.0)
 
 
 def count(name: str, value: object, minimum: int = 1) -> int:
@@ -91,6 +94,21 @@ def camera(value: object) -> tuple[np.ndarray, np.ndarray]:
                          f"matrix; got {value!r}")
     f, c = intrinsics(f, c, 1)
     return f[0], c[0]
+
+
+def poses_in_metres(name: str, pose_3d: ArrayLike) -> None:
+    """Refuse (N, 17, 3) poses whose median bone length is outside MEDIAN_BONE_M metres, or that
+    have no finite bone at all."""
+    bones = bone_lengths(np.asarray(pose_3d, dtype=np.float64))
+    bones = bones[np.isfinite(bones)]
+    if bones.size == 0:
+        raise ValueError(f"{name} has no finite bone: every pose is NaN")
+    median = float(np.median(bones))
+    lo, hi = MEDIAN_BONE_M
+    if not lo <= median <= hi:
+        unit = " (millimetres?)" if median > hi * 100 else ""
+        raise ValueError(f"{name} must be metres: its median bone is {median:.4g}{unit}, a person's is "
+                         f"{lo:g} to {hi:g} m")
 
 
 def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:

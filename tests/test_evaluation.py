@@ -1,6 +1,8 @@
+import dataclasses
 import hashlib
 import json
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -16,7 +18,7 @@ from snappose3d.data.mpi3dhp import load_3dhp_npz, read_annot_mat
 from snappose3d.evaluation.core import confidence_curve, score
 from snappose3d.evaluation.sweeps import sweep_hypotheses
 from snappose3d.models.checkpoint import save_weights
-from snappose3d.models.config import Config, ModelConfig
+from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.models.lifter import Lifter
 
 from conftest import SHARED
@@ -173,6 +175,24 @@ def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
     for fig in ("confidence.png", "qualitative.png", "ddim_steps.png", "sweep_hypotheses.png", "sweep_steps.png"):
         assert (out / fig).is_file(), fig
     assert "| M |" in (out / "results.md").read_text()
+
+
+def test_evaluate_refuses_3d_in_another_unit_and_more_hidden_joints_than_the_model_takes(tmp_path):
+    from snappose3d.evaluation.runner import evaluate
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    k2d = rng.uniform(300, 700, size=(6, 17, 2))
+    p3d = rng.normal(scale=0.2, size=(6, 17, 3))  # metres: bones of about 0.5 m
+    rows = Rows(k2d, p3d, np.tile([1000.0, 1000.0], (6, 1)), np.array(["a"] * 6), np.arange(6))
+    lifter = Lifter(Config("tiny", TINY))
+    for scale, unit in ((1000, "(millimetres?)"), (1e-3, "must be metres")):
+        with pytest.raises(ValueError, match=re.escape(unit)):
+            evaluate(lifter, rows.replace(pose_3d=p3d * scale), "npz", hypotheses=2, steps=1)
+    masked = Lifter(Config("masked", dataclasses.replace(TINY, visibility=True),
+                           TrainConfig(hide_fraction=0.5, hide_max_joints=3)))
+    with pytest.raises(ValueError, match="--hidden-joints 4: this model was trained with at most 3"):
+        evaluate(masked, rows, "npz", hypotheses=2, steps=1, hidden=(1, 4))
 
 
 def test_generic_npz_errors(tmp_path):

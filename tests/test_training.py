@@ -99,6 +99,19 @@ def test_cli_train_errors_are_one_line(tmp_path):
     assert res.exit_code != 0 and "mocap folder not found" in res.output
 
 
+def test_rows_that_teach_nothing_are_refused_before_any_weight_is_written(tmp_path):
+    rows = synthetic_rows(200)
+    millimetres = rows.replace(pose_3d=rows.pose_3d * 1000)
+    nan = rows.pose_3d.copy()
+    nan[5, 3] = float("nan")
+    cases = [(millimetres, "must be metres"), (rows.replace(pose_3d=nan), "1 training rows have NaN"),
+             (synthetic_rows(30), "make no batch of 32")]  # 30 rows, some held out for validation
+    for n, (bad, message) in enumerate(cases):
+        with pytest.raises(ValueError, match=message):
+            train(_cfg(1), None, tmp_path / str(n), rows=bad)
+        assert not list((tmp_path / str(n)).glob("*.safetensors"))
+
+
 KILL_WORKER = """
 import os, signal, sys
 sys.path.insert(0, {tests!r})

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from .. import aggregation as agg
+from .. import aggregation as agg, checks
 from .. import figures
 from ..camera import rotate_rows
 from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
@@ -126,6 +126,12 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
     beside ``hidden_baseline`` fed naively imputed joints. An image model samples
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
     for pose-only models, and the twin is pose-only."""
+    checks.poses_in_metres("the dataset's 3D poses", rows.pose_3d)
+    cfg = lifter.config
+    most = max(hidden, default=0)
+    if hidden and cfg.model.visibility and most > cfg.train.hide_max_joints:
+        raise ValueError(f"--hidden-joints {most}: this model was trained with at most {cfg.train.hide_max_joints} "
+                         "joints hidden, and lifting refuses more")
     visible = rows.visible
     x, rot = rows_inputs(rows, lifter.config.model.input_norm)  # rot: the lifter's frame -> the camera's
     gt = rows.pose_3d.astype(np.float64) * 1000

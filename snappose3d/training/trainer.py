@@ -35,6 +35,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
+from .. import checks
 from ..camera import rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.rows import Rows
@@ -308,6 +309,19 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
                       max_iterations, init, backbone_weights, bandai, stream, world, rank, dev)
 
 
+def _check_training_rows(rows: Rows, train_idx: np.ndarray, tc, streamed: bool) -> None:
+    """Refuse rows a run would learn nothing from, before any epoch: 3D in another unit than
+    metres, NaN in the 3D (a NaN loss), or fewer training rows than one batch (no iteration)."""
+    checks.poses_in_metres("the training rows' 3D poses", rows.pose_3d)
+    bad = ~np.isfinite(rows.pose_3d).all(axis=(1, 2))
+    if bad.any():
+        raise ValueError(f"{int(bad.sum())} training rows have NaN or infinite 3D joints (first: row "
+                         f"{int(np.argmax(bad))}); every joint of every row is needed")
+    if not streamed and len(train_idx) // max(1, tc.frame_stride) < tc.batch_size:
+        raise ValueError(f"{len(train_idx)} training rows (every {tc.frame_stride}th an epoch) make no batch of "
+                         f"{tc.batch_size}: lower train.batch_size or bring more rows")
+
+
 def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, rows, keypoints, cameras,
            max_iterations, init, backbone_weights, bandai, stream, world: int, rank: int,
            dev: torch.device) -> Lifter:
@@ -352,6 +366,7 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
     if stream is None and tc.data == "mixed":
         stream = mixed_stream(config, data, bandai, cache_dir)
     train_idx, val_idx = split_validation(rows, tc.val_frames, tc.seed)
+    _check_training_rows(rows, train_idx, tc, stream is not None)
     # An image model validates on the crops of the same rows (they follow the train split's).
     val_frames = image_frames[1].subset(rows.frame[val_idx]) if image_frames else None
     pose_2d, pose_3d = lifter_arrays(rows, config.model.input_norm)
