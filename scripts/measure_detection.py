@@ -70,15 +70,15 @@ def main() -> None:
     ap.add_argument("--label", required=True, help="this run's name in the results")
     ap.add_argument("--max-people", type=int, default=None, help="default: the detector's")
     ap.add_argument("--subsets", default=",".join(SUBSETS[1:]), help="comma-separated")
-    ap.add_argument("--no-proposals", dest="proposals", action="store_false",
-                    help="without BlazePose's detector as a second source of people (an ablation)")
+    ap.add_argument("--proposals", action="store_true",
+                    help="with BlazePose's detector as a second source of people (off by default)")
     args = ap.parse_args()
     doc = json.loads((args.set / "labels.json").read_text())
     wanted = set(args.subsets.split(","))
     images = [im for im in doc["images"] if im["subset"] in wanted]
     settings = {} if args.max_people is None else {"max_people": args.max_people}
-    if not args.proposals:
-        settings["proposals"] = False
+    if args.proposals:
+        settings["proposals"] = True
     with BlazePoseDetector(**settings) as detector:
         found, seconds = run(images, args.set, detector)
     scores = score(images, found)

@@ -69,6 +69,14 @@ def photo():
     return cv2.cvtColor(cv2.imread(str(SAMPLE)), cv2.COLOR_BGR2RGB)
 
 
+def test_proposals_add_no_second_copy_of_the_people_boxed(photo):
+    with BlazePoseDetector() as plain, BlazePoseDetector(proposals=True) as both:
+        boxed, proposed = plain(photo, 0, "x"), both(photo, 0, "x")
+    assert len(proposed) == len(boxed) == 2
+    for a, b in zip(sorted(boxed, key=lambda p: p.box[0]), sorted(proposed, key=lambda p: p.box[0])):
+        np.testing.assert_allclose(a.keypoints, b.keypoints)
+
+
 def test_people_beyond_the_limit_are_counted(photo):
     with BlazePoseDetector(max_people=1) as d:
         assert len(d(photo, 0, "x")) == 1

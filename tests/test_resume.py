@@ -166,6 +166,19 @@ def test_resume_with_another_config_is_an_error_naming_the_difference(run):
     assert [r["epoch"] for r in csv.DictReader((out / "log.csv").open())] == ["1", "2", "3"]
 
 
+def test_a_state_copied_in_from_another_run_is_an_error(run, tmp_path):
+    # Run B (seed 3) leaves its state.pt in run A's folder; resuming there with B's config
+    # would continue B over A's log and best weights.
+    out, cfg, data = run
+    other_cfg = _toml(tmp_path / "b.toml", train_={"seed": 3})
+    train(load_config(other_cfg), None, tmp_path / "b", rows=synthetic_rows(200))
+    shutil.copy(tmp_path / "b" / "state.pt", out / "state.pt")
+    before = _snapshot(out)
+    res = _cli_train(other_cfg, data, out, "--resume")
+    _one_error_line(res, "was written by another run", "train.seed 0 vs 3")
+    assert _snapshot(out) == before
+
+
 @pytest.mark.parametrize("section,key,value,message", [
     ("train", "batch_size", 0, "train.batch_size must be an integer >= 1, not 0"),
     ("train", "epochs", 0, "train.epochs must be an integer >= 1, not 0"),

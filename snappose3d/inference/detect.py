@@ -33,9 +33,9 @@ ALIGN_CANDIDATES = 4
 # video mode), so the box detector looks for new people every BOX_EVERY frames only (a
 # sixth of a second at 30 fps), and every frame while no one is followed; in tiles, for
 # people too small for its pass over the whole frame, every TILE_EVERY frames (a multiple
-# of BOX_EVERY: one second at 30 fps).
+# of BOX_EVERY: two seconds at 30 fps).
 BOX_EVERY = 5
-TILE_EVERY = 30
+TILE_EVERY = 60
 # A new box with this share of its area inside a person found already is a part of them.
 PART_OF = 0.8
 # BlazePose's detections of the frame and of its tiles whose shoulder centres lie within this
@@ -104,12 +104,15 @@ class BlazePoseDetector:
     are given score 0: their position is the model's guess. Of two detections of one person
     (:func:`.tracking.same_person`) the first is kept. A video is tiled every TILE_EVERY
     frames (people found in a tile are then followed by their landmarks); an image always.
-    Boxes beyond ``max_people`` are counted in :attr:`dropped`. People keep their ``track``
+    With ``proposals``, frames that are tiled also take BlazePose's own detections over the
+    frame and its tiles as people where a box YOLOX scored below MIN_SCORE holds them (on the
+    labelled person set: 2 points more recall, 4 more false people per 100 images, 45 % more
+    time; off by default). Boxes beyond ``max_people`` are counted in :attr:`dropped`. People keep their ``track``
     number across a video's frames (:class:`Tracker`). There is no smoothing.
     """
 
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
-                 tile: bool = True, proposals: bool = True):
+                 tile: bool = True, proposals: bool = False):
         if max_people < 1:
             raise ValueError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr

@@ -526,6 +526,16 @@ def _resume_state(config: Config, out: Path) -> dict:
         theirs = Config.from_dict(saved).to_dict()  # defaults filled in, lists as tuples
     except ValueError as exc:
         raise ValueError(f"{source}: the run's config is not valid: {exc}") from exc
+    if source == state_path and (out / "config.json").is_file():
+        # A state.pt copied in from another run would resume that run over this folder's log and best weights.
+        try:
+            folder = Config.from_dict(json.loads((out / "config.json").read_text())).to_dict()
+        except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
+            raise ValueError(f"{out / 'config.json'}: not this run's config ({exc})") from exc
+        mixed = _config_differences(folder, theirs)
+        if mixed:
+            raise ValueError(f"{state_path} was written by another run than {out / 'config.json'} describes "
+                             f"(config.json vs state.pt: {'; '.join(mixed)}); put it back in its own run folder")
     differ = _config_differences(theirs, config.to_dict())
     if differ:
         raise ValueError(f"{out}: this run was trained with another config (run's vs given: {'; '.join(differ)}); "
