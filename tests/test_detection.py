@@ -102,20 +102,28 @@ class _Counting:
 
 
 def test_video_people_are_followed_by_their_landmarks_between_box_passes(photo):
-    # The photo as a still video of 2 BOX_EVERY + 1 frames, then blank frames. Frame 0 starts
-    # the video (the tiled pass; the photo is too small for tiles); while the two people are
-    # followed, YOLOX looks again at frames BOX_EVERY and 2 BOX_EVERY only, and both people
-    # are found in every frame. In the first blank frame (not a box frame) the landmarks lose
-    # them; with no one followed YOLOX then looks at every frame.
+    # The photo as a still video of 2 BOX_EVERY + 1 frames: frame 0 starts the video (the
+    # tiled pass; the photo is too small for tiles); while the two people are followed, YOLOX
+    # looks again at frames BOX_EVERY and 2 BOX_EVERY only, and both are found in every frame.
     n = 2 * BOX_EVERY + 1
     with BlazePoseDetector() as d:
         d._boxes = counting = _Counting(d._boxes)
         found = [d(photo, i, f"still.mp4:{i}") for i in range(n)]
         assert counting.calls == ["tiled", "frame", "frame"]
         assert [sorted(p.track for p in people) for people in found] == [[0, 1]] * n
+        # Then the left person is blanked out in a frame between box passes: the landmarks lose
+        # her, so YOLOX looks in the next frame (and finds only the man), then waits again.
+        left = min(found[-1], key=lambda p: p.box[0])
+        x0, y0, x1, y1 = (int(v) for v in left.box)
+        alone = photo.copy()
+        alone[max(0, y0 - 40):y1 + 40, max(0, x0 - 40):x1 + 20] = 0
+        tracks = [[p.track for p in d(alone, i, f"still.mp4:{i}")] for i in range(n, n + 3)]
+        assert tracks == [[1]] * 3
+        assert counting.calls == ["tiled", "frame", "frame", "frame"]
+        # With no one followed YOLOX looks at every frame.
         blank = np.zeros_like(photo)
-        assert [d(blank, i, f"still.mp4:{i}") for i in range(n, n + 3)] == [[], [], []]
-        assert counting.calls == ["tiled", "frame", "frame", "frame", "frame"]
+        assert [d(blank, i, f"still.mp4:{i}") for i in range(n + 3, n + 6)] == [[], [], []]
+        assert counting.calls[4:] == ["frame", "frame"]
 
 
 def test_people_cut_by_the_frame_keep_their_hips_and_hide_their_legs(photo):

@@ -95,7 +95,8 @@ class BlazePoseDetector:
     which may then be as unsure as ``yolox.LOW_SCORE`` (hysteresis), or, when no box does,
     from the landmarks alone (the person is kept only while the landmark model still finds
     them there, for at most CARRY_FRAMES frames in which YOLOX looked and did not box them).
-    While someone is followed, YOLOX looks for new people every BOX_EVERY frames only.
+    While someone is followed, YOLOX looks for new people every BOX_EVERY frames only, and
+    in the frame after someone followed was lost.
     Otherwise BlazePose's detector aligns the person in the region around their box (or, if
     it finds no one there, the square is upright on the box); when the landmark model does
     not find the person in that square, it looks once more in the square its own guess of
@@ -122,11 +123,13 @@ class BlazePoseDetector:
         self.dropped = 0  # candidates of the last frame (boxes, people followed) beyond max_people: not looked at
         self._tracks = Tracker()
         self._last: list[_Followed] = []  # the last frame's people, to follow into the next
+        self._lost = False  # someone followed into the last frame was not found there
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
         follows = self._tracks.follows(index, name)
         previous = [f for f in self._last if f.missed < CARRY_FRAMES] if follows else []
-        boxed = not previous or index % BOX_EVERY == 0
+        # YOLOX looks again as soon as someone followed was lost: they may be boxed still.
+        boxed = not previous or self._lost or index % BOX_EVERY == 0
         tiled = boxed and self.tile and (not follows or index % TILE_EVERY == 0)
         if not boxed:
             boxes = np.empty((0, 5))
@@ -149,8 +152,10 @@ class BlazePoseDetector:
         candidates += [(None, f.score, f.roi, f.missed + boxed) for f in previous]
         people: list[Person] = []
         self._last = []
+        self._lost = False
         for box, score, roi, missed in candidates[:self.max_people]:
-            self._look(image_rgb, box, score, roi, missed, people)
+            found = self._look(image_rgb, box, score, roi, missed, people)
+            self._lost |= box is None and not found  # followed without a box, and not found
         unseen = [box for box, *_ in candidates[self.max_people:] if box is not None]
         self.dropped = max(0, len(candidates) - self.max_people)
         if tiled and self.proposals:
@@ -170,12 +175,13 @@ class BlazePoseDetector:
         return self._tracks(people, index, name)
 
     def _look(self, image_rgb: np.ndarray, box: tuple[float, ...] | None, score: float, roi: Roi | None,
-              missed: int, people: list[Person]) -> None:
+              missed: int, people: list[Person]) -> bool:
         """Look for one candidate's landmarks; a person found (not one of ``people`` already) is
-        added to ``people`` and followed into the next frame."""
+        added to ``people`` and followed into the next frame. Whether someone was found (also
+        when they are one of ``people`` already)."""
         fresh = roi is None  # not followed from the last frame, nor proposed by BlazePose
         if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
-            return  # a box on part of someone found already (a tile's view of them)
+            return True  # a box on part of someone found already (a tile's view of them)
         if roi is None:
             roi = self._pose.align(image_rgb, np.array(box))
         if roi is None:
@@ -187,17 +193,20 @@ class BlazePoseDetector:
             # model's guess of their hips and size: one more look there.
             landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
         if flag <= self.min_confidence:
-            return
+            return False
         h, w = image_rgb.shape[:2]
         person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
-        if person is None or any(same_person(person, q) for q in people):
-            return
+        if person is None:
+            return False
+        if any(same_person(person, q) for q in people):
+            return True
         # Someone followed without a box whose joints fall on a person boxed this frame is
         # that person (they moved faster than the boxes overlap).
         if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
-            return
+            return True
         people.append(dataclasses.replace(person, score=score))
         self._last.append(_Followed(person.box if box is None else box, score, next_roi, missed))
+        return True
 
     def _proposals(self, image_rgb: np.ndarray) -> list[tuple[Roi, float, np.ndarray]]:
         """BlazePose's detections over the whole frame and each of its tiles (``yolox.tiles``),
