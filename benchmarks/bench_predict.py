@@ -66,7 +66,6 @@ def detector(image, index, name):
     people = [person_from(p.image, p.visibility, "mediapipe", (w, h)) for p in det(image)]
     return sorted((p for p in people if p is not None), key=lambda p: p.box[0])
 detector.dropped = 0  # it looks at everyone it finds
-detector.notes = lambda: []
 predict(Media(sys.argv[1]), sys.argv[2], SnapPose3D.load(), detector, progress=False)
 """
 

@@ -80,19 +80,22 @@ def camera_matrix(value: object) -> tuple[tuple[float, float], tuple[float, floa
 def camera(value: object) -> tuple[np.ndarray, np.ndarray]:
     """One camera's intrinsics, (2,) f and (2,) c px: ((fx, fy), (cx, cy)), a mapping with
     fx, fy, cx and cy, or a 3 x 3 intrinsic matrix (:func:`camera_matrix`)."""
-    if isinstance(value, dict):
-        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in value]
-        if missing:
-            raise ValueError(f"intrinsics as a mapping need fx, fy, cx and cy (px); {', '.join(missing)} missing")
-        f, c = (value["fx"], value["fy"]), (value["cx"], value["cy"])
-    elif np.shape(value) == (3, 3):
-        f, c = camera_matrix(value)
-    elif np.shape(value) == (2, 2):
-        f, c = value
-    else:
-        raise ValueError(f"intrinsics must be ((fx, fy), (cx, cy)) px, a mapping with fx, fy, cx, cy or a 3 x 3 "
-                         f"matrix; got {value!r}")
-    f, c = intrinsics(f, c, 1)
+    try:
+        if isinstance(value, dict):
+            missing = [k for k in ("fx", "fy", "cx", "cy") if k not in value]
+            if missing:
+                raise ValueError(f"as a mapping they need fx, fy, cx and cy (px); {', '.join(missing)} missing")
+            f, c = (value["fx"], value["fy"]), (value["cx"], value["cy"])
+        elif np.shape(value) == (3, 3):
+            f, c = camera_matrix(value)
+        elif np.shape(value) == (2, 2):
+            f, c = value
+        else:
+            raise ValueError(f"they must be ((fx, fy), (cx, cy)) px, a mapping with fx, fy, cx, cy or a 3 x 3 "
+                             f"matrix; got {value!r}")
+        f, c = intrinsics(f, c, 1)
+    except ValueError as exc:
+        raise ValueError(f"intrinsics: {exc}") from exc
     return f[0], c[0]
 
 

@@ -61,9 +61,7 @@ class Detector(Protocol):
 
     def __call__(self, image_rgb: np.ndarray, index: int, name: str) -> list[Person]: ...
 
-    def notes(self) -> list[str]:
-        """What the run should warn about once it has seen every frame (none by default)."""
-        return []
+    # Optional: ``notes() -> list[str]``, what the run should warn about once it has seen every frame.
 
 
 def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
@@ -222,9 +220,6 @@ class BlazePoseDetector:
                        < PROPOSAL_REPEAT * max(roi.size, k[0].size) for k in kept):
                 kept.append((roi, score, points))
         return kept
-
-    def notes(self) -> list[str]:
-        return []
 
     def close(self) -> None:
         pass

@@ -278,7 +278,8 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         raise
     finally:
         bar.close()
-    source_notes = detector.notes()  # e.g. a keypoint file that does not cover the same frames
+    notes = getattr(detector, "notes", None)  # optional: a detector of the user's own may lack it
+    source_notes = notes() if notes is not None else []  # e.g. a keypoint file of other frames
     try:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
         if stream is not None:
             _finish_video(media, out, stream, writer, jpegs, smooth, viewer, export, progress, summary, source_notes)
