@@ -105,7 +105,7 @@ class BlazePoseDetector:
     frames (people found in a tile are then followed by their landmarks); an image always.
     With ``proposals``, frames that are tiled also take BlazePose's own detections over the
     frame and its tiles as people where a box YOLOX scored below MIN_SCORE holds them (on the
-    labelled person set: 2 points more recall, 4 more false people per 100 images, 45 % more
+    labelled person set: 2 points more recall, 4 more false people per 100 images, 64 % more
     time; off by default). Boxes beyond ``max_people`` are counted in :attr:`dropped`. People keep their ``track``
     number across a video's frames (:class:`Tracker`). There is no smoothing.
     """
