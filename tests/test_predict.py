@@ -257,6 +257,28 @@ def short_video(tmp_path_factory):
     return path
 
 
+def test_a_person_whose_scores_are_all_zero_is_kept_with_a_note(tmp_path):
+    # Two people in an npz: the man as the test above, and a copy of him 200 px left whose 17
+    # scores are 0 (a detector's "not seen"). The second is recorded, not lifted, and says why;
+    # an all-NaN third is padding and is not recorded.
+    man = _coco_keypoints(MAN)
+    unseen = man.copy()
+    unseen[:, 0] -= 200
+    unseen[:, 2] = 0
+    kp = np.stack([man, unseen, np.full_like(man, np.nan)])[None]
+    np.savez(tmp_path / "kp.npz", keypoints=kp, names=np.array([SAMPLE.name]))
+    res = CliRunner().invoke(main, ["predict", str(SAMPLE), "--out", str(tmp_path / "o"), "--keypoints",
+                                    str(tmp_path / "kp.npz"), "--no-pictures", "--no-viewer", "-H", "2"])
+    assert res.exit_code == 0, res.output
+    people = json.loads((tmp_path / "o" / f"{SAMPLE.stem}.json").read_text())["frames"][0]["people"]
+    assert len(people) == 2
+    lifted, kept = sorted(people, key=lambda p: -p["box"][0])
+    assert lifted["pose_3d"] is not None and lifted["note"] is None
+    assert kept["pose_3d"] is None and "17 of 17 joints hidden" in kept["note"]
+    assert kept["visible"] == [False] * 17
+    np.testing.assert_allclose(kept["box"][0], lifted["box"][0] - 200, atol=0.2)
+
+
 @pytest.mark.parametrize("frames, warning", [
     (4, "2 input frame(s) have no entry in the keypoint file (first: walk:4)"),
     (9, "3 of the keypoint file's 9 frames match no input frame (first: 6)"),

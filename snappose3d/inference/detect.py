@@ -65,9 +65,11 @@ class Detector(Protocol):
 
 
 def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
-                image_size: tuple[int, int] | None = None) -> Person | None:
+                image_size: tuple[int, int] | None = None, keep_unseen: bool = False) -> Person | None:
     """A :class:`Person` from (K, 2) pixel points and (K,) scores in ``layout``; None when no
-    joint scores above 0. A joint without a finite position scores 0, and so, with
+    joint scores above 0 (with ``keep_unseen``, only when no joint has a finite position: a
+    person whose every joint scores 0 is kept, boxed around their positions, for the lifter to
+    refuse with a note). A joint without a finite position scores 0, and so, with
     ``image_size`` (w, h), does a joint outside the image: its position can only be a guess."""
     k = convert(points, layout)
     s = np.nan_to_num(convert_scores(scores, layout), nan=0.0)
@@ -77,6 +79,8 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
             inside = (k[:, 0] >= 0) & (k[:, 0] < image_size[0]) & (k[:, 1] >= 0) & (k[:, 1] < image_size[1])
         s = np.where(inside, s, 0.0)
     placed = k[s > 0]  # a score of 0 means no position (COCO's "not labelled", outside the image)
+    if len(placed) == 0 and keep_unseen:
+        placed = k[np.isfinite(k).all(-1)]
     if len(placed) == 0:
         return None
     lo, hi = placed.min(0), placed.max(0)
@@ -274,7 +278,8 @@ class KeypointFile:
       1 and 2 (labelled) show it; results' scores below the threshold hide it.
     * npz: ``keypoints`` (F, P, K, 2 or 3) or (F, K, 2 or 3) px, the third value a score;
       optional ``scores`` (F, P, K), ``names`` (F,) to match frames by name, and
-      ``layout``. People whose keypoints are all NaN are padding.
+      ``layout``. People whose keypoints are all NaN are padding; a person whose every
+      score is 0 is kept (recorded unlifted, with a note).
 
     ``layout`` (default: the file's, else ``DEFAULT_FILE_LAYOUTS``: ``coco`` for 17 joints
     and ``mediapipe`` for 33) names the keypoint order (``skeleton.LAYOUTS``). People get
@@ -363,7 +368,7 @@ class KeypointFile:
                 except ValueError as exc:
                     raise ValueError(f"{path}: annotation {n}: without 'images', {exc} (the 0-based frame index)") \
                         from exc
-            person = person_from(kp[:, :2], np.where(kp[:, 2] >= 1, 1.0, kp[:, 2]), lay)
+            person = person_from(kp[:, :2], np.where(kp[:, 2] >= 1, 1.0, kp[:, 2]), lay, keep_unseen=True)
             if person is None:
                 continue
             if names:
@@ -396,7 +401,8 @@ class KeypointFile:
         if names is not None and len(names) != len(kp):
             raise ValueError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")
         for f in range(len(kp)):
-            people = [p for p in (person_from(kp[f, i, :, :2], scores[f, i], lay) for i in range(kp.shape[1])) if p]
+            people = [p for p in (person_from(kp[f, i, :, :2], scores[f, i], lay, keep_unseen=True)
+                                  for i in range(kp.shape[1])) if p]
             if names is not None:
                 self.by_name[names[f]] = people
             else:
