@@ -279,6 +279,29 @@ def test_a_person_whose_scores_are_all_zero_is_kept_with_a_note(tmp_path):
     np.testing.assert_allclose(kept["box"][0], lifted["box"][0] - 200, atol=0.2)
 
 
+def test_an_interrupted_video_leaves_a_partial_json_that_parses(tmp_path, short_video):
+    # A detector stopped by Ctrl-C at the video's frame 3: predict stops, and the .partial it
+    # leaves is a JSON document of frames 0-2 (without the end's truncated and warnings).
+    from snappose3d.inference.api import SnapPose3D
+    from snappose3d.inference.media import Media
+    from snappose3d.inference.predict import predict
+
+    class Interrupted:
+        dropped = 0
+
+        def __call__(self, image, index, name):
+            if index == 3:
+                raise KeyboardInterrupt
+            return []
+
+    with pytest.raises(KeyboardInterrupt):
+        predict(Media(short_video), tmp_path / "o", SnapPose3D.load(), Interrupted(), progress=False)
+    doc = json.loads((tmp_path / "o" / "walk.json.partial").read_text())
+    assert [f["index"] for f in doc["frames"]] == [0, 1, 2]
+    assert doc["format"] == "snappose3d.predict/1" and "warnings" not in doc
+    assert not (tmp_path / "o" / "walk.json").exists()
+
+
 @pytest.mark.parametrize("frames, warning", [
     (4, "2 input frame(s) have no entry in the keypoint file (first: walk:4)"),
     (9, "3 of the keypoint file's 9 frames match no input frame (first: 6)"),

@@ -121,23 +121,38 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
 class _JsonStream:
     """One JSON document written frame by frame (constant memory) to ``<name>.partial``,
     renamed to its name only when complete (:class:`AtomicFile`); an interrupted run
-    leaves an earlier ``<name>`` as it was and the ``.partial`` holding what it lifted."""
+    leaves an earlier ``<name>`` as it was and the ``.partial`` holding what it lifted: a
+    valid JSON document after every frame (the frames so far, without the fields that only
+    the end knows, ``truncated`` and ``warnings``), each frame and the document's close
+    written in one go over the previous close."""
+
+    CLOSE = b"\n]}\n"
 
     def __init__(self, path: Path, header: dict):
         self.path, self.n = path, 0
         self.file = AtomicFile(path, path.with_name(path.name + ".partial"))
-        self.fh = self.file.temporary.open("w")
-        self.fh.write(json.dumps(header)[:-1] + ', "frames": [\n')
+        self.fh = self.file.temporary.open("wb")
+        self.fh.write((json.dumps(header)[:-1] + ', "frames": [').encode())
+        self.end = self.fh.tell()  # where the document's close begins
+        self.fh.write(self.CLOSE)
+        self.fh.flush()
 
     def add(self, frame: dict) -> None:
-        self.fh.write((",\n" if self.n else "") + json.dumps(frame))
+        text = ((",\n" if self.n else "\n") + json.dumps(frame)).encode()
+        self.fh.seek(self.end)
+        self.fh.write(text + self.CLOSE)
+        self.fh.flush()
+        self.end += len(text)
         self.n += 1
 
     def finish(self, tail: dict, keep: bool = False) -> dict | None:
         """End the document with the ``tail`` fields (known only at the end), still under its
         temporary name; with ``keep``, return it parsed (what smoothing, the viewer and the
         motion files read)."""
-        self.fh.write("\n]" + "".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in tail.items()) + "}\n")
+        self.fh.seek(self.end)
+        self.fh.write(("\n]" + "".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in tail.items())
+                       + "}\n").encode())
+        self.fh.truncate()
         self.fh.close()
         return json.loads(self.file.temporary.read_text()) if keep else None
 
