@@ -350,10 +350,18 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
 
     if layout is not None and keypoints is None:
         raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
-    camera = _intrinsics(intrinsics) if intrinsics is not None else None
+    camera, calibrated = _intrinsics(intrinsics) if intrinsics is not None else (None, None)
     formats = tuple(v for v in export.replace(" ", "").lower().split(",") if v)
     try:
         media = Media(source)
+        first = next(iter(Media(source)), None) if calibrated is not None else None  # a probe: its own reader
+        if first is not None:
+            first = first.image.shape
+            if (first[1], first[0]) != calibrated:
+                raise click.BadParameter(f"the calibration is for {calibrated[0]:g} x {calibrated[1]:g} px images, "
+                                         f"{source} is {first[1]} x {first[0]}: its intrinsics would place people "
+                                         "wrongly (calibrate at this size, or scale fx, fy, cx, cy)",
+                                         param_hint="--intrinsics")
         with FolderLock(out):  # taken first, so that a second run into --out fails at once
             model = SnapPose3D.load(checkpoint)
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
@@ -379,10 +387,11 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
         raise click.ClickException(f"{len(summary.skipped)} input file(s) could not be read")
 
 
-def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
+def _intrinsics(value: str) -> tuple[tuple[tuple[float, float], tuple[float, float]], tuple[float, float] | None]:
     """--intrinsics: "fx,fy,cx,cy" px, or a JSON/TOML file with fx, fy, cx, cy or a 3 x 3 matrix,
     at its top level or in one table (``FILE#TABLE`` picks one of several, e.g. a camera of a
-    Pose2Sim calibration)."""
+    Pose2Sim calibration); and the (width, height) px the file says it was calibrated for
+    (its ``size``, as Pose2Sim writes it), or None."""
     import json
 
     from . import checks
@@ -418,18 +427,22 @@ def _intrinsics(value: str) -> tuple[tuple[float, float], tuple[float, float]]:
         table = next(iter(cameras.values()))
         camera = table["matrix"] if "matrix" in table else {k: table[k] for k in ("fx", "fy", "cx", "cy")}
         where = f"{path}: "
+        try:
+            size = None if "size" not in table else tuple(checks.image_sizes(table["size"], 1, "size")[0].tolist())
+        except ValueError as exc:
+            raise click.BadParameter(f"{path}: {exc}", param_hint="--intrinsics") from exc
     else:
         try:
             fx, fy, cx, cy = (float(v) for v in value.split(","))
         except ValueError as exc:
             raise click.BadParameter(f"four numbers fx,fy,cx,cy (px) or a file, got {value!r}",
                                      param_hint="--intrinsics") from exc
-        camera, where = ((fx, fy), (cx, cy)), ""
+        camera, where, size = ((fx, fy), (cx, cy)), "", None
     try:
         f, c = checks.camera(camera)
     except ValueError as exc:
         raise click.BadParameter(where + str(exc), param_hint="--intrinsics") from exc
-    return (float(f[0]), float(f[1])), (float(c[0]), float(c[1]))
+    return ((float(f[0]), float(f[1])), (float(c[0]), float(c[1]))), size
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -394,6 +394,15 @@ def test_a_calibration_of_several_cameras_needs_one_named(tmp_path):
     assert res.exit_code == 0, res.output
     doc = json.loads((tmp_path / "o" / f"{SAMPLE.stem}.json").read_text())
     assert doc["intrinsics"] == {"fx": 910.0, "fy": 905.0, "cx": 271.0, "cy": 481.0}
+    # A calibration made for another image size (Pose2Sim writes it as `size`) is refused.
+    calib.write_text('[cam_01]\nsize = [1088.0, 1920.0]\n'
+                     'matrix = [[910.0, 0.0, 271.0], [0.0, 905.0, 481.0], [0.0, 0.0, 1.0]]\n')
+    res = CliRunner().invoke(main, [*args[:3], str(tmp_path / "o2"), *args[4:], str(calib)])
+    assert res.exit_code != 0 and "calibration is for 1088 x 1920 px images" in res.output, res.output
+    assert "is 544 x 960" in res.output and not (tmp_path / "o2").exists()
+    calib.write_text('[cam_01]\nsize = [544, 960]\n'
+                     'matrix = [[910.0, 0.0, 271.0], [0.0, 905.0, 481.0], [0.0, 0.0, 1.0]]\n')
+    assert CliRunner().invoke(main, [*args[:3], str(tmp_path / "o2"), *args[4:], str(calib)]).exit_code == 0
 
 
 @pytest.mark.parametrize("args, message", [
