@@ -71,7 +71,9 @@ if [ "${BENCH:-0}" = 1 ]; then
   unset OMP_NUM_THREADS
   python benchmarks/bench_lift.py | tee docs/results/bench_lift.txt
   python benchmarks/bench_accuracy.py --data "$DATA/h36m" | tee docs/results/bench_accuracy.txt
-  python benchmarks/bench_predict.py | tee docs/results/bench_predict.txt
+  python benchmarks/bench_predict.py --parts runtime | tee docs/results/bench_predict.txt
+  python benchmarks/bench_predict.py --parts defaults --old-rev c11e87f --frames 60 \
+    | tee docs/results/bench_predict_defaults.txt
 fi
 # D: the image-branch ablation on synthetic renders (ABLATION=1): render (about 4 min), train
 # pose only, context only and both side by side on one thread each (the image models about
@@ -116,6 +118,7 @@ if [ "${FRONT:-0}" = 1 ]; then
   python scripts/make_person_set.py --data "$DATA" --samples "$(dirname "$P2S")" \
     --reference runs/pose2sim/reference.npz --out runs/personset
   python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label default
+  python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label proposals --proposals
   python scripts/measure_tracking.py --videos "$P2S/videos" --reference runs/pose2sim/reference.npz \
     --frames "$DATA/h36m/real_frames" --out docs/results/tracking --label new
 fi
