@@ -112,6 +112,26 @@ def test_rows_that_teach_nothing_are_refused_before_any_weight_is_written(tmp_pa
         assert not list((tmp_path / str(n)).glob("*.safetensors"))
 
 
+def test_a_loss_that_turns_nan_stops_the_run_and_keeps_the_last_epoch(tmp_path, monkeypatch):
+    from snappose3d.training import trainer
+
+    rows = synthetic_rows(200)
+    train(_cfg(1), None, tmp_path, rows=rows)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    real, calls = trainer.train_step, [0]
+
+    def diverging(*args):
+        calls[0] += 1
+        loss = real(*args)
+        return loss * float("nan") if calls[0] == 3 else loss
+
+    monkeypatch.setattr(trainer, "train_step", diverging)
+    with pytest.raises(ValueError, match="the loss became nan at epoch 2, iteration 8"):
+        train(_cfg(2), None, tmp_path, rows=rows, resume=True)
+    kept = ("last.safetensors", "best.safetensors", "state.pt", "log.csv")  # config.json takes the new epochs
+    assert {n: (tmp_path / n).read_bytes() for n in kept} == {n: before[n] for n in kept}
+
+
 KILL_WORKER = """
 import os, signal, sys
 sys.path.insert(0, {tests!r})

@@ -427,6 +427,10 @@ def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache
             loss = train_step(model, opt, inputs, gen, dev)
             iteration += 1
             losses.append(loss.item())
+            if not np.isfinite(losses[-1]):  # every later step would be NaN too: stop before writing this epoch
+                raise ValueError(f"the loss became {losses[-1]} at epoch {epoch + 1}, iteration {iteration}: "
+                                 "training diverged (lower train.lr) or its inputs hold NaN; the files of the "
+                                 "last finished epoch are kept")
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
                             samples_s=f"{(b + 1) * tc.batch_size / (time.time() - t0):.0f}")
             if max_iterations is not None and iteration >= max_iterations:
