@@ -60,6 +60,10 @@ def markdown(out: Path) -> str:
             "Median 2D error of the joints shown, px (% of height): " + ", ".join(
             f"{j} {e:.1f} ({q:.1f})" for j, e, q in zip(JOINT_NAMES, a["median_error_px"], a["median_error_pct_height"])
             if e is not None), ""]
+        if r.get("hidden_by_threshold"):
+            lines += ["Joints hidden at other visibility thresholds (cut-off % / in-view %): " + ", ".join(
+                f"{t}: {_pct(h['cut_hidden'])} / {_pct(h['in_view_hidden'])}"
+                for t, h in r["hidden_by_threshold"].items()), ""]
     return "\n".join(lines) + "\n"
 
 
@@ -70,6 +74,8 @@ def main() -> None:
     ap.add_argument("--label", required=True, help="this run's name in the results")
     ap.add_argument("--max-people", type=int, default=None, help="default: the detector's")
     ap.add_argument("--subsets", default=",".join(SUBSETS[1:]), help="comma-separated")
+    ap.add_argument("--thresholds", default="",
+                    help="also score the hidden joints at these visibility thresholds, e.g. 0.3,0.7")
     ap.add_argument("--proposals", action="store_true",
                     help="with BlazePose's detector as a second source of people (off by default)")
     args = ap.parse_args()
@@ -82,9 +88,15 @@ def main() -> None:
     with BlazePoseDetector(**settings) as detector:
         found, seconds = run(images, args.set, detector)
     scores = score(images, found)
+    # The hidden-joint trade-off: what each visibility threshold would hide (the default's is VISIBLE_THRESHOLD).
+    sweep = {}
+    for t in (float(v) for v in args.thresholds.split(",") if v):
+        a = score(images, found, threshold=t)["all"]
+        sweep[f"{t:g}"] = {"cut_hidden": a["cut_hidden"], "in_view_hidden": a["in_view_hidden"]}
     args.out.mkdir(parents=True, exist_ok=True)
     result = {"label": args.label, "settings": settings, "seconds_per_image": seconds / len(images),
-              "scores": scores, "provenance": provenance.record(data=[args.set / "labels.json"])}
+              "scores": scores, "hidden_by_threshold": sweep,
+              "provenance": provenance.record(data=[args.set / "labels.json"])}
     (args.out / f"{args.label}.json").write_text(json.dumps(result, indent=1))
     (args.out / "results.md").write_text(markdown(args.out))
     a = scores["all"]

@@ -117,7 +117,8 @@ if [ "${FRONT:-0}" = 1 ]; then
   P2S=${P2S:-../shared/samples/pose2sim_multiperson}
   python scripts/make_person_set.py --data "$DATA" --samples "$(dirname "$P2S")" \
     --reference runs/pose2sim/reference.npz --out runs/personset
-  python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label default
+  python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label default \
+    --thresholds 0.2,0.3,0.4,0.6,0.7,0.8
   python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label proposals --proposals
   python scripts/measure_tracking.py --videos "$P2S/videos" --reference runs/pose2sim/reference.npz \
     --frames "$DATA/h36m/real_frames" --out docs/results/tracking --label new
