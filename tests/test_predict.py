@@ -169,6 +169,8 @@ def test_folder_with_a_corrupt_image_keeps_the_others(tmp_path):
     res = CliRunner().invoke(main, ["predict", str(folder), "--out", str(tmp_path / "out"), "--no-pictures"])
     assert res.exit_code != 0 and "b.jpg" in res.output
     assert (tmp_path / "out" / "a.json").is_file()  # what could be read was written
+    assert sorted(p.name for p in (tmp_path / "out").iterdir() if not p.name.startswith(".")) == \
+        ["a.html", "a.json"]  # --no-pictures: no PNG
 
 
 def _coco_keypoints(person_box) -> np.ndarray:

@@ -238,7 +238,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         stream = _JsonStream(out / f"{media.name}.json", header)
         writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
-    pictures = _InOrder(PICTURES_AHEAD)
+    beside = _InOrder(PICTURES_AHEAD)  # the video's pictures, made in the background
     try:
         for batch in _batches(media, batch_frames if video else 1):
             found, dropped = [], []
@@ -266,7 +266,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                     stream.add(frame)
                     drawn = writer is not None and smooth != "offline"  # offline: drawn once smoothed, at the end
                     if viewer or drawn:
-                        done = pictures.add(_video_pictures, f.image, people, viewer, writer if drawn else None,
+                        done = beside.add(_video_pictures, f.image, people, viewer, writer if drawn else None,
                                             online is not None)
                         jpegs += [j for j in done if j is not None]
                 else:
@@ -283,9 +283,9 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                         summary.written.append(write_viewer(doc, [frame_jpeg(f.image)], out / f"{stem}.html"))
                     summary.written += write_motion(doc, out, stem, export)
                 bar.update(1)
-        jpegs += [j for j in pictures.finish() if j is not None]
+        jpegs += [j for j in beside.finish() if j is not None]
     except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
-        pictures.abandon()
+        beside.abandon()
         if stream is not None:
             stream.abandon()
         if writer is not None:
