@@ -396,8 +396,8 @@ def _intrinsics(value: str) -> tuple[tuple[tuple[float, float], tuple[float, flo
 
     from . import checks
 
-    name, _, table_name = value.partition("#")
-    path = Path(name)
+    name, _, table_name = ("", "", "") if Path(value).is_file() else value.partition("#")
+    path = Path(name or value)  # a file whose own name holds a "#" is that file
     if path.is_file():
         try:
             if path.suffix.lower() == ".toml":
