@@ -110,8 +110,8 @@ class BlazePoseDetector:
     With ``proposals``, frames that are tiled also take BlazePose's own detections over the
     frame and its tiles as people where a box YOLOX scored below MIN_SCORE holds them (on the
     labelled person set: 2 points more recall, 4 more false people per 100 images, 64 % more
-    time; off by default). Boxes beyond ``max_people`` are counted in :attr:`dropped`. People keep their ``track``
-    number across a video's frames (:class:`Tracker`). There is no smoothing.
+    time; off by default). Boxes beyond ``max_people`` are counted in :attr:`dropped`. People
+    keep their ``track`` number across a video's frames (:class:`Tracker`). There is no smoothing.
     """
 
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
@@ -158,17 +158,17 @@ class BlazePoseDetector:
         for box, score, roi, missed in candidates[:self.max_people]:
             found = self._look(image_rgb, box, score, roi, missed, people)
             self._lost |= box is None and not found  # followed without a box, and not found
-        unseen = [box for box, *_ in candidates[self.max_people:] if box is not None]
         self.dropped = max(0, len(candidates) - self.max_people)
         if tiled and self.proposals:
+            unseen = [box for box, *_ in candidates[self.max_people:] if box is not None]
             # BlazePose's own detector over the frame and its tiles: people YOLOX was unsure of
             # (cut by the frame, dark, or small), looked at where both detectors see someone:
             # a box YOLOX scored below MIN_SCORE holding the detection's shoulder centre.
             for roi, score, points in self._proposals(image_rgb):
                 x, y = points[SHOULDER_CENTRE]
-                if any(b[0] <= x <= b[2] and b[1] <= y <= b[3] for b in [q.box for q in people] + unseen):
+                if any(_holds(b, x, y) for b in [q.box for q in people] + unseen):
                     continue  # on someone found already, or boxed and counted as dropped
-                if not any(b[0] <= x <= b[2] and b[1] <= y <= b[3] for b in weak):
+                if not any(_holds(b, x, y) for b in weak):
                     continue  # BlazePose alone: as likely a face in a poster or a part of someone
                 if len(people) >= self.max_people:
                     self.dropped += 1
@@ -259,6 +259,11 @@ def quiet_stderr() -> Iterator[None]:
         os.dup2(saved, 2)
         os.close(devnull)
         os.close(saved)
+
+
+def _holds(box: tuple[float, ...], x: float, y: float) -> bool:
+    """Whether the point (x, y) px lies in the (x0, y0, x1, y1) box."""
+    return box[0] <= x <= box[2] and box[1] <= y <= box[3]
 
 
 def _inside_share(a: tuple[float, ...], b: tuple[float, ...]) -> float:

@@ -317,7 +317,7 @@ def _check_training_rows(rows: Rows, train_idx: np.ndarray, tc, streamed: bool) 
     if bad.any():
         raise ValueError(f"{int(bad.sum())} training rows have NaN or infinite 3D joints (first: row "
                          f"{int(np.argmax(bad))}); every joint of every row is needed")
-    if not streamed and len(train_idx) // max(1, tc.frame_stride) < tc.batch_size:
+    if not streamed and len(train_idx) // tc.frame_stride < tc.batch_size:  # frame_stride >= 1 (config)
         raise ValueError(f"{len(train_idx)} training rows (every {tc.frame_stride}th an epoch) make no batch of "
                          f"{tc.batch_size}: lower train.batch_size or bring more rows")
 
