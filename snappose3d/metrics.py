@@ -1,8 +1,8 @@
 """Pose metrics, vectorised over leading batch dimensions.
 
 Inputs are (..., J, 3) arrays in one unit (the scores come out in that unit: pass
-millimetres to get millimetres). A joint with NaN in either pose is left out of
-every score, never counted as zero; a frame with no valid joint scores NaN.
+millimetres to get millimetres). A joint with NaN or infinity in either pose is left
+out of every score, never counted as zero; a frame with no valid joint scores NaN.
 """
 from __future__ import annotations
 
@@ -19,8 +19,12 @@ MEAN_OVER_GROUPS, MEAN_OVER_FRAMES = "mean_over_groups", "mean_over_frames"
 
 
 def joint_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """(..., J, 3) x2 -> (..., J) Euclidean distances; NaN where either joint is missing."""
-    return np.linalg.norm(np.asarray(pred, dtype=np.float64) - np.asarray(gt, dtype=np.float64), axis=-1)
+    """(..., J, 3) x2 -> (..., J) Euclidean distances; NaN where either joint is missing
+    (a NaN or infinite coordinate)."""
+    pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
+    valid = np.isfinite(pred).all(-1) & np.isfinite(gt).all(-1)
+    with np.errstate(invalid="ignore"):  # inf - inf, left out below
+        return np.where(valid, np.linalg.norm(pred - gt, axis=-1), np.nan)
 
 
 def mpjpe(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -31,10 +35,10 @@ def mpjpe(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
 def procrustes_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     """Align ``pred`` to ``gt`` per frame by the similarity (scale, rotation, translation)
     that minimises the squared error, reflections excluded. Missing joints of either pose
-    take no part in the fit and stay NaN in the output."""
+    (NaN, or infinite: no position either) take no part in the fit and are NaN in the output."""
     pred = np.asarray(pred, dtype=np.float64)
     gt = np.asarray(gt, dtype=np.float64)
-    valid = ~(np.isnan(pred).any(-1) | np.isnan(gt).any(-1))  # (..., J)
+    valid = np.isfinite(pred).all(-1) & np.isfinite(gt).all(-1)  # (..., J)
     w = valid[..., None].astype(np.float64)
     n = np.maximum(w.sum(-2, keepdims=True), 1.0)
     p0 = np.where(valid[..., None], pred, 0.0)
@@ -53,7 +57,7 @@ def procrustes_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     u[..., :, -1] *= d[..., None]
     rot = u @ vt
     scale = s.sum(-1) / np.maximum((pc ** 2).sum((-1, -2)), 1e-12)
-    aligned = scale[..., None, None] * ((pred - mu_p) @ rot) + mu_g
+    aligned = scale[..., None, None] * ((p0 - mu_p) @ rot) + mu_g
     return np.where(valid[..., None], aligned, np.nan)
 
 

@@ -81,3 +81,20 @@ def test_per_group_means():
     assert out["mean_over_frames"] == pytest.approx((10 + 20 + 30 + 100) / 4)
     with pytest.raises(ValueError, match="5 scores but 4 group labels"):
         per_group(scores, actions[:4])
+
+
+def test_infinite_joint_is_missing_not_an_svd_failure():
+    # An infinite coordinate (a division by a zero depth upstream) has no position: it takes no
+    # part in the fit, as a NaN, instead of stopping the whole evaluation with LinAlgError.
+    rng = np.random.default_rng(2)
+    gt = rng.normal(size=(17, 3)) * 300
+    pred = 0.5 * gt @ _rotation([0, 0, 1], 0.4).T + 20.0
+    broken = pred.copy()
+    broken[5, 1] = np.inf
+    aligned = procrustes_align(broken, gt)
+    assert np.isnan(aligned[5]).all()
+    keep = np.arange(17) != 5
+    np.testing.assert_allclose(aligned[keep], gt[keep], atol=1e-9)  # the other 16 still fit exactly
+    assert p_mpjpe(broken, gt) == pytest.approx(0.0, abs=1e-9)
+    errors = np.linalg.norm(pred - gt, axis=1)
+    assert mpjpe(broken, gt) == pytest.approx(errors[keep].mean())  # 16 joints, not inf
