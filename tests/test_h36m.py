@@ -1,10 +1,10 @@
 import gzip
-import time
 
 import numpy as np
 import pytest
 
 from snappose3d.camera import load_h36m_cameras
+from snappose3d.data import h36m
 from snappose3d.data.h36m import (ACTIONS, CAMERA_IDS, ExpmapSkeleton, H36MMocap, canonical_action,
                                   capture_centre, read_expmap, read_metadata_names)
 from snappose3d.data.videopose3d import H36M17_FROM_32, load_videopose3d
@@ -22,19 +22,19 @@ def test_forward_kinematics_matches_real_frame(h36m_dir, real_frames):
 @pytest.fixture(scope="module")
 def all_mocap(h36m_dir, tmp_path_factory):
     cache = tmp_path_factory.mktemp("fullcache")
-    t0 = time.time()
     first = H36MMocap(h36m_dir, cache_dir=cache)
-    parse_s = time.time() - t0
-    t0 = time.time()
-    second = H36MMocap(h36m_dir, cache_dir=cache)
-    return first, second, parse_s, time.time() - t0
+    with pytest.MonkeyPatch.context() as mp:  # the second load must not parse a single file
+        mp.setattr(h36m, "read_expmap", lambda path: pytest.fail(f"parsed {path} although it is cached"))
+        second = H36MMocap(h36m_dir, cache_dir=cache)
+    return first, second
 
 
-def test_cache_loads_in_seconds(all_mocap):
-    first, second, parse_s, cached_s = all_mocap
+def test_second_load_reads_the_cache(all_mocap):
+    first, second = all_mocap
     assert sum(len(s.world) for s in second.sequences) == 429_921
     assert len(second.sequences) == 189
-    assert cached_s < 5.0
+    for a, b in zip(first.sequences, second.sequences):
+        assert (a.subject, a.action, a.subaction, a.name) == (b.subject, b.action, b.subaction, b.name)
     np.testing.assert_array_equal(first.sequences[7].world, second.sequences[7].world)
 
 

@@ -385,7 +385,7 @@ def test_killed_video_predict_leaves_old_or_new_complete_outputs(zygotes, clip, 
     assert _temporaries(out) == [] and not (out / "clip.json.partial").exists()
 
 
-def test_two_predicts_into_one_folder(zygotes, clip, tmp_path):
+def test_two_predicts_into_one_folder(zygotes, clip, tmp_path, monkeypatch):
     out, go = tmp_path / "out", tmp_path / "go"
     first: dict = {}
     job = _predict_job(clip, out, 0, 2, hold_until=str(go))
@@ -398,9 +398,9 @@ def test_two_predicts_into_one_folder(zygotes, clip, tmp_path):
             assert time.monotonic() < deadline and thread.is_alive(), (tmp_path / "out.log").read_text()
             time.sleep(0.02)
         holder = (out / LOCK_NAME).read_text().strip()
-        t0 = time.perf_counter()
+        loads: list = []  # the second run must refuse before it loads a model, let alone writes
+        monkeypatch.setattr(SnapPose3D, "load", classmethod(lambda cls, *a, **k: loads.append(a)))
         res = CliRunner().invoke(main, _predict_job(clip, out, 1, 3)["args"])
-        waited = time.perf_counter() - t0
     finally:
         go.touch()
         thread.join(120)
@@ -408,7 +408,7 @@ def test_two_predicts_into_one_folder(zygotes, clip, tmp_path):
     assert res.output.strip().splitlines()[-1] == (
         f"Error: {out} is in use by another snappose3d run (pid {holder}); wait for it to end or choose another "
         "output folder")
-    assert waited < 10  # at once: before loading the model, let alone writing
+    assert loads == []
     assert first["result"][0] == 0, (tmp_path / "out.log").read_text()
     assert _new_predict_outputs(out, 0, 2) == (True, True)  # the first run's output, whole
     assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME, "clip.html", "clip.json", "clip.mp4"]
