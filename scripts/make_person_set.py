@@ -3,6 +3,8 @@ from the real frames at hand; nothing in it is trained on and none of it is comm
 
     python scripts/make_person_set.py --data ../shared/data --samples ../shared/samples \
         --reference runs/pose2sim/reference.npz --out runs/personset
+    # a second set of the same kinds, for checking that a change holds beyond the set it was made on:
+    python scripts/make_person_set.py ... --seed 20261217 --pose2sim-offset 2 --out runs/personset_b
 
 Writes ``<out>/images/*.jpg`` and ``<out>/labels.json``: per image its ``subset``, size and
 people, each with ``keypoints`` (17, 2) px in the Human3.6M order (positions outside the
@@ -306,8 +308,14 @@ def main() -> None:
     ap.add_argument("--reference", type=Path, required=True, help="the npz of scripts/pose2sim_reference.py")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--count", type=int, default=40, help="images per generated subset")
+    ap.add_argument("--seed", type=int, default=SEED, help="another seed makes another set of the same kinds")
+    ap.add_argument("--pose2sim-offset", type=int, default=0,
+                    help=f"the first Pose2Sim frame taken (then every {POSE2SIM_STRIDE}th); "
+                         f"0 to {POSE2SIM_STRIDE - 1}, another offset takes other frames")
     args = ap.parse_args()
-    rng = np.random.default_rng(SEED)
+    if not 0 <= args.pose2sim_offset < POSE2SIM_STRIDE:
+        ap.error(f"--pose2sim-offset must be 0 to {POSE2SIM_STRIDE - 1}, got {args.pose2sim_offset}")
+    rng = np.random.default_rng(args.seed)
     src = Sources(args.data, args.samples, args.reference)
     (args.out / "images").mkdir(parents=True, exist_ok=True)
     records = []
@@ -318,7 +326,7 @@ def main() -> None:
                         "height": image.shape[0], "people": labels, "ignore": ignore or []})
 
     for view, (frames, k2d) in src.views.items():
-        for f in range(0, len(frames), POSE2SIM_STRIDE):
+        for f in range(args.pose2sim_offset, len(frames), POSE2SIM_STRIDE):
             size = (frames[f].shape[1], frames[f].shape[0])
             add(f"pose2sim_{view}_{f:03d}", "pose2sim", frames[f],
                 [person(k, size) for k in k2d[f] if np.isfinite(k).all()], src.ignore[view])
@@ -336,7 +344,8 @@ def main() -> None:
             r = originals[i]
             image = cv2.imread(str(args.out / r["file"]))
             add(f"{kind}_{Path(r['file']).stem}", kind, change(image, r["people"]), r["people"], r["ignore"])
-    doc = {"format": "snappose3d.personset/1", "joint_names": list(JOINT_NAMES), "seed": SEED,
+    doc = {"format": "snappose3d.personset/1", "joint_names": list(JOINT_NAMES), "seed": args.seed,
+           "pose2sim_offset": args.pose2sim_offset,
            "units": {"keypoints": "px, Human3.6M order", "height_px": "px, longer side of the box around all 17 joints"},
            "images": records}
     (args.out / "labels.json").write_text(json.dumps(doc))

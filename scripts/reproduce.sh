@@ -120,6 +120,10 @@ if [ "${FRONT:-0}" = 1 ]; then
   python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label default \
     --thresholds 0.2,0.3,0.4,0.6,0.7,0.8
   python scripts/measure_detection.py --set runs/personset --out docs/results/detection --label proposals --proposals
+  # the second set of the same kinds (docs/results/detection_heldout; its "previous" row ran revision 8d0e2d6)
+  python scripts/make_person_set.py --data "$DATA" --samples "$(dirname "$P2S")" \
+    --reference runs/pose2sim/reference.npz --seed 20261217 --pose2sim-offset 2 --out runs/personset_b
+  python scripts/measure_detection.py --set runs/personset_b --out docs/results/detection_heldout --label default
   python scripts/measure_tracking.py --videos "$P2S/videos" --reference runs/pose2sim/reference.npz \
     --frames "$DATA/h36m/real_frames" --out docs/results/tracking --label new
 fi

@@ -134,6 +134,20 @@ def test_blazepose_detector_misses_the_smaller_person_which_yolox_finds(model):
         assert box[0] <= roi.centre[0] <= box[2] and box[1] <= roi.centre[1] <= box[3]
 
 
+def test_a_box_over_two_people_aligns_on_both(model):
+    # A box around both people of the photo holds both detections, the more prominent man's
+    # first: align takes him, alignments gives the woman next.
+    from snappose3d.inference.yolox import PersonBoxes
+
+    image = _rgb(SAMPLE)
+    man, woman = sorted(PersonBoxes()(image), key=lambda b: -(b[3] - b[1]))  # the man is the taller
+    both = np.concatenate([np.minimum(man[:2], woman[:2]), np.maximum(man[2:4], woman[2:4])])
+    rois = model.alignments(image, both)
+    assert len(rois) == 2 and model.align(image, both) == rois[0]
+    for roi, (x0, y0, x1, y1, _) in zip(rois, (man, woman)):
+        assert x0 <= roi.centre[0] <= x1 and y0 <= roi.centre[1] <= y1
+
+
 @pytest.mark.parametrize("name, index", TWO_PEOPLE_FRAMES)
 def test_video_frames_two_people_in_one_pass(model, mediapipe, name, index):
     image = _video_frame(name, index)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from snappose3d.evaluation.detection import Found, match, score
-from snappose3d.inference import yolox
-from snappose3d.inference.detect import BOX_EVERY, BlazePoseDetector
+from snappose3d.inference import detect, yolox
+from snappose3d.inference.detect import BOX_EVERY, BlazePoseDetector, levels
 from snappose3d.skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
@@ -84,6 +84,62 @@ def test_people_beyond_the_limit_are_counted(photo):
     with BlazePoseDetector() as d:
         assert len(d(photo, 0, "x")) == 2
         assert d.dropped == 0
+
+
+def test_levels_stretch_a_washed_out_image_only():
+    # Grey levels 100..159 (a 1st-99th percentile range of 59, under LOW_CONTRAST) stretch
+    # to 0..255: 100 -> 0, 159 -> 255, and 130 -> (130 - 100) * 255 / 59 = 129.66 -> 130.
+    ramp = np.repeat(np.repeat(np.arange(100, 160, dtype=np.uint8), 40)[None, :, None], 80, axis=0)
+    image = np.repeat(ramp, 3, axis=2)  # (80, 2400, 3)
+    lo, hi = np.percentile(image[::detect.LEVELS_STRIDE, ::detect.LEVELS_STRIDE], [1, 99])
+    kept = image.copy()
+    out = levels(image)
+    np.testing.assert_array_equal(image, kept)  # the caller's image is not changed
+    expected = np.clip(np.round((np.arange(256) - lo) * 255 / (hi - lo)), 0, 255)
+    assert out[0, 0, 0] == 0 and out[0, -1, 0] == 255
+    np.testing.assert_array_equal(out[0, ::40, 0], expected[np.arange(100, 160)])
+    assert expected[130] == round((130 - lo) * 255 / (hi - lo))
+    # A photo with its full range (the bundled one) is passed through as it is, not copied.
+    full = np.repeat(np.repeat(np.arange(0, 250, 5, dtype=np.uint8), 8)[None, :, None], 16, axis=0)
+    full = np.repeat(full, 3, axis=2)
+    assert levels(full) is full
+
+
+def test_a_washed_out_copy_of_the_photo_still_gives_both_people(photo, monkeypatch):
+    # The bundled photo with its contrast cut to 6 % around mid-grey (12 grey levels between
+    # its 1st and 99th percentiles): the detectors see it stretched and find both people,
+    # where unstretched they find neither.
+    flat = (128 + 0.06 * (photo.astype(np.float32) - 128)).round().astype(np.uint8)
+    with BlazePoseDetector() as d:
+        assert len(d(flat, 0, "y")) == 2
+    monkeypatch.setattr(detect, "levels", lambda image: image)
+    with BlazePoseDetector() as d:
+        assert len(d(flat, 0, "y")) < 2
+
+
+class _Fixed:
+    """A box detector that returns the same boxes for every frame and pass."""
+
+    def __init__(self, boxes):
+        self.boxes = np.asarray(boxes, float)
+
+    def __call__(self, image_rgb):
+        return self.boxes
+
+    tiled = __call__
+
+
+def test_a_box_over_someone_found_aligns_on_the_next_person_in_it(photo):
+    # Boxes: the man's, then one around both people (the woman's own box missing). The second
+    # box aligns first on the man, found already; the next detection in it is the woman.
+    man, woman = sorted(yolox.PersonBoxes()(photo), key=lambda b: -(b[3] - b[1]))
+    both = [*np.minimum(man[:2], woman[:2]), *np.maximum(man[2:4], woman[2:4]), 0.5]
+    with BlazePoseDetector() as d:
+        d._boxes = _Fixed([man, both])
+        people = d(photo, 0, "x")
+    centres = np.array([(b[:2] + b[2:4]) / 2 for b in (man, woman)])
+    nearest = [int(np.argmin(np.linalg.norm(centres - (np.array(p.box[:2]) + p.box[2:]) / 2, axis=1))) for p in people]
+    assert sorted(nearest) == [0, 1]  # the man and the woman, not the man twice
 
 
 class _Counting:

@@ -169,18 +169,21 @@ class BlazePose:
         """The landmark ROI of the person in ``box`` (x0, y0, x1, y1 px, from another person
         detector): the best detection in the square of side REGION_MARGIN x the box's longer
         side around it whose shoulder centre lies in the box; None if there is none.
+        :meth:`alignments` gives all of them, best first.
 
         The shoulders, not the hips: for a person cut by the image's edge the detector puts
         the hip centre where it would be, outside the image and the box, and the ROI then
         holds the whole body as the landmark model expects; a square on the box alone would
         squeeze the body into the part in view (hips on the chest, legs invented below)."""
+        return next(iter(self.alignments(image_rgb, box)), None)
+
+    def alignments(self, image_rgb: np.ndarray, box: np.ndarray) -> list[Roi]:
+        """:meth:`align`'s candidates: the ROI of every detection of the region whose shoulder
+        centre lies in ``box``, best first (a box over two people holds both)."""
         x0, y0, x1, y1 = (float(v) for v in box[:4])
         region = Roi(((x0 + x1) / 2, (y0 + y1) / 2), REGION_MARGIN * max(x1 - x0, y1 - y0, 1.0), 0.0)
-        for roi, _, points in self.detections(image_rgb, region):
-            x, y = points[SHOULDER_CENTRE]
-            if x0 <= x <= x1 and y0 <= y <= y1:
-                return roi
-        return None
+        return [roi for roi, _, (x, y) in ((r, s, p[SHOULDER_CENTRE]) for r, s, p in self.detections(image_rgb, region))
+                if x0 <= x <= x1 and y0 <= y <= y1]
 
     def __call__(self, image_rgb: np.ndarray) -> list[tuple[np.ndarray, Roi]]:
         """Every person whose pose flag passes ``min_confidence``: ((33, 3) x px, y px,

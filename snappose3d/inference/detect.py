@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
+import cv2
 import numpy as np
 
 from .. import checks
@@ -41,6 +42,12 @@ PART_OF = 0.8
 # BlazePose's detections of the frame and of its tiles whose shoulder centres lie within this
 # fraction of the larger ROI's side are one person.
 PROPOSAL_REPEAT = 0.1
+# Washed-out images are stretched for the detectors: those whose 1st and 99th percentile grey
+# levels (of every LEVELS_STRIDE-th pixel each way) lie less than LOW_CONTRAST apart (of 255).
+# On the labelled person set's low-contrast copies (contrast cut to 30 %): 63 -> 77 % recall.
+LOW_CONTRAST = 100.0
+LEVELS_PERCENTILES = (1.0, 99.0)
+LEVELS_STRIDE = 16
 # A person the box detector misses is followed by their landmarks alone for this many frames.
 CARRY_FRAMES = 5
 # The keypoint layout of a file that names none, by its number of keypoints.
@@ -99,8 +106,9 @@ class BlazePoseDetector:
     them there, for at most CARRY_FRAMES frames in which YOLOX looked and did not box them).
     While someone is followed, YOLOX looks for new people every BOX_EVERY frames only, and
     in the frame after someone followed was lost.
-    Otherwise BlazePose's detector aligns the person in the region around their box (or, if
-    it finds no one there, the square is upright on the box); when the landmark model does
+    Otherwise BlazePose's detector aligns the person in the region around their box, on its
+    next detection there when the landmarks of one are someone found already (or, if it finds
+    no one there, the square is upright on the box); when the landmark model does
     not find the person in that square, it looks once more in the square its own guess of
     their hips and size gives. People whose landmark model pose flag is not above
     ``min_confidence`` are then dropped, as MediaPipe drops them. Joints outside the image
@@ -128,6 +136,7 @@ class BlazePoseDetector:
         self._lost = False  # someone followed into the last frame was not found there
 
     def __call__(self, image_rgb: np.ndarray, index: int = 0, name: str = "") -> list[Person]:
+        image_rgb = levels(image_rgb)
         follows = self._tracks.follows(index, name)
         previous = [f for f in self._last if f.missed < CARRY_FRAMES] if follows else []
         # YOLOX looks again as soon as someone followed was lost: they may be boxed still.
@@ -184,24 +193,25 @@ class BlazePoseDetector:
         fresh = roi is None  # not followed from the last frame, nor proposed by BlazePose
         if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
             return True  # a box on part of someone found already (a tile's view of them)
-        if roi is None:
-            roi = self._pose.align(image_rgb, np.array(box))
-        if roi is None:
-            x0, y0, x1, y1 = box
-            roi = Roi(((x0 + x1) / 2, (y0 + y1) / 2), ROI_SCALE * max(x1 - x0, y1 - y0), 0.0)
-        landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
-        if flag <= self.min_confidence and fresh:
-            # A square that missed the person (no alignment, or a wrong one) still has the
-            # model's guess of their hips and size: one more look there.
-            landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
-        if flag <= self.min_confidence:
-            return False
+        # A fresh box is aligned on each BlazePose detection it holds, best first, until one
+        # is not someone found already (a box over two overlapping people holds both).
+        rois = [roi] if roi is not None else self._pose.alignments(image_rgb, np.array(box)) or [_square(box, ROI_SCALE)]
         h, w = image_rgb.shape[:2]
-        person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
-        if person is None:
-            return False
-        if any(same_person(person, q) for q in people):
-            return True
+        for n, roi in enumerate(rois):
+            landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
+            if flag <= self.min_confidence and fresh:
+                # A square that missed the person (no alignment, or a wrong one) still has the
+                # model's guess of their hips and size: one more look there.
+                landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
+            if flag <= self.min_confidence:
+                return n > 0  # after a duplicate: that someone was found
+            person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
+            if person is None:
+                return n > 0
+            if not any(same_person(person, q) for q in people):
+                break
+        else:
+            return True  # only people found already
         # Someone followed without a box whose joints fall on a person boxed this frame is
         # that person (they moved faster than the boxes overlap).
         if missed and any(_iou(person.box, q.box) >= TRACK_MIN_IOU for q in people):
@@ -261,9 +271,26 @@ def quiet_stderr() -> Iterator[None]:
         os.close(saved)
 
 
+def levels(image_rgb: np.ndarray) -> np.ndarray:
+    """A washed-out image (fog, haze, a flat exposure: its 1st to 99th percentile grey levels
+    less than LOW_CONTRAST apart) stretched to the full range, as the detectors see best; any
+    other image as it is (not copied). The caller's image is never changed."""
+    lo, hi = np.percentile(image_rgb[::LEVELS_STRIDE, ::LEVELS_STRIDE], LEVELS_PERCENTILES)
+    if hi - lo >= LOW_CONTRAST:
+        return image_rgb
+    table = np.clip((np.arange(256) - lo) * (255.0 / max(hi - lo, 1.0)), 0, 255).round().astype(np.uint8)
+    return cv2.LUT(np.ascontiguousarray(image_rgb), table)
+
+
 def _holds(box: tuple[float, ...], x: float, y: float) -> bool:
     """Whether the point (x, y) px lies in the (x0, y0, x1, y1) box."""
     return box[0] <= x <= box[2] and box[1] <= y <= box[3]
+
+
+def _square(box: tuple[float, ...], scale: float) -> Roi:
+    """An upright square on the (x0, y0, x1, y1) box's centre, ``scale`` times its longer side."""
+    x0, y0, x1, y1 = box
+    return Roi(((x0 + x1) / 2, (y0 + y1) / 2), scale * max(x1 - x0, y1 - y0), 0.0)
 
 
 def _inside_share(a: tuple[float, ...], b: tuple[float, ...]) -> float:
