@@ -6,8 +6,8 @@
         --out runs/pose2sim/reference.npz
 
 Steps: MediaPipe (33 landmarks, several people) on every frame of every view, cached in
-``<out stem>_detections.npz``; people associated across views per frame by triangulation
-consistency; a per-view principal-point offset fitted from leave-one-view-out
+``<out stem>_detections.npz`` (``_detections_firstN.npz`` with ``--max-frames N``); people
+associated across views per frame by triangulation consistency; a per-view principal-point offset fitted from leave-one-view-out
 reprojection residuals; visibility-weighted DLT with per-landmark outlier views dropped;
 people kept in a stable order by nearest pelvis in the previous frame. Writes the npz
 (see ``snappose3d.data.pose2sim.load_reference``) and ``<out stem>_summary.txt``.
@@ -35,8 +35,9 @@ ASSOC_PX = 60.0  # a view belongs to a person when its core landmarks reproject 
 NEW_TRACK_M = 1.0  # a pelvis farther than this from every track in the previous frame starts a new one
 
 
-def detect_all(videos: Path, names: list[str], cache: Path) -> dict[str, np.ndarray]:
-    """(V, F, MAX_DET, 33, ...) MediaPipe output for every view and frame, NaN padded; cached."""
+def detect_all(videos: Path, names: list[str], cache: Path, max_frames: int | None = None) -> dict[str, np.ndarray]:
+    """(V, F, MAX_DET, 33, ...) MediaPipe output for every view and frame (the first
+    ``max_frames`` only, if given), NaN padded; cached."""
     if cache.is_file():
         with np.load(cache) as z:
             return {k: z[k] for k in z.files}
@@ -48,7 +49,7 @@ def detect_all(videos: Path, names: list[str], cache: Path) -> dict[str, np.ndar
         cap = cv2.VideoCapture(str(videos / f"{name}.mp4"))
         frames = []
         t0 = time.time()
-        while True:
+        while max_frames is None or len(frames) < max_frames:
             ok, bgr = cap.read()
             if not ok:
                 break
@@ -193,10 +194,12 @@ def main(argv: list[str] | None = None) -> int:
     cams = [calib[n] for n in names]
     V = len(cams)
     say(f"views: {names}")
-    cache = args.out.with_name(args.out.stem + "_detections.npz")
+    # A run of the first N frames detects (and caches) only those.
+    part = "" if args.max_frames is None else f"_first{args.max_frames}"
+    cache = args.out.with_name(f"{args.out.stem}_detections{part}.npz")
     t0 = time.time()
-    det = detect_all(args.videos, names, cache)
-    F = det["uv"].shape[1] if args.max_frames is None else min(args.max_frames, det["uv"].shape[1])
+    det = detect_all(args.videos, names, cache, args.max_frames)
+    F = det["uv"].shape[1]
     say(f"detections: {F} frames ({'cached' if time.time() - t0 < 5 else f'{time.time() - t0:.0f} s'})")
 
     # 1) Association with the calibration as given, a generous threshold (an uncorrected

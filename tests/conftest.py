@@ -15,6 +15,29 @@ train_timesteps = 100
 
 SHARED = Path(os.environ.get("SNAPPOSE3D_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 H36M = SHARED / "h36m"
+SAMPLES = SHARED.parent / "samples"  # the shared samples lie beside the data
+# Every skip for want of data says so with this prefix; where the data folder exists, such a
+# skip fails the run (pytest_sessionfinish): a test that should run there must not pass silently.
+DATA_MISSING = "data missing: "
+
+
+def need(path: Path, what: str) -> Path:
+    """``path``, or a skip naming ``what`` is missing and where it was looked for."""
+    if not path.exists():
+        pytest.skip(f"{DATA_MISSING}{what} not found at {path} (set SNAPPOSE3D_DATA to the shared/data folder)")
+    return path
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if not SHARED.is_dir():
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    reasons = [r.longrepr[2] for r in (reporter.stats.get("skipped", []) if reporter else [])
+               if isinstance(r.longrepr, tuple) and DATA_MISSING in r.longrepr[2]]
+    if reasons:
+        reporter.write_line(f"{len(reasons)} test(s) skipped for want of data although {SHARED} exists "
+                            f"(first: {reasons[0]}): failing the run", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -28,8 +51,7 @@ def one_torch_thread():
 
 @pytest.fixture(scope="session")
 def h36m_dir() -> Path:
-    if not (H36M / "mocap_expmap").is_dir():
-        pytest.skip(f"Human3.6M data not found at {H36M} (set SNAPPOSE3D_DATA to the shared/data folder)")
+    need(H36M / "mocap_expmap", "Human3.6M mocap")
     return H36M
 
 
@@ -37,9 +59,7 @@ def h36m_dir() -> Path:
 def real_frames(h36m_dir):
     import numpy as np
 
-    path = h36m_dir / "real_frames" / "test_h36m_body3d.npz"
-    if not path.is_file():
-        pytest.skip(f"real frames not found: {path}")
+    path = need(h36m_dir / "real_frames" / "test_h36m_body3d.npz", "Human3.6M real frames")
     with np.load(path) as z:
         return {k: z[k] for k in z.files}
 

@@ -6,7 +6,7 @@ import gzip
 import numpy as np
 import pytest
 
-from conftest import SHARED
+from conftest import SHARED, need
 from snappose3d.data.bvh import forward_kinematics, parse_bvh, read_bvh
 
 BANDAI = SHARED / "bandai_motion_1"
@@ -123,8 +123,7 @@ def test_unreadable_file_raises(tmp_path):
 
 @pytest.fixture(scope="module")
 def clips():
-    if not (BANDAI / "data").is_dir():
-        pytest.skip(f"Bandai Namco motion dataset 1 not found at {BANDAI} (set SNAPPOSE3D_DATA to the shared/data folder)")
+    need(BANDAI / "data", "Bandai Namco motion dataset 1")
     from snappose3d.data.bandai import load_bandai
 
     return load_bandai(BANDAI)

@@ -13,7 +13,7 @@ from snappose3d.inference import blazepose
 from snappose3d.inference.blazepose import BlazePose, Roi
 
 sys.path.insert(0, str(Path(__file__).parent))
-from conftest import SHARED  # noqa: E402
+from conftest import SHARED, need  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
 # The man of SAMPLE, boxed by hand (x0, y0, x1, y1 px), as in test_predict.
@@ -37,9 +37,7 @@ def _rgb(path: Path) -> np.ndarray:
 
 
 def _video_frame(name: str, index: int) -> np.ndarray:
-    path = VIDEOS / name
-    if not path.is_file():
-        pytest.skip(f"Pose2Sim sample video not found: {path}")
+    path = need(VIDEOS / name, "Pose2Sim sample video")
     cap = cv2.VideoCapture(str(path))
     for _ in range(index + 1):  # read through rather than seek: seeking mp4 may land off the frame
         ok, frame = cap.read()
@@ -159,9 +157,9 @@ def test_video_frames_two_people_in_one_pass(model, mediapipe, name, index):
 
 
 def test_real_frames_match_mediapipe(model, mediapipe):
+    for folder in REAL_FRAMES:
+        need(folder, "real frames")
     frames = _real_frames()
-    if not frames:
-        pytest.skip(f"real frames not found under {SHARED} (set SNAPPOSE3D_DATA to the shared/data folder)")
     for path in frames:
         image = _rgb(path)
         ref = mediapipe(image)

@@ -17,7 +17,7 @@ from snappose3d.models.device import autocast, rank_device, resolve_device, uses
 from snappose3d.models.lifter import Lifter
 from snappose3d.training.trainer import train
 
-from conftest import H36M, TINY_MODEL_TOML
+from conftest import DATA_MISSING, H36M, TINY_MODEL_TOML
 from image_data import write_toolbox
 from synthetic import synthetic_inputs, synthetic_rows
 
@@ -25,7 +25,7 @@ TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, 
 FRAMES = H36M / "real_frames"
 NPZ = "test_h36m_body3d.npz"
 needs_gpu = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
-needs_frames = pytest.mark.skipif(not (FRAMES / NPZ).is_file(), reason=f"real frames not found: {FRAMES / NPZ}")
+needs_frames = pytest.mark.skipif(not (FRAMES / NPZ).is_file(), reason=f"{DATA_MISSING}real frames not found at {FRAMES / NPZ}")
 # A pose-only model on an image dataset reads the annotations alone: a CLI run in seconds.
 TINY_TOML = """
 name = "tiny_images"

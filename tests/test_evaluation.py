@@ -21,7 +21,7 @@ from snappose3d.models.checkpoint import save_weights
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
 from snappose3d.models.lifter import Lifter
 
-from conftest import SHARED
+from conftest import SHARED, need
 
 TINY = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
                    prediction_type="sample")
@@ -97,9 +97,7 @@ def test_h36ma_coverage(h36m_dir, test_mocap):
 
 def test_3dhp_format_example():
     import h5py
-    path = THREE_DHP / "annot_data_format_example.mat"
-    if not path.is_file():
-        pytest.skip(f"3DHP format example not found: {path}")
+    path = need(THREE_DHP / "annot_data_format_example.mat", "3DHP format example")
     rows = read_annot_mat(path, "TS5")
     with h5py.File(path, "r") as f:
         valid = np.asarray(f["valid_frame"]).ravel().astype(bool)
@@ -113,9 +111,7 @@ def test_3dhp_format_example():
 
 
 def test_3dhp_real_frames_joint_order():
-    npz = THREE_DHP / "real_frames" / "test_3dhp_test.npz"
-    if not npz.is_file():
-        pytest.skip(f"3DHP real frames not found: {npz}")
+    npz = need(THREE_DHP / "real_frames" / "test_3dhp_test.npz", "3DHP real frames")
     z = np.load(npz)
     cams = pickle.load(open(THREE_DHP / "real_frames" / "cameras_test.pkl", "rb"))
     for i, name in enumerate(z["imgname"]):

@@ -18,7 +18,7 @@ from snappose3d.models.lifter import Lifter
 from snappose3d.skeleton import FLIP_PERM, convert, flip_joints
 
 sys.path.insert(0, str(Path(__file__).parent))
-from conftest import SHARED  # noqa: E402
+from conftest import SHARED, need  # noqa: E402
 from image_data import write_toolbox  # noqa: E402
 
 H36M_FRAMES = SHARED / "h36m" / "real_frames"
@@ -26,8 +26,7 @@ DHP_FRAMES = SHARED / "3dhp" / "real_frames"
 
 
 def _need(path: Path) -> None:
-    if not path.exists():
-        pytest.skip(f"real frames not found: {path} (set SNAPPOSE3D_DATA to the shared/data folder)")
+    need(path, "real frames")
 
 
 def _real(frames_dir: Path, npz: str):

@@ -1,6 +1,7 @@
 """Pose2Sim sample: Qualisys calibration, triangulation and the triangulated reference."""
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -9,11 +10,12 @@ import pytest
 from snappose3d.data.pose2sim import (load_qca_calibration, load_reference, parse_qca, project_points,
                                       reprojection_errors, triangulate, triangulate_robust, undistort_points)
 
-from conftest import SHARED
+from conftest import SAMPLES, need
 
-SAMPLE = SHARED.parent / "samples" / "pose2sim_multiperson"
+SAMPLE = SAMPLES / "pose2sim_multiperson"
 CALIB = SAMPLE / "calibration" / "Calib.qca.txt"
-REFERENCE = Path(__file__).resolve().parents[1] / "runs" / "pose2sim" / "reference.npz"
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "pose2sim_reference.py"
+REFERENCE_FRAMES = 12  # the reference the test builds: the first frames of each view
 
 TINY_QCA = """<?xml version='1.0' encoding='ASCII'?>
 <calibration><cameras>
@@ -29,8 +31,7 @@ TINY_QCA = """<?xml version='1.0' encoding='ASCII'?>
 
 @pytest.fixture(scope="module")
 def cams():
-    if not CALIB.is_file():
-        pytest.skip(f"Pose2Sim calibration not found: {CALIB}")
+    need(CALIB, "Pose2Sim calibration")
     return load_qca_calibration(CALIB)
 
 
@@ -91,10 +92,24 @@ def test_triangulation_exact_through_real_cameras(cams):
     assert np.isnan(triangulate(cl, uv, w)).all()
 
 
-def test_reference_reprojects_onto_mediapipe():
-    if not REFERENCE.is_file():
-        pytest.skip(f"reference not built: {REFERENCE} (run scripts/pose2sim_reference.py)")
-    ref = load_reference(REFERENCE)
+@pytest.fixture(scope="module")
+def reference_file(tmp_path_factory) -> Path:
+    """The triangulated reference of the Pose2Sim sample's first REFERENCE_FRAMES frames, built
+    here by scripts/pose2sim_reference.py from the sample at hand."""
+    need(SAMPLE / "videos", "Pose2Sim sample videos")
+    need(CALIB, "Pose2Sim calibration")
+    spec = importlib.util.spec_from_file_location("pose2sim_reference", SCRIPT)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    out = tmp_path_factory.mktemp("pose2sim") / "reference.npz"
+    assert script.main(["--videos", str(SAMPLE / "videos"), "--calibration", str(CALIB), "--out", str(out),
+                        "--max-frames", str(REFERENCE_FRAMES)]) == 0
+    return out
+
+
+def test_reference_reprojects_onto_mediapipe(reference_file):
+    ref = load_reference(reference_file)
+    assert ref["mp_2d"].shape[0] == REFERENCE_FRAMES
     cl = list(ref["cameras"].values())
     F, P, V = ref["mp_2d"].shape[:3]
     assert ref["world_3d"].shape == (F, P, 33, 3) and ref["camera_3d"].shape == (F, P, V, 33, 3)

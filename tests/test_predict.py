@@ -11,6 +11,8 @@ from click.testing import CliRunner
 from snappose3d.cli import main
 from snappose3d.inference.detect import BlazePoseDetector, KeypointFile
 from snappose3d.inference.predict import SCHEMA_PATH
+
+from conftest import SAMPLES, need
 from snappose3d.skeleton import JOINT_NAMES
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
@@ -62,9 +64,7 @@ def test_both_people_found_with_joints_in_their_boxes(detector):
 
 
 def test_tracks_stay_on_their_person_through_a_video(detector):
-    video = Path(__file__).resolve().parents[2] / "shared" / "samples" / "pose2sim_multiperson" / "videos" / "cam03.mp4"
-    if not video.is_file():
-        pytest.skip(f"the Pose2Sim sample video is not at {video}")
+    video = need(SAMPLES / "pose2sim_multiperson" / "videos" / "cam03.mp4", "Pose2Sim sample video")
     cap = cv2.VideoCapture(str(video))
     centres = {}
     for i in range(12):
