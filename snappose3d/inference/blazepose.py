@@ -182,8 +182,12 @@ class BlazePose:
         centre lies in ``box``, best first (a box over two people holds both)."""
         x0, y0, x1, y1 = (float(v) for v in box[:4])
         region = Roi(((x0 + x1) / 2, (y0 + y1) / 2), REGION_MARGIN * max(x1 - x0, y1 - y0, 1.0), 0.0)
-        return [roi for roi, _, (x, y) in ((r, s, p[SHOULDER_CENTRE]) for r, s, p in self.detections(image_rgb, region))
-                if x0 <= x <= x1 and y0 <= y <= y1]
+        rois = []
+        for roi, _, points in self.detections(image_rgb, region):
+            x, y = points[SHOULDER_CENTRE]
+            if x0 <= x <= x1 and y0 <= y <= y1:
+                rois.append(roi)
+        return rois
 
     def __call__(self, image_rgb: np.ndarray) -> list[tuple[np.ndarray, Roi]]:
         """Every person whose pose flag passes ``min_confidence``: ((33, 3) x px, y px,
