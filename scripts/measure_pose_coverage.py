@@ -74,7 +74,7 @@ from snappose3d.data.bandai import load_bandai, split_clips, to_h36m
 from snappose3d.data.bodies import retarget, torso_frames
 from snappose3d.data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap, training_poses
 from snappose3d.files import write_atomic
-from snappose3d.metrics import mpjpe, procrustes_align
+from snappose3d.metrics import p_mpjpe, procrustes_align
 from snappose3d.skeleton import BONES, JOINT_NAMES, NUM_JOINTS, bone_lengths, convert, flip_joints
 from snappose3d.training.trainer import is_validation
 
@@ -188,8 +188,7 @@ def canonical(poses: np.ndarray, template: np.ndarray, joints: tuple[int, ...]) 
 
 def p_mpjpe_onto(candidates: np.ndarray, target: np.ndarray) -> np.ndarray:
     """P-MPJPE of (..., J, 3) ``candidates`` fitted onto ``target`` (broadcast), in target's unit."""
-    target = np.broadcast_to(target, candidates.shape)
-    return mpjpe(procrustes_align(candidates, target), target)
+    return p_mpjpe(candidates, np.broadcast_to(target, candidates.shape))
 
 
 class Nearest:

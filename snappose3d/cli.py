@@ -354,12 +354,13 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
     formats = tuple(v for v in export.replace(" ", "").lower().split(",") if v)
     try:
         media = Media(source)
-        first = next(iter(Media(source)), None) if calibrated is not None else None  # a probe: its own reader
-        if first is not None:
-            first = first.image.shape
-            if (first[1], first[0]) != calibrated:
+        # The first frame, from a reader of its own (the run's keeps its own record of what it reads).
+        probe = next(iter(Media(source)), None) if calibrated is not None else None
+        if probe is not None:
+            h, w = probe.image.shape[:2]
+            if (w, h) != calibrated:
                 raise click.BadParameter(f"the calibration is for {calibrated[0]:g} x {calibrated[1]:g} px images, "
-                                         f"{source} is {first[1]} x {first[0]}: its intrinsics would place people "
+                                         f"{source} is {w} x {h}: its intrinsics would place people "
                                          "wrongly (calibrate at this size, or scale fx, fy, cx, cy)",
                                          param_hint="--intrinsics")
         with FolderLock(out):  # taken first, so that a second run into --out fails at once
@@ -396,8 +397,11 @@ def _intrinsics(value: str) -> tuple[tuple[tuple[float, float], tuple[float, flo
 
     from . import checks
 
-    name, _, table_name = ("", "", "") if Path(value).is_file() else value.partition("#")
-    path = Path(name or value)  # a file whose own name holds a "#" is that file
+    if Path(value).is_file():  # a file whose own name holds a "#" is that file
+        path, table_name = Path(value), ""
+    else:
+        name, _, table_name = value.partition("#")
+        path = Path(name)
     if path.is_file():
         try:
             if path.suffix.lower() == ".toml":

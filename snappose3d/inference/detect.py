@@ -228,8 +228,7 @@ class BlazePoseDetector:
         best first, without repeats (a shoulder centre within a tenth of a larger ROI's side
         of one kept)."""
         h, w = image_rgb.shape[:2]
-        regions = [None] + [Roi(((x0 + x1) / 2, (y0 + y1) / 2), float(max(x1 - x0, y1 - y0)), 0.0)
-                            for x0, y0, x1, y1 in tiles(w, h)]
+        regions = [None] + [_square(tile, 1.0) for tile in tiles(w, h)]
         found = sorted((d for r in regions for d in self._pose.detections(image_rgb, r)), key=lambda d: -d[1])
         kept: list[tuple[Roi, float, np.ndarray]] = []
         for roi, score, points in found:
