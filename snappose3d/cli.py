@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .inference import DEFAULT_HYPOTHESES, DEFAULT_MAX_PEOPLE, DEFAULT_STEPS
+from .inference import DEFAULT_BATCH_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_MAX_PEOPLE, DEFAULT_STEPS
 from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
 
 
@@ -322,7 +322,7 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
 @click.option("--max-people", type=click.IntRange(min=1), default=DEFAULT_MAX_PEOPLE, show_default=True,
               help="People looked at per frame; those beyond are counted and said (a warning, the JSON).")
-@click.option("--batch-frames", type=click.IntRange(min=1), default=1, show_default=True,
+@click.option("--batch-frames", type=click.IntRange(min=1), default=DEFAULT_BATCH_FRAMES, show_default=True,
               help="Video frames lifted together (throughput).")
 @click.option("--min-visibility", type=click.FloatRange(0, 1), default=VISIBLE_THRESHOLD, show_default=True,
               help="Joints the detector scores below this are hidden from the lifter (0: every position inside the image).")

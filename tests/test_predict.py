@@ -281,9 +281,12 @@ def test_a_person_whose_scores_are_all_zero_is_kept_with_a_note(tmp_path):
     np.testing.assert_allclose(kept["box"][0], lifted["box"][0] - 200, atol=0.2)
 
 
-def test_an_interrupted_video_leaves_a_partial_json_that_parses(tmp_path, short_video):
+@pytest.mark.parametrize("batch_frames, written", [(1, [0, 1, 2]), (2, [0, 1]), (4, [])])
+def test_an_interrupted_video_leaves_a_partial_json_that_parses(tmp_path, short_video, batch_frames, written):
     # A detector stopped by Ctrl-C at the video's frame 3: predict stops, and the .partial it
-    # leaves is a JSON document of frames 0-2 (without the end's truncated and warnings).
+    # leaves is a JSON document of the batches lifted before it (frames 0-2 one at a time,
+    # 0-1 in pairs, none in fours: frame 3 is in the first batch), without the end's truncated
+    # and warnings.
     from snappose3d.inference.api import SnapPose3D
     from snappose3d.inference.media import Media
     from snappose3d.inference.predict import predict
@@ -297,9 +300,10 @@ def test_an_interrupted_video_leaves_a_partial_json_that_parses(tmp_path, short_
             return []
 
     with pytest.raises(KeyboardInterrupt):
-        predict(Media(short_video), tmp_path / "o", SnapPose3D.load(), Interrupted(), progress=False)
+        predict(Media(short_video), tmp_path / "o", SnapPose3D.load(), Interrupted(), progress=False,
+                batch_frames=batch_frames)
     doc = json.loads((tmp_path / "o" / "walk.json.partial").read_text())
-    assert [f["index"] for f in doc["frames"]] == [0, 1, 2]
+    assert [f["index"] for f in doc["frames"]] == written
     assert doc["format"] == "snappose3d.predict/1" and "warnings" not in doc
     assert not (tmp_path / "o" / "walk.json").exists()
 

@@ -10,6 +10,7 @@ whichever runtime runs the model and however the frames are batched.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import TypeVar
@@ -24,8 +25,12 @@ MAX_BETA = 0.999  # the cosine schedule's cap (the "cap" of squaredcos_cap_v2)
 MAX_ROWS = 4096
 
 
+@functools.lru_cache(maxsize=8)
 def alphas_cumprod(train_timesteps: int, beta_schedule: str) -> np.ndarray:
-    """alpha_bar_t for t = 0 .. T-1 (float32, as diffusers computes it)."""
+    """alpha_bar_t for t = 0 .. T-1 (float32, as diffusers computes it), read-only.
+
+    Cached: the cosine schedule is a Python loop over T (about 4 ms at T = 1000), and a video
+    builds a scheduler for every frame's lift."""
     if beta_schedule == "squaredcos_cap_v2":
         def alpha_bar(t: float) -> float:
             return math.cos((t + 0.008) / 1.008 * math.pi / 2) ** 2
@@ -37,7 +42,9 @@ def alphas_cumprod(train_timesteps: int, beta_schedule: str) -> np.ndarray:
         betas = np.linspace(BETA_START ** 0.5, BETA_END ** 0.5, train_timesteps, dtype=np.float32) ** 2
     else:
         raise ValueError(f"beta_schedule must be squaredcos_cap_v2, linear or scaled_linear, not {beta_schedule!r}")
-    return np.cumprod(1.0 - betas, dtype=np.float32)
+    out = np.cumprod(1.0 - betas, dtype=np.float32)
+    out.flags.writeable = False  # shared by every scheduler of the same schedule
+    return out
 
 
 class DDIM:

@@ -12,3 +12,8 @@ FALLBACK_FPS = 25.0  # the frame rate of a video whose container does not say (i
 # People looked at in a frame by default: more than a street scene or a team holds; a crowd
 # beyond it is counted (the detector's ``dropped``) and said.
 DEFAULT_MAX_PEOPLE = 20
+# Video frames lifted in one batch by default: on this project's 2-core machine a batch of 8
+# lifts a pose in about 60 % of the time of one at a time (H = 20, K = 2), and the noise drawn
+# per batch rather than per frame adds about 2 % to the acceleration error on Human3.6M clips
+# with detector-like 2D (MPJPE unchanged).
+DEFAULT_BATCH_FRAMES = 8

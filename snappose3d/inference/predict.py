@@ -24,7 +24,7 @@ from ..camera import ASSUMED_FOV_DEG
 from ..figures import PICTURE_MAX_SIDE, person_number, render_people, shrink
 from ..files import AtomicFile, FolderLock, write_atomic
 from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
-from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
+from . import DEFAULT_BATCH_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
 from .api import SnapPose3D
 from .detect import Detector, Person
 from .media import Frame, Media, VideoWriter
@@ -42,7 +42,8 @@ SMOOTHING = ("offline", "online")
 Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
 EXPORTS = ("bvh", "trc", "csv")
 # A video's pictures (its MP4 frame and viewer JPEG) are made in a background thread beside
-# the next frames' detection and lifting (OpenCV releases the GIL); at most this many wait.
+# the next frames' detection and lifting (OpenCV releases the GIL); at most this many wait,
+# or a batch of frames (a whole batch's pictures are drawn during the next batch's detection).
 PICTURES_AHEAD = 4
 
 
@@ -182,7 +183,7 @@ def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
 
 def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector, *,
             hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS, seed: int = 0, aggregation: str = "median",
-            batch_frames: int = 1, pictures: bool = True, progress: bool = True,
+            batch_frames: int = DEFAULT_BATCH_FRAMES, pictures: bool = True, progress: bool = True,
             min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
             smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
@@ -238,7 +239,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         stream = _JsonStream(out / f"{media.name}.json", header)
         writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
-    beside = _InOrder(PICTURES_AHEAD)  # the video's pictures, made in the background
+    beside = _InOrder(max(PICTURES_AHEAD, batch_frames))  # the video's pictures, made in the background
     try:
         for batch in _batches(media, batch_frames if video else 1):
             found, dropped = [], []
