@@ -212,6 +212,10 @@ from collections import defaultdict
 import snappose3d
 from snappose3d import figures
 from snappose3d.inference import media, predict, viewer
+try:  # the outputs' own module, where the code measured has one
+    from snappose3d.inference import sinks
+except ImportError:
+    sinks = None
 from snappose3d.inference.api import SnapPose3D
 from snappose3d.inference.detect import BlazePoseDetector
 seconds, active = defaultdict(float), [False]
@@ -238,17 +242,19 @@ def timed_frames(fn):
     return run
 media.Media.__iter__ = timed_frames(media.Media.__iter__)
 predict.lift_people = timed("lift", predict.lift_people)
-for module in (figures, predict):
+for module in (figures, predict, sinks):
     for name in ("render_people", "shrink"):  # the new code shrinks a frame once, for its picture and the viewer
-        if hasattr(module, name):
+        if module is not None and hasattr(module, name):
             setattr(module, name, timed("draw", getattr(module, name)))
 for name in ("write", "close"):
     setattr(media.VideoWriter, name, timed("encode", getattr(media.VideoWriter, name)))
-for name in ("write_viewer", "frame_jpeg"):
-    if hasattr(viewer, name):
-        setattr(viewer, name, timed("viewer", getattr(viewer, name)))
+for module in (viewer, sinks):
+    for name in ("write_viewer", "frame_jpeg"):
+        if module is not None and hasattr(module, name):
+            setattr(module, name, timed("viewer", getattr(module, name)))
+document = sinks.VideoDocument if sinks is not None else predict._JsonStream
 for name in ("add", "finish", "replace", "commit"):
-    setattr(predict._JsonStream, name, timed("json", getattr(predict._JsonStream, name)))
+    setattr(document, name, timed("json", getattr(document, name)))
 model, found = SnapPose3D.load(), BlazePoseDetector()
 class Timed:  # the detector with its calls timed, its attributes (e.g. dropped) as they are
     call = staticmethod(timed("detect", found.__call__))

@@ -628,19 +628,21 @@ def _count_opens(monkeypatch) -> list[str]:
     return opened
 
 
-def test_the_video_is_decoded_once_for_the_mp4_and_the_viewer(jitter, tmp_path, model, monkeypatch):
+def test_the_video_is_decoded_once_for_the_mp4_and_the_viewer_smoothed_or_not(jitter, tmp_path, model, monkeypatch):
     media = Media(jitter / "jitter.mp4")
     opened = _count_opens(monkeypatch)
     predict(media, tmp_path / "a", model, KeypointFile(jitter / "kp.npz"), hypotheses=4, progress=False)
     assert len(opened) == 1  # the frame loop's; the viewer's frames were encoded in it
     page = (tmp_path / "a" / "jitter.html").read_text()
     assert page.count("data:image/jpeg;base64,") == 8
-    # Smoothed offline, the MP4 is drawn after the smoothing, from a second decoding (and only then).
+    # Smoothed offline, the MP4 is drawn after the smoothing, on the pictures the loop spooled
+    # (an anonymous file: nothing of it is left in the folder).
     opened.clear()
     predict(Media(jitter / "jitter.mp4"), tmp_path / "b", model, KeypointFile(jitter / "kp.npz"), hypotheses=4,
             smooth="offline", progress=False)
     decodes = len(opened) - 1  # less the Media's first look at the file, made before the run
-    assert decodes == 3 and len(_read_video(tmp_path / "b" / "jitter.mp4")) == 8  # loop; the MP4's Media: look, decode
+    assert decodes == 1 and len(_read_video(tmp_path / "b" / "jitter.mp4")) == 8
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [LOCK_NAME, "jitter.html", "jitter.json", "jitter.mp4"]
     for folder, kwargs in (("c", dict(smooth="offline", pictures=False)), ("d", dict(pictures=False, viewer=False))):
         opened.clear()
         predict(Media(jitter / "jitter.mp4"), tmp_path / folder, model, KeypointFile(jitter / "kp.npz"), hypotheses=4,
@@ -659,3 +661,33 @@ def test_every_phase_shows_its_progress(jitter, tmp_path, model, capsys):
     predict(Media(jitter / "jitter.mp4"), tmp_path / "b", model, KeypointFile(jitter / "kp.npz"), progress=False,
             **kwargs)
     assert capsys.readouterr().err == ""
+
+
+def test_beside_runs_calls_in_order_waits_beyond_ahead_frames_and_raises_a_calls_error():
+    import threading
+
+    from snappose3d.inference.sinks import Beside
+
+    gate, done = threading.Event(), []
+    beside = Beside(ahead=2)
+    beside.add(gate.wait)  # frame 0 holds the thread until the gate opens
+    beside.add(done.append, 0)
+    beside.next_frame()
+    beside.add(done.append, 1)
+    beside.next_frame()  # two frames wait: allowed, nothing has run
+    assert done == []
+    beside.add(done.append, 2)
+    opener = threading.Thread(target=gate.set)
+    opener.start()
+    beside.next_frame()  # a third frame: returns only once frame 0's calls are done
+    assert done[0] == 0
+    beside.finish()
+    opener.join()
+    assert done == [0, 1, 2]
+
+    def fail():
+        raise OSError("disk full")
+    beside.add(fail)
+    with pytest.raises(OSError, match="disk full"):
+        beside.finish()
+    beside.abandon()

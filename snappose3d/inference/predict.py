@@ -10,10 +10,7 @@ a video (in the JSON) and each person's motion files (:mod:`snappose3d.motion`).
 """
 from __future__ import annotations
 
-import json
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,13 +18,15 @@ import numpy as np
 
 from .. import checks
 from ..camera import ASSUMED_FOV_DEG
-from ..figures import PICTURE_MAX_SIDE, person_number, render_people, shrink
-from ..files import AtomicFile, FolderLock, write_atomic
+from ..figures import person_number
+from ..files import FolderLock
 from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
 from . import DEFAULT_BATCH_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
 from .api import SnapPose3D
 from .detect import Detector, Person
-from .media import Frame, Media, VideoWriter
+from .media import Frame, Media
+from .sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, VideoDocument, VideoPictures, Viewer,
+                    progress_bar, tracks)
 
 FORMAT = "snappose3d.predict/1"
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
@@ -57,6 +56,19 @@ class Summary:
     warnings: list[str] = field(default_factory=list)  # e.g. a truncated input: also in the JSON
     dropped: int = 0  # people beyond the detector's limit, over every frame
     frames_dropping: int = 0  # frames that had such people
+
+    def count(self, frame: dict) -> None:
+        """Add one frame's record."""
+        self.frames += 1
+        self.people += len(frame["people"])
+        self.lifted += sum(p["pose_3d"] is not None for p in frame["people"])
+        self.dropped += frame["people_dropped"]
+        self.frames_dropping += frame["people_dropped"] > 0
+
+
+def _dropped_note(people: int, frames: int) -> str:
+    return (f"{people} people beyond --max-people not looked at in {frames} frame(s) (each frame's "
+            "people_dropped); raise --max-people to find them")
 
 
 def _round(a, decimals: int):
@@ -119,57 +131,6 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     return records
 
 
-class _JsonStream:
-    """One JSON document written frame by frame (constant memory) to ``<name>.partial``,
-    renamed to its name only when complete (:class:`AtomicFile`); an interrupted run
-    leaves an earlier ``<name>`` as it was and the ``.partial`` holding what it lifted: a
-    valid JSON document after every frame (the frames so far, without the fields that only
-    the end knows, ``truncated`` and ``warnings``), each frame and the document's close
-    written in one go over the previous close."""
-
-    CLOSE = b"\n]}\n"
-
-    def __init__(self, path: Path, header: dict):
-        self.path, self.n = path, 0
-        self.file = AtomicFile(path, path.with_name(path.name + ".partial"))
-        self.fh = self.file.temporary.open("wb")
-        self.fh.write((json.dumps(header)[:-1] + ', "frames": [').encode())
-        self.end = self.fh.tell()  # where the document's close begins
-        self.fh.write(self.CLOSE)
-        self.fh.flush()
-
-    def add(self, frame: dict) -> None:
-        text = ((",\n" if self.n else "\n") + json.dumps(frame)).encode()
-        self.fh.seek(self.end)
-        self.fh.write(text + self.CLOSE)
-        self.fh.flush()
-        self.end += len(text)
-        self.n += 1
-
-    def finish(self, tail: dict, keep: bool = False) -> dict | None:
-        """End the document with the ``tail`` fields (known only at the end), still under its
-        temporary name; with ``keep``, return it parsed (what smoothing, the viewer and the
-        motion files read)."""
-        self.fh.seek(self.end)
-        self.fh.write(("\n]" + "".join(f", {json.dumps(k)}: {json.dumps(v)}" for k, v in tail.items())
-                       + "}\n").encode())
-        self.fh.truncate()
-        self.fh.close()
-        return json.loads(self.file.temporary.read_text()) if keep else None
-
-    def replace(self, text: str) -> None:
-        """The finished document's new text, before it lands."""
-        self.file.temporary.write_text(text)
-
-    def commit(self) -> None:
-        self.file.commit()
-
-    def abandon(self) -> None:
-        """Stop, keeping the ``.partial`` (what was lifted is not lost)."""
-        if not self.fh.closed:
-            self.fh.close()
-
-
 def _batches(frames: Iterable[Frame], size: int) -> Iterator[list[Frame]]:
     batch: list[Frame] = []
     for f in frames:
@@ -217,9 +178,9 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
 def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hypotheses: int, steps: int, seed: int,
              aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float,
              intrinsics: Intrinsics | None, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
+    """The stages: detection and lifting of each batch of frames, causal smoothing (online),
+    the outputs of each frame; after the last frame, offline smoothing and each output's end."""
     from tqdm import tqdm
-
-    from .viewer import frame_jpeg, write_viewer
 
     summary = Summary()
     header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
@@ -232,220 +193,128 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
               # view (degrees, along the longer side).
               "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
     video = media.kind == "video"
-    stream = writer = None
+    beside = Beside(max(PICTURES_AHEAD, batch_frames))  # a video's pictures, made in the background
     online = OnlineTracks(media.fps or FALLBACK_FPS) if smooth == "online" else None
-    jpegs: list[bytes] = []  # the viewer's frames (tens of kB each), encoded while the loop has them
-    if video:
-        stream = _JsonStream(out / f"{media.name}.json", header)
-        writer = VideoWriter(out / f"{media.name}.mp4", media.fps or FALLBACK_FPS) if pictures else None
+    outputs = _Outputs(out, media.name, header, pictures, viewer, export, smooth, media.fps or FALLBACK_FPS,
+                       beside) if video else None
     bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
-    beside = _InOrder(max(PICTURES_AHEAD, batch_frames))  # the video's pictures, made in the background
     try:
         for batch in _batches(media, batch_frames if video else 1):
-            found, dropped = [], []
-            for f in batch:
-                found.append(detector(f.image, f.index, f.name))
-                dropped.append(detector.dropped)  # people beyond --max-people: counted, never silent
-            # A batch is one image, or frames of one video, which share their size.
-            size = (batch[0].image.shape[1], batch[0].image.shape[0])
-            records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed,
-                                  aggregation, min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps],
-                                  intrinsics)
-            for f, ps, n_dropped in zip(batch, found, dropped):
-                people, records = records[:len(ps)], records[len(ps):]
+            for f, people, n_dropped in _detect_and_lift(batch, model, detector, hypotheses, steps, seed,
+                                                         aggregation, min_visibility, intrinsics):
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
                          "image_size": [f.image.shape[1], f.image.shape[0]], "people": people,
                          "people_dropped": n_dropped}
-                summary.dropped += n_dropped
-                summary.frames_dropping += n_dropped > 0
+                summary.count(frame)
                 if online is not None:
                     online.add(people)
-                summary.frames += 1
-                summary.people += len(people)
-                summary.lifted += sum(p["pose_3d"] is not None for p in people)
                 if video:
-                    stream.add(frame)
-                    drawn = writer is not None and smooth != "offline"  # offline: drawn once smoothed, at the end
-                    if viewer or drawn:
-                        done = beside.add(_video_pictures, f.image, people, viewer, writer if drawn else None,
-                                            online is not None)
-                        jpegs += [j for j in done if j is not None]
-                else:
-                    stem = media.output_stem(f)
+                    outputs.add(f, frame)
+                else:  # each image is an input of its own, written whole before the next
+                    image = _Outputs(out, media.output_stem(f), header, pictures, viewer, export, None, FALLBACK_FPS)
                     notes = [f"{f.name}: {why}" for name, why in media.truncated if name == f.name]
                     if n_dropped:
                         notes.append(_dropped_note(n_dropped, 1))
-                    doc = dict(header, frames=[frame], truncated=f.truncated, warnings=notes)
+                    image.add(f, frame)
+                    summary.written += image.finish({"truncated": f.truncated, "warnings": notes}, False)
                     summary.warnings += notes
-                    summary.written.append(write_atomic(out / f"{stem}.json", json.dumps(doc)))
-                    if pictures:
-                        summary.written.append(write_atomic(out / f"{stem}.png", _png(render_people(f.image, people))))
-                    if viewer:
-                        summary.written.append(write_viewer(doc, [frame_jpeg(f.image)], out / f"{stem}.html"))
-                    summary.written += write_motion(doc, out, stem, export)
                 bar.update(1)
-        jpegs += [j for j in beside.finish() if j is not None]
+        beside.finish()
     except BaseException:  # KeyboardInterrupt too: an earlier <name>.json and <name>.mp4 stay as they were
         beside.abandon()
-        if stream is not None:
-            stream.abandon()
-        if writer is not None:
-            writer.discard()
+        if outputs is not None:
+            outputs.abandon()
         raise
     finally:
         bar.close()
     notes = getattr(detector, "notes", None)  # optional: a detector of the user's own may lack it
     source_notes = notes() if notes is not None else []  # e.g. a keypoint file of other frames
-    try:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
-        if stream is not None:
-            _finish_video(media, out, stream, writer, jpegs, smooth, viewer, export, progress, summary, source_notes)
-        else:
-            summary.warnings += source_notes
-    except BaseException:
-        if stream is not None:
-            stream.abandon()
-        if writer is not None:
-            writer.discard()
-        raise
+    if outputs is None:
+        summary.warnings += source_notes
+    else:  # the end of a video: the JSON lands once, complete (smoothed first), then what reads it
+        notes = [f"{name}: {why}" for name, why in media.truncated] + source_notes
+        if summary.dropped:
+            notes.append(_dropped_note(summary.dropped, summary.frames_dropping))
+        summary.warnings += notes
+        summary.written += outputs.finish({"truncated": bool(media.truncated), "warnings": notes}, progress)
     summary.skipped = list(media.skipped)
     return summary
 
 
-class _InOrder:
-    """Calls run one after another in a background thread; :meth:`add` returns the results of
-    those done beyond the ``ahead`` still allowed to wait, in the order they were added (and
-    raises what one of them raised)."""
+def _detect_and_lift(batch: list[Frame], model: SnapPose3D, detector: Detector, hypotheses: int, steps: int,
+                     seed: int, aggregation: str, min_visibility: float,
+                     intrinsics: Intrinsics | None) -> list[tuple[Frame, list[dict], int]]:
+    """Each frame of ``batch`` (one image, or frames of one video, which share their size)
+    with its people's records, lifted in one batch, and the people beyond the detector's limit."""
+    found, dropped = [], []
+    for f in batch:
+        found.append(detector(f.image, f.index, f.name))
+        dropped.append(detector.dropped)  # people beyond --max-people: counted, never silent
+    size = (batch[0].image.shape[1], batch[0].image.shape[0])
+    records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed, aggregation,
+                          min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps], intrinsics)
+    out = []
+    for f, ps, n_dropped in zip(batch, found, dropped):
+        out.append((f, records[:len(ps)], n_dropped))
+        records = records[len(ps):]
+    return out
 
-    def __init__(self, ahead: int):
-        self.ahead, self.pending = ahead, deque()
-        self.pool: ThreadPoolExecutor | None = None  # started at the first call
 
-    def add(self, fn: Callable, *args) -> list:
-        if self.pool is None:
-            self.pool = ThreadPoolExecutor(1, thread_name_prefix="snappose3d-pictures")
-        self.pending.append(self.pool.submit(fn, *args))
-        return [self._next() for _ in range(len(self.pending) - self.ahead)]
+class _Outputs:
+    """One input's document (``<stem>.json``) and its sinks: the MP4 or PNG (``pictures``),
+    the viewer, the motion files (``export``); ``beside`` draws a video's pictures (None: an
+    image's, drawn at once). ``smooth`` "offline" smooths the document before it lands."""
 
-    def finish(self) -> list:
-        """The results of every call still waiting."""
-        done = [self._next() for _ in range(len(self.pending))]
-        self.abandon()
-        return done
+    def __init__(self, out: Path, stem: str, header: dict, pictures: bool, viewer: bool, export: tuple[str, ...],
+                 smooth: str | None, fps: float, beside: Beside | None = None):
+        video = beside is not None
+        self.stem, self.fps, self.smooth, self.video, self.beside = stem, fps, smooth, video, beside
+        self.document = (VideoDocument if video else ImageDocument)(out / f"{stem}.json", header)
+        self.sinks: list[Sink] = []
+        if viewer:
+            self.sinks.append(Viewer(out / f"{stem}.html", beside))
+        if export:
+            self.sinks.append(Motion(out, stem, export, phased=video))
+        if pictures and video:  # the MP4 lands last: drawn at the end when smoothed offline
+            self.sinks.append(VideoPictures(out / f"{stem}.mp4", fps, beside, smoothed_online=smooth == "online",
+                                            smoothed_at_end=smooth == "offline"))
+        elif pictures:
+            self.sinks.insert(0, Picture(out / f"{stem}.png"))
+
+    def add(self, frame: Frame, record: dict) -> None:
+        self.document.add(record)
+        item = Item(frame, record)
+        for sink in self.sinks:
+            sink.add(item)
+        if self.beside is not None:
+            self.beside.next_frame()
+
+    def finish(self, tail: dict, progress: bool) -> list[Path]:
+        """The document completed with ``tail``, smoothed (offline), landed; then each sink's
+        end, each a phase with its own progress bar: the files written, the document first."""
+        try:
+            keep = self.smooth == "offline" or any(s.keeps_document for s in self.sinks)
+            with progress_bar(f"{self.stem}: JSON", 1, "step", progress and self.video) as bar:
+                doc = self.document.finish(tail, keep)
+                bar.update(1)
+            if self.smooth == "offline":
+                with progress_bar(f"{self.stem}: smoothing", len(tracks(doc)), "track", progress) as bar:
+                    smooth_offline(doc, self.fps, bar.update)
+                with progress_bar(f"{self.stem}: JSON, smoothed", 1, "step", progress) as bar:
+                    self.document.replace(doc)
+                    bar.update(1)
+            written = [self.document.commit()]
+            for sink in self.sinks:
+                written += sink.finish(doc, progress)
+            return written
+        except BaseException:
+            self.abandon()
+            raise
 
     def abandon(self) -> None:
-        """Drop the calls not started; wait for the one running."""
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
-        self.pending.clear()
-
-    def _next(self):
-        future: Future = self.pending.popleft()
-        return future.result()
-
-
-def _video_pictures(image: np.ndarray, people: list[dict], viewer: bool, writer: VideoWriter | None,
-                    smoothed: bool) -> bytes | None:
-    """A video frame's viewer JPEG (with ``viewer``) and, with ``writer``, its MP4 frame,
-    from one shrink of the frame (the big frame's resize costs most)."""
-    from .viewer import frame_jpeg
-
-    small = shrink(image, PICTURE_MAX_SIDE)
-    if writer is not None:
-        writer.write(render_people(small, people, smoothed=smoothed, image_size=(image.shape[1], image.shape[0])))
-    return frame_jpeg(small) if viewer else None
-
-
-def _dropped_note(people: int, frames: int) -> str:
-    return (f"{people} people beyond --max-people not looked at in {frames} frame(s) (each frame's "
-            "people_dropped); raise --max-people to find them")
-
-
-def _png(rgb: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise ValueError(f"could not encode a {rgb.shape[1]}x{rgb.shape[0]} picture as PNG")
-    return buf.tobytes()
-
-
-def _finish_video(media: Media, out: Path, stream: _JsonStream, writer: VideoWriter | None, jpegs: list[bytes],
-                  smooth: str | None, viewer: bool, export: tuple[str, ...], progress: bool, summary: Summary,
-                  source_notes: list[str]) -> None:
-    """After a video's frame loop, each phase with its own progress bar: the JSON completed and
-    read back (when something reads it), smoothed (offline), landed; the viewer; the motion
-    files; the MP4 (drawn now when smoothed offline) put in place."""
-    from tqdm import tqdm
-
-    from .viewer import write_viewer
-
-    def phase(name: str, total: int | None, unit: str = "step") -> tqdm:
-        return tqdm(total=total, desc=f"{media.name}: {name}", unit=unit, disable=not progress)
-
-    fps = media.fps or FALLBACK_FPS
-    notes = [f"{name}: {why}" for name, why in media.truncated] + source_notes
-    if summary.dropped:
-        notes.append(_dropped_note(summary.dropped, summary.frames_dropping))
-    summary.warnings += notes
-    with phase("JSON", 1) as bar:
-        doc = stream.finish({"truncated": bool(media.truncated), "warnings": notes},
-                            keep=smooth == "offline" or viewer or bool(export))
-        bar.update(1)
-    if smooth == "offline":
-        with phase("smoothing", len(_tracks(doc)), "track") as bar:
-            smooth_offline(doc, fps, bar.update)
-        with phase("JSON, smoothed", 1) as bar:
-            stream.replace(json.dumps(doc))
-            bar.update(1)
-    stream.commit()
-    summary.written.insert(0, stream.path)
-    if viewer:
-        with phase("viewer", len(jpegs), "frame") as bar:
-            summary.written.append(write_viewer(doc, _counted(jpegs, bar.update), out / f"{media.name}.html"))
-    if export:
-        with phase("export", len(_tracks(doc)) * len(export), "file") as bar:
-            summary.written += write_motion(doc, out, media.name, export, bar.update)
-    if writer is None:
-        return
-    if smooth == "offline":
-        # The smoothed poses exist only now, and keeping every frame for them would take the
-        # memory of the whole decoded video: the MP4 is drawn from a second decoding instead.
-        with phase("MP4, smoothed", len(doc["frames"]), "frame") as bar:
-            for f, frame in zip(Media(media.path), doc["frames"]):
-                writer.write(render_people(f.image, frame["people"], smoothed=True))
-                bar.update(1)
-    with phase("MP4", 1) as bar:
-        if writer.close():
-            summary.written.append(writer.path)
-        bar.update(1)
-
-
-def _counted(items: Iterable, step: Callable[[int], object]) -> Iterator:
-    """``items``, calling ``step(1)`` as each is taken (a progress bar for a consumer that reads lazily)."""
-    for item in items:
-        step(1)
-        yield item
-
-
-def _tracks(doc: dict) -> dict:
-    """{track: (F, 17, 3) pose_3d, (F, 17) joint_std, (F, 3) root, (F, 3) root std, [(frame, person)]}
-    over the document's frames, NaN where the track was not lifted."""
-    n = len(doc["frames"])
-    tracks: dict = {}
-    for i, frame in enumerate(doc["frames"]):
-        for k, p in enumerate(frame["people"]):
-            if p["pose_3d"] is None:
-                continue
-            t = person_number(p, k)
-            if t not in tracks:
-                tracks[t] = [np.full((n, NUM_JOINTS, 3), np.nan), np.full((n, NUM_JOINTS), np.nan),
-                             np.full((n, 3), np.nan), np.full((n, 3), np.nan), []]
-            pose, std, root, root_std, where = tracks[t]
-            pose[i], std[i] = p["pose_3d"], p["joint_std"]
-            root[i], root_std[i] = p["root_camera"], p["root_camera_std"]
-            where.append((i, k))
-    return tracks
+        self.document.abandon()
+        for sink in self.sinks:
+            sink.abandon()
 
 
 def _rms(std: np.ndarray) -> np.ndarray:
@@ -459,7 +328,7 @@ def smooth_offline(doc: dict, fps: float, step: Callable[[int], object] | None =
     ``step(1)`` is called after each track."""
     from ..smoothing import smooth
 
-    for pose, std, root, root_std, where in _tracks(doc).values():
+    for pose, std, root, root_std, where in tracks(doc).values():
         pose_s = smooth(pose, std, fps)
         root_s = smooth(root[:, None], _rms(root_std), fps)[:, 0]
         for i, k in where:
@@ -491,28 +360,3 @@ class OnlineTracks:
             pose_s = pose_f.update(np.asarray(p["pose_3d"], float), np.asarray(p["joint_std"], float))
             root_s = root_f.update(np.asarray(p["root_camera"], float)[None], _rms(p["root_camera_std"]))
             p.update(pose_3d_smoothed=_round(pose_s, 4), root_camera_smoothed=_round(root_s[0], 4))
-
-
-def write_motion(doc: dict, out: Path, stem: str, formats: tuple[str, ...],
-                 step: Callable[[int], object] | None = None) -> list[Path]:
-    """Each lifted person's motion files (``<stem>_track<k>.<ext>``, k the track): the smoothed
-    pose and root where the document has them, else the lifted ones, placed in the camera frame;
-    ``step(1)`` is called after each file."""
-    from .. import motion
-
-    if not formats:
-        return []
-    written = []
-    fps = doc["fps"] or FALLBACK_FPS
-    for t, (pose, _, root, _, where) in _tracks(doc).items():
-        if "pose_3d_smoothed" in doc["frames"][where[0][0]]["people"][where[0][1]]:
-            for i, k in where:
-                p = doc["frames"][i]["people"][k]
-                pose[i], root[i] = p["pose_3d_smoothed"], p["root_camera_smoothed"]
-        for ext in formats:
-            path = out / f"{stem}_track{t}.{ext}"
-            getattr(motion, f"write_{ext}")(path, pose, fps, root=root)  # each lands whole
-            written.append(path)
-            if step is not None:
-                step(1)
-    return written
