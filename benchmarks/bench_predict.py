@@ -135,16 +135,18 @@ def one_person(frames: list[np.ndarray], split_x: float) -> list[np.ndarray]:
 
 def stage_times(detector, model, frames: list[np.ndarray]) -> dict[str, float]:
     """Seconds a frame in detection, lifting (with the records) and JSON encoding."""
+    from snappose3d.inference.api import SnapPose3D
     from snappose3d.inference.predict import lift_people
 
-    lift_people(model, detector(frames[0], 0, "b:0"), SIZE, H, K, 0)  # warm-up
+    sampling = SnapPose3D.check_options(H, K, 0, "median")
+    lift_people(model, detector(frames[0], 0, "b:0"), SIZE, sampling)  # warm-up
     t = {"detect": 0.0, "lift": 0.0, "json": 0.0}
     people = 0
     for i, f in enumerate(frames):
         t0 = time.perf_counter()
         found = detector(f, i, f"b:{i}")
         t1 = time.perf_counter()
-        records = lift_people(model, found, SIZE, H, K, 0)
+        records = lift_people(model, found, SIZE, sampling)
         t2 = time.perf_counter()
         json.dumps({"index": i, "people": records})
         t3 = time.perf_counter()
@@ -198,9 +200,9 @@ def detector_profile(detector, frames: list[np.ndarray]) -> dict[str, float]:
 
 def lift_throughput(model, keypoints: np.ndarray, visible: np.ndarray, batch: int = 256) -> float:
     k2d, vis = np.resize(keypoints, (batch, 17, 2)), np.resize(visible, (batch, 17))
-    model.lift(k2d[:4], SIZE, H, K, visible=vis[:4])
+    model.lift(k2d[:4], SIZE, hypotheses=H, steps=K, visible=vis[:4])
     t0 = time.perf_counter()
-    model.lift(k2d, SIZE, H, K, visible=vis)
+    model.lift(k2d, SIZE, hypotheses=H, steps=K, visible=vis)
     return batch / (time.perf_counter() - t0)
 
 

@@ -1,7 +1,7 @@
 """Checks of user input, in one place: the API, predict's keypoint files and the datasets of
 evaluate and train call these, so that one input is judged alike wherever it comes in.
 
-Each raises ValueError with a message that names the problem (the argument or array, the
+Each raises :class:`InputError` (a ValueError) with a message that names the problem (the argument or array, the
 first frame and joint at fault, the value found). Positions are pixels: keypoints far
 outside the image, or a whole pose smaller than a pixel or two, are almost surely in
 another unit (normalised to [0, 1], or of another image) and are refused.
@@ -31,11 +31,17 @@ MIN_FOV_DEG, MAX_FOV_DEG = 0.5, 170.0
 MEDIAN_BONE_M = (0.05, 1.0)
 
 
+class InputError(ValueError):
+    """Input refused for what it is (a shape, a unit, a camera, an option), with a message that
+    names it: the caller's to fix, never a fault of the code. A run over many people or
+    files may record it for the one at fault and go on; any other error stops the run."""
+
+
 def count(name: str, value: object, minimum: int = 1) -> int:
     """An integer option (hypotheses, steps, batch sizes, seeds): ``value`` as an int >= ``minimum``."""
     whole = isinstance(value, numbers.Integral) or (isinstance(value, numbers.Real) and float(value).is_integer())
     if isinstance(value, bool) or not whole or int(value) < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
@@ -44,10 +50,10 @@ def array(name: str, value: ArrayLike, shape: tuple, dtype: DTypeLike = np.float
     try:
         a = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} is not a numeric array ({exc})") from exc
+        raise InputError(f"{name} is not a numeric array ({exc})") from exc
     if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"{name} must have shape {want}, got {a.shape}")
+        raise InputError(f"{name} must have shape {want}, got {a.shape}")
     return a
 
 
@@ -56,9 +62,9 @@ def pairs(name: str, value: ArrayLike, frames: int, unit: str = "(x, y) px") -> 
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be {unit} or one per frame, got {value!r}") from exc
+        raise InputError(f"{name} must be {unit} or one per frame, got {value!r}") from exc
     if a.shape not in ((2,), (frames, 2)):
-        raise ValueError(f"{name} must be {unit} or ({frames}, 2), got shape {a.shape}")
+        raise InputError(f"{name} must be {unit} or ({frames}, 2), got shape {a.shape}")
     return np.broadcast_to(a, (frames, 2)).copy()
 
 
@@ -68,12 +74,12 @@ def camera_matrix(value: object) -> tuple[tuple[float, float], tuple[float, floa
     with a message saying so, rather than read as cx = cy = 0."""
     m = array("the intrinsic matrix", value, (3, 3))
     if not np.isfinite(m).all():
-        raise ValueError(f"the intrinsic matrix must be finite, got {m.tolist()}")
+        raise InputError(f"the intrinsic matrix must be finite, got {m.tolist()}")
     if np.allclose(m[:, 2], [0, 0, 1]) and not np.allclose(m[2], [0, 0, 1]):
-        raise ValueError(f"the intrinsic matrix {m.tolist()} is transposed (MATLAB's convention, cx and cy in "
+        raise InputError(f"the intrinsic matrix {m.tolist()} is transposed (MATLAB's convention, cx and cy in "
                          "its bottom row): give its transpose, [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
     if not np.allclose(m[2], [0, 0, 1]) or m[1, 0] != 0:
-        raise ValueError(f"not an intrinsic matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]]: {m.tolist()}")
+        raise InputError(f"not an intrinsic matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]]: {m.tolist()}")
     return (float(m[0, 0]), float(m[1, 1])), (float(m[0, 2]), float(m[1, 2]))
 
 
@@ -84,18 +90,18 @@ def camera(value: object) -> tuple[np.ndarray, np.ndarray]:
         if isinstance(value, dict):
             missing = [k for k in ("fx", "fy", "cx", "cy") if k not in value]
             if missing:
-                raise ValueError(f"as a mapping they need fx, fy, cx and cy (px); {', '.join(missing)} missing")
+                raise InputError(f"as a mapping they need fx, fy, cx and cy (px); {', '.join(missing)} missing")
             f, c = (value["fx"], value["fy"]), (value["cx"], value["cy"])
         elif np.shape(value) == (3, 3):
             f, c = camera_matrix(value)
         elif np.shape(value) == (2, 2):
             f, c = value
         else:
-            raise ValueError(f"they must be ((fx, fy), (cx, cy)) px, a mapping with fx, fy, cx, cy or a 3 x 3 "
+            raise InputError(f"they must be ((fx, fy), (cx, cy)) px, a mapping with fx, fy, cx, cy or a 3 x 3 "
                              f"matrix; got {value!r}")
         f, c = intrinsics(f, c, 1)
     except ValueError as exc:
-        raise ValueError(f"intrinsics: {exc}") from exc
+        raise InputError(f"intrinsics: {exc}") from exc
     return f[0], c[0]
 
 
@@ -105,12 +111,12 @@ def poses_in_metres(name: str, pose_3d: ArrayLike) -> None:
     bones = bone_lengths(np.asarray(pose_3d, dtype=np.float64))
     bones = bones[np.isfinite(bones)]
     if bones.size == 0:
-        raise ValueError(f"{name} has no finite bone: every pose is NaN")
+        raise InputError(f"{name} has no finite bone: every pose is NaN")
     median = float(np.median(bones))
     lo, hi = MEDIAN_BONE_M
     if not lo <= median <= hi:
         unit = " (millimetres?)" if median > hi * 100 else ""
-        raise ValueError(f"{name} must be metres: its median bone is {median:.4g}{unit}, a person's is "
+        raise InputError(f"{name} must be metres: its median bone is {median:.4g}{unit}, a person's is "
                          f"{lo:g} to {hi:g} m")
 
 
@@ -121,7 +127,7 @@ def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:
     for fi in np.atleast_1d(np.asarray(f, dtype=np.float64)).ravel():
         fov = float(np.degrees(2 * np.arctan(side / 2 / fi)))
         if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
-            raise ValueError(f"a focal length of {fi:g} px gives a {fov:.3g} degree field of view across this "
+            raise InputError(f"a focal length of {fi:g} px gives a {fov:.3g} degree field of view across this "
                              f"{image_size[0]:g} x {image_size[1]:g} px image (plausible: {MIN_FOV_DEG:g} to "
                              f"{MAX_FOV_DEG:g}); focal lengths are in pixels, for this image's size")
 
@@ -132,7 +138,7 @@ def image_sizes(wh: ArrayLike, frames: int, name: str = "image_size") -> np.ndar
     bad = ~(np.isfinite(a) & (a > 0)).all(1)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"{name} must be positive finite pixels, got {a[i].tolist()} (frame {i})")
+        raise InputError(f"{name} must be positive finite pixels, got {a[i].tolist()} (frame {i})")
     return a
 
 
@@ -143,14 +149,14 @@ def keypoints(k2d: np.ndarray, wh: np.ndarray, visible: np.ndarray) -> None:
     bad = ~np.isfinite(k2d).all(-1) & visible
     if bad.any():
         i, j = np.argwhere(bad)[0]
-        raise ValueError(f"keypoints_2d holds NaN or infinite values at a visible joint (first at frame {i}, "
+        raise InputError(f"keypoints_2d holds NaN or infinite values at a visible joint (first at frame {i}, "
                          f"joint {JOINT_NAMES[j]}); hide it with visible= or give its position")
     with np.errstate(invalid="ignore"):
         lo, hi = -wh[:, None] * FAR_OUTSIDE, wh[:, None] * (1 + FAR_OUTSIDE)
         far = ((k2d < lo) | (k2d > hi)).any(-1) & visible
     if far.any():
         i, j = np.argwhere(far)[0]
-        raise ValueError(f"keypoint far outside the {wh[i, 0]:g} x {wh[i, 1]:g} image (frame {i}, joint "
+        raise InputError(f"keypoint far outside the {wh[i, 0]:g} x {wh[i, 1]:g} image (frame {i}, joint "
                          f"{JOINT_NAMES[j]}: {k2d[i, j].round(1).tolist()} px); are the coordinates in pixels?")
     pts = np.where(visible[..., None], k2d, np.nan)
     with warnings.catch_warnings():
@@ -159,7 +165,7 @@ def keypoints(k2d: np.ndarray, wh: np.ndarray, visible: np.ndarray) -> None:
     tiny = (np.nan_to_num(extent, nan=np.inf) < MIN_EXTENT_PX).all(-1) & (visible.sum(1) >= 2)
     if tiny.any():
         i = int(np.argmax(tiny))
-        raise ValueError(f"the keypoints of frame {i} span only {extent[i, 0]:.2g} x {extent[i, 1]:.2g} px in a "
+        raise InputError(f"the keypoints of frame {i} span only {extent[i, 0]:.2g} x {extent[i, 1]:.2g} px in a "
                          f"{wh[i, 0]:g} x {wh[i, 1]:g} image: are they normalised? Give pixels")
 
 
@@ -168,11 +174,11 @@ def intrinsics(f: ArrayLike, c: ArrayLike, frames: int) -> tuple[np.ndarray, np.
     out = []
     for name, v in (("focal length f", f), ("principal point c", c)):
         if any(isinstance(x, (bool, np.bool_)) for x in np.asarray(v, dtype=object).ravel()):
-            raise ValueError(f"{name} must be numbers of pixels, got booleans {v!r}")
+            raise InputError(f"{name} must be numbers of pixels, got booleans {v!r}")
         a = pairs(name, v, frames)
         if not np.isfinite(a).all():
-            raise ValueError(f"{name} must be finite, got {a[~np.isfinite(a).all(1)][0].tolist()}")
+            raise InputError(f"{name} must be finite, got {a[~np.isfinite(a).all(1)][0].tolist()}")
         if name.startswith("focal") and (a <= 0).any():
-            raise ValueError(f"{name} must be positive, got {a[(a <= 0).any(1)][0].tolist()}")
+            raise InputError(f"{name} must be positive, got {a[(a <= 0).any(1)][0].tolist()}")
         out.append(a)
     return out[0], out[1]

@@ -257,7 +257,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
     import numpy as np
 
     from .files import AtomicFile, FolderLock, write_atomic
-    from .inference.api import SnapPose3D
+    from .inference.api import RECORD_UNITS, SnapPose3D
     from .figures import save_panels
     from .metrics import mpjpe
 
@@ -267,18 +267,14 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
             model = SnapPose3D.load(checkpoint)
             k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
             cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
-            results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses, steps, "median", seed,
+            results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses=hypotheses, steps=steps, seed=seed,
                                   intrinsics=(cams[i, :2], cams[i, 2:])) for i in range(len(k2d))]
             pose = np.concatenate([r.pose_3d for r in results])
             hyps = np.concatenate([r.hypotheses for r in results])
             err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)
             frames = [{"label": labels[i], "image_size": sizes[i].tolist(), "keypoints_2d": k2d[i].tolist(),
-                       "pose_3d": pose[i].round(5).tolist(), "hypotheses": hyps[i].round(5).tolist(),
-                       "joint_std": results[i].joint_std[0].round(5).tolist(),
-                       "confidence": float(results[i].confidence[0]), "mpjpe_mm_vs_ground_truth": float(err[i])}
-                      for i in range(len(k2d))]
-            units = {"keypoints_2d": "px", "pose_3d": "m, camera frame, root-relative",
-                     "confidence": "m^2, mean per-coordinate variance over hypotheses"}
+                       **results[i].record(0), "mpjpe_mm_vs_ground_truth": float(err[i])} for i in range(len(k2d))]
+            units = {"keypoints_2d": "px", **RECORD_UNITS, "mpjpe_mm_vs_ground_truth": "mm, against the mocap"}
             doc = {"joint_names": list(results[0].joint_names), "units": units,
                    "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
             write_atomic(out / "demo.json", json.dumps(doc, indent=1))

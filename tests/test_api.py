@@ -8,6 +8,7 @@ import torch
 from click.testing import CliRunner
 from safetensors.torch import load_file, save_file
 
+from snappose3d.checks import InputError
 from snappose3d import SnapPose3D
 from snappose3d.cli import main
 from snappose3d.inference.api import DEFAULT_WEIGHTS
@@ -49,9 +50,9 @@ def test_lift_shapes_and_units(tiny_ckpt, sample):
 
 def test_same_seed_same_hypotheses(tiny_ckpt, sample):
     model = SnapPose3D.load(tiny_ckpt)
-    a = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=4)
-    b = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=4)
-    c = model.lift(sample["keypoints_2d"], (1000, 1000), 5, 3, seed=5)
+    a = model.lift(sample["keypoints_2d"], (1000, 1000), hypotheses=5, steps=3, seed=4)
+    b = model.lift(sample["keypoints_2d"], (1000, 1000), hypotheses=5, steps=3, seed=4)
+    c = model.lift(sample["keypoints_2d"], (1000, 1000), hypotheses=5, steps=3, seed=5)
     np.testing.assert_array_equal(a.hypotheses, b.hypotheses)
     assert not np.allclose(a.hypotheses, c.hypotheses)
 
@@ -59,7 +60,7 @@ def test_same_seed_same_hypotheses(tiny_ckpt, sample):
 def test_coco_layout_converted(tiny_ckpt):
     model = SnapPose3D.load(tiny_ckpt)
     coco = np.random.default_rng(0).uniform(200, 800, size=(2, 17, 2))
-    out = model.lift(coco, (1000, 1000), 3, 2, layout="coco")
+    out = model.lift(coco, (1000, 1000), hypotheses=3, steps=2, layout="coco")
     assert out.pose_3d.shape == (2, 17, 3)
 
 
@@ -86,7 +87,8 @@ def test_bad_input_raises_value_error(tiny_ckpt, kp, size, kwargs, message):
 def test_reprojection_aggregation_runs(tiny_ckpt, sample):
     model = SnapPose3D.load(tiny_ckpt)
     f, c = sample["intrinsics"][0, :2], sample["intrinsics"][0, 2:]
-    out = model.lift(sample["keypoints_2d"][:1], (1000, 1002), 4, 2, aggregation="reprojection", intrinsics=(f, c))
+    out = model.lift(sample["keypoints_2d"][:1], (1000, 1002), hypotheses=4, steps=2, aggregation="reprojection",
+                     intrinsics=(f, c))
     # Every joint of the result comes from one of the hypotheses.
     diff = np.abs(out.hypotheses[0] - out.pose_3d[0][None]).max(-1)  # (H, J)
     assert (diff.min(0) == 0).all()
@@ -125,7 +127,29 @@ def test_cli_demo_writes_json_and_png(tiny_ckpt, tmp_path):
     doc = json.loads((tmp_path / "demo.json").read_text())
     assert len(doc["joint_names"]) == 17 and len(doc["frames"]) == 4
     assert np.asarray(doc["frames"][0]["hypotheses"]).shape == (3, 17, 3)
+    # The person record predict writes, with its units: the root and the pose placed at it too.
+    from snappose3d.inference.api import RECORD_UNITS
+    assert set(RECORD_UNITS) <= set(doc["frames"][0]) and set(RECORD_UNITS) <= set(doc["units"])
+    f0 = doc["frames"][0]
+    np.testing.assert_allclose(np.asarray(f0["pose_3d_camera"]), np.asarray(f0["pose_3d"]) + f0["root_camera"],
+                               atol=1.5e-4)  # each rounded to 0.1 mm
     assert (tmp_path / "demo.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_lift_result_row_becomes_a_json_record_in_its_units_with_nan_as_null():
+    from snappose3d.inference.api import RECORD_UNITS, LiftResult
+
+    pose = np.zeros((2, 17, 3))
+    pose[1, 3] = [0.123456, -0.5, np.nan]  # row 1: a joint with no depth
+    res = LiftResult(pose_3d=pose, hypotheses=np.zeros((2, 2, 17, 3)), joint_std=np.full((2, 17), 0.01),
+                     confidence=np.array([1e-4, 2.5e-4]), visible=np.ones((2, 17), bool),
+                     root_camera=np.array([[0, 0, 3.0], [0.2, 0.1, 4.0]]), root_camera_std=np.zeros((2, 3)))
+    rec = res.record(1)
+    assert set(rec) == set(RECORD_UNITS)
+    assert rec["pose_3d"][3] == [0.1235, -0.5, None] and rec["confidence"] == 2.5e-4
+    assert rec["pose_3d_camera"][3] == [0.3235, -0.4, None] and rec["pose_3d_camera"][0] == [0.2, 0.1, 4.0]
+    assert rec["root_camera"] == [0.2, 0.1, 4.0] and rec["joint_std"] == [0.01] * 17
+    json.dumps(rec, allow_nan=False)  # valid JSON: no NaN left
 
 
 def test_cli_bad_checkpoint_is_one_line_error(tmp_path):
@@ -139,7 +163,7 @@ def test_cli_bad_checkpoint_is_one_line_error(tmp_path):
 @pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="no shipped model in this checkout")
 def test_shipped_model_lifts_the_bundled_sample(sample):
     model = SnapPose3D.load()
-    out = model.lift(sample["keypoints_2d"][:1], tuple(sample["image_size"][0]), 20, 20, seed=0)
+    out = model.lift(sample["keypoints_2d"][:1], tuple(sample["image_size"][0]), hypotheses=20, steps=20, seed=0)
     err = np.linalg.norm(out.pose_3d - sample["pose_3d"][:1], axis=-1).mean() * 1000
     assert err < 100.0  # a trained model: an untrained one is off by hundreds of mm
 
@@ -158,7 +182,7 @@ def test_lift_rejects_or_returns_never_crashes(tiny_ckpt_path, n, k, c, value, w
     kp = np.full((n, k, c), value)
     try:
         out = model.lift(kp, image_size=(w, 1000), hypotheses=2, steps=1, layout=layout)
-    except ValueError as exc:
+    except InputError as exc:  # a refusal, never an internal error
         names = ("keypoints_2d", "image_size", "layout", "keypoint", "joint", "frame", "lacks joints")
         assert any(name in str(exc) for name in names), str(exc)
         return
@@ -179,7 +203,7 @@ def test_an_empty_batch_lifts_to_empty_arrays(tiny_ckpt_path, layout, joints):
 def test_intrinsics_in_every_form_give_the_same_roots_and_impossible_ones_are_refused(tiny_ckpt_path, sample):
     model = _cached_model(tiny_ckpt_path)
     k2d, size = sample["keypoints_2d"][:2], (1000, 1002)
-    roots = [model.lift(k2d, size, 2, 1, intrinsics=intr).root_camera for intr in (
+    roots = [model.lift(k2d, size, hypotheses=2, steps=1, intrinsics=intr).root_camera for intr in (
         ((1145.0, 1143.0), (512.0, 515.0)), {"fx": 1145.0, "fy": 1143.0, "cx": 512.0, "cy": 515.0},
         np.array([[1145.0, 0, 512.0], [0, 1143.0, 515.0], [0, 0, 1]]))]
     np.testing.assert_array_equal(roots[0], roots[1])
@@ -191,7 +215,7 @@ def test_intrinsics_in_every_form_give_the_same_roots_and_impossible_ones_are_re
                           ({"fx": 1145.0, "fy": 1143.0, "cx": 512.0}, "cy missing"),
                           ([1145.0, 1143.0, 512.0, 515.0], "((fx, fy), (cx, cy))")]:
         with pytest.raises(ValueError, match=re.escape(message)):
-            model.lift(k2d, size, 2, 1, intrinsics=intr)
+            model.lift(k2d, size, hypotheses=2, steps=1, intrinsics=intr)
 
 
 _MODELS: dict = {}
@@ -217,8 +241,8 @@ def test_shipped_model_is_flip_equivariant(sample):
     w, h = 1000, 1000
     k2d = sample["keypoints_2d"].astype(np.float64)
     mirrored = flip_joints(k2d - [w / 2, 0]) + [w / 2, 0]  # x -> w - x, left <-> right
-    a = model.lift(k2d, (w, h), 20, 20, seed=0).pose_3d
-    b = model.lift(mirrored, (w, h), 20, 20, seed=0).pose_3d
+    a = model.lift(k2d, (w, h), hypotheses=20, steps=20, seed=0).pose_3d
+    b = model.lift(mirrored, (w, h), hypotheses=20, steps=20, seed=0).pose_3d
     gap = np.linalg.norm(flip_joints(b) - a, axis=-1).mean() * 1000
     scale = np.linalg.norm(a, axis=-1).mean() * 1000
     assert gap < 40.0 and gap < 0.15 * scale
@@ -257,7 +281,7 @@ def test_crop_model_lifts_into_the_real_camera_frame(tmp_path, sample):
     expect = rotate_rows(load_lifter(path).sample_numpy(x, 3, 2, seed=4), q)
     np.testing.assert_allclose(out.hypotheses, expect, atol=1e-5)
     fa, ca = assumed_intrinsics(np.array(wh, float))
-    np.testing.assert_allclose(model.lift(k2d, wh, 3, 2, seed=4).hypotheses,
-                               model.lift(k2d, wh, 3, 2, seed=4, intrinsics=(fa, ca)).hypotheses)
+    np.testing.assert_allclose(model.lift(k2d, wh, hypotheses=3, steps=2, seed=4).hypotheses,
+                               model.lift(k2d, wh, hypotheses=3, steps=2, seed=4, intrinsics=(fa, ca)).hypotheses)
     with pytest.raises(ValueError, match="intrinsics"):
-        model.lift(k2d, wh, 3, 2, intrinsics=((0.0, 1000.0), (500.0, 500.0)))
+        model.lift(k2d, wh, hypotheses=3, steps=2, intrinsics=((0.0, 1000.0), (500.0, 500.0)))

@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from snappose3d.checks import InputError
 from snappose3d import SnapPose3D, aggregation, checks
 from snappose3d.cli import main
 from snappose3d.evaluation.runner import load_rows
@@ -194,7 +195,7 @@ def test_fuzz_api(model, scale, shift, wh, hyp, drop, layout):
     visible[:, :drop] = False
     try:
         out = model.lift(k, wh, hypotheses=hyp, steps=1, visible=visible, layout=layout)
-    except ValueError as exc:
+    except InputError as exc:  # a refusal, never an internal error
         assert any(name in str(exc) for name in OPTION_NAMES), str(exc)
         return
     assert np.isfinite(out.pose_3d).all() and out.pose_3d.shape == (2, 17, 3)
@@ -212,7 +213,7 @@ def test_fuzz_keypoint_json(tmp_path, doc):
     path.write_text(json.dumps(doc))
     try:
         KeypointFile(path)
-    except ValueError as exc:
+    except InputError as exc:  # a refusal, never an internal error
         assert str(path) in str(exc)
 
 

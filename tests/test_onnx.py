@@ -46,8 +46,8 @@ def test_cli_export_then_lift_through_the_api(tmp_path):
     res = CliRunner().invoke(main, ["export", "--onnx", str(tmp_path / "m.onnx"), "--checkpoint", str(ckpt)])
     assert res.exit_code == 0, res.output
     k = np.random.default_rng(1).uniform(300, 700, size=(2, 17, 2))
-    a = SnapPose3D.load(ckpt).lift(k, (1000, 1000), 4, 3, seed=2)
-    b = SnapPose3D.load(tmp_path / "m.onnx").lift(k, (1000, 1000), 4, 3, seed=2)
+    a = SnapPose3D.load(ckpt).lift(k, (1000, 1000), hypotheses=4, steps=3, seed=2)
+    b = SnapPose3D.load(tmp_path / "m.onnx").lift(k, (1000, 1000), hypotheses=4, steps=3, seed=2)
     np.testing.assert_allclose(b.pose_3d, a.pose_3d, atol=1e-5)
 
 

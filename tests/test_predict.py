@@ -438,3 +438,38 @@ def test_truncated_image_is_flagged_and_warned(tmp_path):
     doc = json.loads((tmp_path / "o" / "cut.json").read_text())
     assert doc["truncated"] is True and "ends before" in doc["warnings"][0]
     assert "warning: cut.jpg" in res.stderr
+
+
+@pytest.mark.parametrize("error, caught", [("input", True), ("internal", False)])
+def test_only_a_refused_input_is_a_persons_note_any_other_error_stops_the_run(error, caught):
+    # A lifter that refuses the second person's keypoints (InputError, the caller's to fix) or
+    # fails on them (a plain ValueError: a fault of the code): the first is that person's note,
+    # the other two people lifted; the second stops the run, named as it was raised.
+    from snappose3d.checks import InputError
+    from snappose3d.inference.api import SnapPose3D
+    from snappose3d.inference.detect import Person
+    from snappose3d.inference.predict import lift_people
+
+    real = SnapPose3D.load()
+
+    class Refusing:
+        max_hidden_joints = real.max_hidden_joints
+
+        def lift(self, k2d, **kwargs):
+            if (k2d[:, 0, 0] == 200).any():
+                raise (InputError if error == "input" else ValueError)(f"{error} fault at x = 200")
+            return real.lift(k2d, **kwargs)
+
+    def person(x):
+        k = np.column_stack([x + np.arange(17) % 3 * 10.0, np.linspace(100, 400, 17)])  # joint 0 at (x, 100)
+        return Person(k, np.ones(17), (x, 100.0, x + 20.0, 400.0))
+
+    people = [person(100.0), person(200.0), person(300.0)]
+    sampling = SnapPose3D.check_options(4, 2, 0, "median")
+    if not caught:
+        with pytest.raises(ValueError, match="internal fault at x = 200"):
+            lift_people(Refusing(), people, (640, 480), sampling)
+        return
+    records = lift_people(Refusing(), people, (640, 480), sampling)
+    assert [r["pose_3d"] is None for r in records] == [False, True, False]
+    assert records[1]["note"] == "not lifted: input fault at x = 200"

@@ -4,6 +4,7 @@ import pytest
 import torch
 from hypothesis import given, settings, strategies as st
 
+from snappose3d.checks import InputError
 from snappose3d import SnapPose3D
 from snappose3d.models.checkpoint import save_weights
 from snappose3d.models.config import Config, ModelConfig, TrainConfig
@@ -40,8 +41,8 @@ def _pose(n=2, seed=0):
 
 def test_all_visible_mask_equals_no_mask(masked):
     k = _pose()
-    a = masked.lift(k, (1000, 1000), 4, 3, seed=1)
-    b = masked.lift(k, (1000, 1000), 4, 3, seed=1, visible=np.ones((2, 17), bool))
+    a = masked.lift(k, (1000, 1000), hypotheses=4, steps=3, seed=1)
+    b = masked.lift(k, (1000, 1000), hypotheses=4, steps=3, seed=1, visible=np.ones((2, 17), bool))
     np.testing.assert_array_equal(a.hypotheses, b.hypotheses)
     assert a.visible.all()
 
@@ -50,12 +51,12 @@ def test_hidden_coordinates_are_ignored_and_may_be_nan(masked):
     k = _pose()
     vis = np.ones((2, 17), bool)
     vis[0, [3, 13]] = False  # r_ankle, l_wrist of frame 0
-    a = masked.lift(k, (1000, 1000), 4, 3, seed=1, visible=vis)
+    a = masked.lift(k, (1000, 1000), hypotheses=4, steps=3, seed=1, visible=vis)
     moved = k.copy()
     moved[0, [3, 13]] = np.nan
-    b = masked.lift(moved, (1000, 1000), 4, 3, seed=1, visible=vis)
+    b = masked.lift(moved, (1000, 1000), hypotheses=4, steps=3, seed=1, visible=vis)
     np.testing.assert_array_equal(a.hypotheses, b.hypotheses)
-    full = masked.lift(k, (1000, 1000), 4, 3, seed=1)
+    full = masked.lift(k, (1000, 1000), hypotheses=4, steps=3, seed=1)
     assert not np.allclose(full.hypotheses[0], a.hypotheses[0])  # hiding changes frame 0 ...
     np.testing.assert_allclose(full.hypotheses[1], a.hypotheses[1], atol=1e-6)  # ... and only frame 0
     np.testing.assert_array_equal(a.visible, vis)
@@ -65,8 +66,8 @@ def test_scores_are_thresholded(masked):
     k = _pose(1)
     scores = np.full((1, 17), 0.9)
     scores[0, 5] = 0.3
-    a = masked.lift(k, (1000, 1000), 3, 2, visible=scores)
-    b = masked.lift(k, (1000, 1000), 3, 2, visible=scores >= 0.5)
+    a = masked.lift(k, (1000, 1000), hypotheses=3, steps=2, visible=scores)
+    b = masked.lift(k, (1000, 1000), hypotheses=3, steps=2, visible=scores >= 0.5)
     np.testing.assert_array_equal(a.hypotheses, b.hypotheses)
     assert [JOINT_NAMES[j] for j in np.flatnonzero(~a.visible[0])] == ["l_knee"]
 
@@ -76,7 +77,7 @@ def test_derived_joint_hidden_with_its_source(masked):
     vis = np.ones((1, 17), bool)
     vis[0, 11] = False  # COCO left hip
     coco[0, 11] = np.nan
-    out = masked.lift(coco, (1000, 1000), 3, 2, layout="coco", visible=vis)
+    out = masked.lift(coco, (1000, 1000), hypotheses=3, steps=2, layout="coco", visible=vis)
     # pelvis (mid hips), l_hip and spine (mean of hips and shoulders) all lose a source.
     assert sorted(JOINT_NAMES[j] for j in np.flatnonzero(~out.visible[0])) == ["l_hip", "pelvis", "spine"]
 
@@ -99,27 +100,27 @@ def test_mask_errors(masked, case, message):
     else:
         vis = np.full((1, 17), np.nan)
     with pytest.raises(ValueError, match=message):
-        masked.lift(k, (1000, 1000), 2, 2, visible=vis)
+        masked.lift(k, (1000, 1000), hypotheses=2, steps=2, visible=vis)
 
 
 def test_model_without_mask_channel_refuses_hidden_joints(unmasked):
     vis = np.ones((1, 17), bool)
     vis[0, 2] = False
     with pytest.raises(ValueError, match="trained without a visibility mask"):
-        unmasked.lift(_pose(1), (1000, 1000), 2, 2, visible=vis)
-    assert unmasked.lift(_pose(1), (1000, 1000), 2, 2, visible=np.ones((1, 17))).pose_3d.shape == (1, 17, 3)
+        unmasked.lift(_pose(1), (1000, 1000), hypotheses=2, steps=2, visible=vis)
+    assert unmasked.lift(_pose(1), (1000, 1000), hypotheses=2, steps=2, visible=np.ones((1, 17))).pose_3d.shape == (1, 17, 3)
 
 
 @settings(max_examples=30, deadline=None)
 @given(data=st.data())
-def test_any_mask_lifts_or_raises_value_error(masked, data):
+def test_any_mask_lifts_or_raises_an_input_error(masked, data):
     n = data.draw(st.integers(1, 3))
     vis = np.array(data.draw(st.lists(st.lists(st.booleans(), min_size=17, max_size=17), min_size=n, max_size=n)))
     k = _pose(n)
     k[~vis] = data.draw(st.sampled_from([np.nan, np.inf, -1e9, 500.0]))
     try:
-        out = masked.lift(k, (1000, 1000), 2, 1, visible=vis)
-    except ValueError as exc:
+        out = masked.lift(k, (1000, 1000), hypotheses=2, steps=1, visible=vis)
+    except InputError as exc:  # a refusal, never an internal error
         assert (~vis).sum(1).max() > 3 and "hidden" in str(exc), exc  # the only refusal here: too many hidden
         return
     assert np.isfinite(out.hypotheses).all()
@@ -132,10 +133,10 @@ def test_reprojection_ignores_hidden_joints(masked):
     vis = np.ones((1, 17), bool)
     vis[0, 6] = False
     intr = ((1000.0, 1000.0), (500.0, 500.0))
-    a = masked.lift(k, (1000, 1000), 6, 2, aggregation="reprojection", intrinsics=intr, visible=vis)
+    a = masked.lift(k, (1000, 1000), hypotheses=6, steps=2, aggregation="reprojection", intrinsics=intr, visible=vis)
     moved = k.copy()
     moved[0, 6] = np.nan
-    b = masked.lift(moved, (1000, 1000), 6, 2, aggregation="reprojection", intrinsics=intr, visible=vis)
+    b = masked.lift(moved, (1000, 1000), hypotheses=6, steps=2, aggregation="reprojection", intrinsics=intr, visible=vis)
     np.testing.assert_array_equal(a.pose_3d, b.pose_3d)
     np.testing.assert_allclose(a.pose_3d[0, 6], np.median(a.hypotheses[0, :, 6], axis=0))
     assert np.isfinite(a.pose_3d).all()

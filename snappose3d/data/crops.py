@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checks import InputError
 from ..skeleton import FLIP_PERM
 
 CROP_SIZE: tuple[int, int] = (256, 192)  # (height, width) of the official HRNet-W32 256x192 input
@@ -38,7 +39,7 @@ def pose_box(joints_px: np.ndarray, crop_size: tuple[int, int] = CROP_SIZE,
         pts = pts[np.asarray(visible, bool)]
     pts = pts[np.isfinite(pts).all(-1)]
     if len(pts) < 2:
-        raise ValueError("a crop box needs at least 2 finite visible joints")
+        raise InputError("a crop box needs at least 2 finite visible joints")
     lo, hi = pts.min(0), pts.max(0)
     centre = (lo + hi) / 2
     w, h = np.maximum(hi - lo, 1.0) * padding

@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import aggregation as agg
 from .. import checks
+from ..checks import InputError
 from ..camera import assumed_intrinsics, lifter_inputs, root_position, rotate_rows
 from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
@@ -20,6 +21,23 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
 # Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
 DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
 DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
+
+
+# The units of a lifted person's record (:meth:`LiftResult.record`), as the JSON outputs state them.
+RECORD_UNITS = {"pose_3d": "m, camera frame (x right, y down, z forward), root-relative",
+                "hypotheses": "m, as pose_3d", "joint_std": "m",
+                "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)",
+                "root_camera": "m, the root (pelvis) in the camera frame",
+                "root_camera_std": "m, its spread over the hypotheses", "pose_3d_camera": "m, pose_3d placed at root_camera"}
+RECORD_DECIMALS = 4  # 0.1 mm: far finer than the lifter's error
+
+
+def json_values(a, decimals: int):
+    """Nested lists for JSON, rounded, NaN (and infinities) as null."""
+    a = np.round(np.asarray(a, dtype=float), decimals)
+    if np.isfinite(a).all():
+        return a.tolist()  # one C pass: the hypotheses are most of a frame's record
+    return np.where(np.isfinite(a), a, None).tolist()
 
 
 @dataclass(frozen=True)
@@ -41,6 +59,33 @@ class LiftResult:
     def pose_3d_camera(self) -> np.ndarray:
         """(N, 17, 3) metres: the pose placed in the camera frame."""
         return self.pose_3d + self.root_camera[:, None]
+
+    def record(self, n: int) -> dict:
+        """Row ``n`` as a JSON person record: the fields of RECORD_UNITS, in those units, to
+        RECORD_DECIMALS decimals, NaN as null."""
+        values = {"pose_3d": self.pose_3d, "hypotheses": self.hypotheses, "joint_std": self.joint_std,
+                  "root_camera": self.root_camera, "root_camera_std": self.root_camera_std,
+                  "pose_3d_camera": self.pose_3d_camera}
+        return {**{k: json_values(v[n], RECORD_DECIMALS) for k, v in values.items()},
+                "confidence": float(self.confidence[n])}
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """The sampling and aggregation options :meth:`SnapPose3D.lift` takes, checked
+    (:meth:`SnapPose3D.check_options`)."""
+
+    hypotheses: int
+    steps: int
+    seed: int
+    aggregation: str
+    f: np.ndarray | None = None  # (2,) px focal lengths; None without intrinsics
+    c: np.ndarray | None = None  # (2,) px principal point
+
+    @property
+    def intrinsics(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """((fx, fy), (cx, cy)) px as plain floats, or None."""
+        return None if self.f is None else (tuple(self.f.tolist()), tuple(self.c.tolist()))
 
 
 class LifterRuntime(Protocol):
@@ -81,7 +126,7 @@ class SnapPose3D:
             from .onnx import OnnxLifter
 
             if not on_cpu:
-                raise ValueError(f"device {device!r}: an ONNX export runs on the CPU (ONNX Runtime); "
+                raise InputError(f"device {device!r}: an ONNX export runs on the CPU (ONNX Runtime); "
                                  "load the safetensors checkpoint to run on a GPU")
             return cls(OnnxLifter(path, threads))
         try:
@@ -104,7 +149,7 @@ class SnapPose3D:
         cfg = self.lifter.config
         return cfg.train.hide_max_joints if cfg.model.visibility else 0
 
-    def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], hypotheses: int = DEFAULT_HYPOTHESES,
+    def lift(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], *, hypotheses: int = DEFAULT_HYPOTHESES,
              steps: int = DEFAULT_STEPS, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
              batch_size: int = 256, visible: np.ndarray | None = None,
@@ -122,10 +167,11 @@ class SnapPose3D:
         or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it. The same
         seed gives the same hypotheses on the same machine.
         """
-        hypotheses, steps, seed, f, c = self.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+        opts = self.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+        hypotheses, steps, seed, f, c = opts.hypotheses, opts.steps, opts.seed, opts.f, opts.c
         batch_size = checks.count("batch_size", batch_size)
         if not isinstance(layout, str) or layout not in LAYOUTS:
-            raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+            raise InputError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
         vis = self._check_visible(visible, keypoints_2d, layout)
         k2d = self._check_keypoints(keypoints_2d, layout)
         w, h = checks.image_sizes(image_size, 1)[0]
@@ -137,9 +183,9 @@ class SnapPose3D:
             i = int(np.argmax(hidden_count))
             names = ", ".join(JOINT_NAMES[j] for j in np.flatnonzero(~vis[i]))
             if self.max_hidden_joints == 0:
-                raise ValueError(f"frame {i} hides {names}, but this model was trained without a visibility mask "
+                raise InputError(f"frame {i} hides {names}, but this model was trained without a visibility mask "
                                  "and needs all 17 joints")
-            raise ValueError(f"frame {i} has too few visible joints to lift: {names} hidden "
+            raise InputError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
         if len(k2d) == 0:  # an empty batch (a frame with no one in it) lifts to empty arrays
             return LiftResult(pose_3d=np.zeros((0, NUM_JOINTS, 3)), hypotheses=np.zeros((0, hypotheses, NUM_JOINTS, 3)),
@@ -164,21 +210,20 @@ class SnapPose3D:
 
     @staticmethod
     def check_options(hypotheses: int, steps: int, seed: int, aggregation: str,
-                      intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None
-                      ) -> tuple[int, int, int, np.ndarray | None, np.ndarray | None]:
-        """The sampling and aggregation options :meth:`lift` takes, checked: (hypotheses, steps,
-        seed, f, c), ``f`` and ``c`` (2,) px or None without intrinsics. ValueError names the option."""
+                      intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Sampling:
+        """The sampling and aggregation options :meth:`lift` takes, checked; InputError names
+        the option at fault."""
         hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
         seed = checks.count("seed", seed, 0)
         if not isinstance(aggregation, str) or aggregation not in agg.AGGREGATIONS or \
                 aggregation in ("best_pose", "best_joint"):
-            raise ValueError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
+            raise InputError(f"aggregation must be one of average, median, random, reprojection; got {aggregation!r}")
         if aggregation == "reprojection" and intrinsics is None:
-            raise ValueError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
+            raise InputError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         if intrinsics is None:
-            return hypotheses, steps, seed, None, None
+            return Sampling(hypotheses, steps, seed, aggregation)
         f, c = checks.camera(intrinsics)
-        return hypotheses, steps, seed, f, c
+        return Sampling(hypotheses, steps, seed, aggregation, f, c)
 
     @property
     def uses_image(self) -> bool:
@@ -190,21 +235,21 @@ class SnapPose3D:
         from ..data.crops import branch_inputs
 
         if images is None:
-            raise ValueError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
+            raise InputError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
                              "lift(..., images=RGB array)")
         one = isinstance(images, np.ndarray) and images.ndim == 3
         if not one and not (isinstance(images, (list, tuple)) or (isinstance(images, np.ndarray) and images.ndim == 4)):
-            raise ValueError("images must be one RGB uint8 (H, W, 3) image, or a list or (N, H, W, 3) array of them")
+            raise InputError("images must be one RGB uint8 (H, W, 3) image, or a list or (N, H, W, 3) array of them")
         if not one and len(images) != len(k2d):
-            raise ValueError(f"images: one (H, W, 3) image or one per row of keypoints ({len(k2d)}), got {len(images)}")
+            raise InputError(f"images: one (H, W, 3) image or one per row of keypoints ({len(k2d)}), got {len(images)}")
         size = self.lifter.config.model.image_size
         crops, joints = [], []
         for i in range(len(k2d)):
             img = np.asarray(images if one else images[i])
             if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-                raise ValueError(f"images must be RGB uint8 (H, W, 3), got {img.dtype} {img.shape}")
+                raise InputError(f"images must be RGB uint8 (H, W, 3), got {img.dtype} {img.shape}")
             if (img.shape[1], img.shape[0]) != (width, height):
-                raise ValueError(f"image {i} is {img.shape[1]} x {img.shape[0]} px but image_size is "
+                raise InputError(f"image {i} is {img.shape[1]} x {img.shape[0]} px but image_size is "
                                  f"{width:g} x {height:g}: the 2D and the crop would disagree")
             crop, joint = branch_inputs(img, k2d[i], size, vis[i])
             crops.append(crop)
@@ -214,14 +259,14 @@ class SnapPose3D:
     @staticmethod
     def _as_keypoints(keypoints_2d: np.ndarray, layout: str) -> np.ndarray:
         if layout not in LAYOUTS:
-            raise ValueError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
+            raise InputError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}")
         try:
             k = np.asarray(keypoints_2d, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"keypoints_2d is not a numeric array: {exc}") from exc
+            raise InputError(f"keypoints_2d is not a numeric array: {exc}") from exc
         n_src = LAYOUTS[layout].num_joints
         if k.ndim != 3 or k.shape[1:] != (n_src, 2):
-            raise ValueError(f"keypoints_2d must have shape (N, {n_src}, 2) for layout {layout!r}, got {k.shape}")
+            raise InputError(f"keypoints_2d must have shape (N, {n_src}, 2) for layout {layout!r}, got {k.shape}")
         return k
 
     def _check_visible(self, visible, keypoints_2d, layout: str) -> np.ndarray:
@@ -232,11 +277,11 @@ class SnapPose3D:
         try:
             v = np.asarray(visible, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"visible is not a numeric or boolean array: {exc}") from exc
+            raise InputError(f"visible is not a numeric or boolean array: {exc}") from exc
         if v.shape != k.shape[:2]:
-            raise ValueError(f"visible must have shape {k.shape[:2]} (frames, joints of layout {layout!r}), got {v.shape}")
+            raise InputError(f"visible must have shape {k.shape[:2]} (frames, joints of layout {layout!r}), got {v.shape}")
         if not np.isfinite(v).all():
-            raise ValueError("visible holds NaN or infinite values")
+            raise InputError("visible holds NaN or infinite values")
         return convert_scores(v, layout) >= VISIBLE_THRESHOLD
 
     @classmethod
@@ -244,5 +289,5 @@ class SnapPose3D:
         k = cls._as_keypoints(keypoints_2d, layout)
         spec = LAYOUTS[layout]
         if spec.missing:
-            raise ValueError(f"layout {layout!r} lacks joints the lifter needs: {', '.join(spec.missing)}")
+            raise InputError(f"layout {layout!r} lacks joints the lifter needs: {', '.join(spec.missing)}")
         return convert(k, layout)

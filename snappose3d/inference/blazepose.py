@@ -21,6 +21,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..checks import InputError
+
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights" / "blazepose"
 DETECTOR_MODEL = WEIGHTS_DIR / "pose_detection.tflite"
 LANDMARK_MODEL = WEIGHTS_DIR / "pose_landmark_full.tflite"
@@ -93,7 +95,7 @@ class BlazePose:
         from ai_edge_litert.interpreter import Interpreter
 
         if max_people < 1:
-            raise ValueError(f"max_people must be >= 1, got {max_people}")
+            raise InputError(f"max_people must be >= 1, got {max_people}")
         self.max_people = max_people
         self.min_confidence = min_confidence
         for model in (DETECTOR_MODEL, LANDMARK_MODEL):
@@ -214,7 +216,7 @@ def _checked(image_rgb: np.ndarray) -> np.ndarray:
     if (not isinstance(image_rgb, np.ndarray) or image_rgb.ndim != 3 or image_rgb.shape[2] != 3
             or image_rgb.dtype != np.uint8 or min(image_rgb.shape[:2]) < 1):
         shape, dtype = getattr(image_rgb, "shape", None), getattr(image_rgb, "dtype", type(image_rgb).__name__)
-        raise ValueError(f"image_rgb must be an (H, W, 3) uint8 RGB array, got shape {shape} and dtype {dtype}")
+        raise InputError(f"image_rgb must be an (H, W, 3) uint8 RGB array, got shape {shape} and dtype {dtype}")
     return np.ascontiguousarray(image_rgb)  # OpenCV needs contiguous rows; a view is never written
 
 

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from .. import checks
+from ..checks import InputError
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
 from .blazepose import ROI_SCALE, SHOULDER_CENTRE, BlazePose, Roi
@@ -125,7 +126,7 @@ class BlazePoseDetector:
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
                  tile: bool = True, proposals: bool = False):
         if max_people < 1:
-            raise ValueError(f"max_people must be >= 1, got {max_people}")
+            raise InputError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
             self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
         self._boxes = PersonBoxes(threads, min_score=LOW_SCORE)
@@ -327,7 +328,7 @@ class KeypointFile:
         if not path.exists():
             raise FileNotFoundError(f"keypoints file not found: {path}")
         if not path.is_file():
-            raise ValueError(f"{path}: not a regular file (a folder, FIFO or device is not read as keypoints)")
+            raise InputError(f"{path}: not a regular file (a folder, FIFO or device is not read as keypoints)")
         self.by_name: dict[str, list[Person]] = {}
         self.by_index: dict[int, list[Person]] = {}
         self.dropped = 0  # a file's people are all returned
@@ -341,7 +342,7 @@ class KeypointFile:
         elif path.suffix.lower() == ".npz":
             self._read_npz(path, layout)
         else:
-            raise ValueError(f"{path}: keypoints must be a COCO-style .json or an .npz file")
+            raise InputError(f"{path}: keypoints must be a COCO-style .json or an .npz file")
 
     def __call__(self, image_rgb: np.ndarray | None, index: int, name: str) -> list[Person]:
         key = Path(name).stem if self._named else index
@@ -369,38 +370,38 @@ class KeypointFile:
         if layout is None:
             layout = DEFAULT_FILE_LAYOUTS.get(k)
         if layout not in LAYOUTS:
-            raise ValueError(f"{path}: cannot tell the layout of {k} keypoints; pass one of {', '.join(LAYOUTS)}")
+            raise InputError(f"{path}: cannot tell the layout of {k} keypoints; pass one of {', '.join(LAYOUTS)}")
         if LAYOUTS[layout].num_joints != k:
-            raise ValueError(f"{path}: layout {layout!r} has {LAYOUTS[layout].num_joints} joints, the file has {k}")
+            raise InputError(f"{path}: layout {layout!r} has {LAYOUTS[layout].num_joints} joints, the file has {k}")
         return layout
 
     def _read_json(self, path: Path, layout: str | None) -> None:
         try:
             doc = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+            raise InputError(f"{path}: not valid JSON ({exc})") from exc
         anns = doc.get("annotations") if isinstance(doc, dict) else doc
         if not isinstance(anns, list):
-            raise ValueError(f"{path}: expected a COCO dataset with 'annotations' or a list of results")
+            raise InputError(f"{path}: expected a COCO dataset with 'annotations' or a list of results")
         try:
             names = {im["id"]: Path(im["file_name"]).stem for im in doc.get("images", [])} if isinstance(doc, dict) else {}
         except (KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: every entry of 'images' needs 'id' and 'file_name' ({exc!r} missing)") from exc
+            raise InputError(f"{path}: every entry of 'images' needs 'id' and 'file_name' ({exc!r} missing)") from exc
         for n, ann in enumerate(anns):
             try:
                 kp = np.asarray(ann["keypoints"], dtype=np.float64).reshape(-1, 3)
                 image_id = ann["image_id"]
             except (KeyError, TypeError, ValueError) as exc:
-                raise ValueError(f"{path}: annotation {n} needs 'image_id' and 'keypoints' [x, y, v, ...] ({exc})") from exc
+                raise InputError(f"{path}: annotation {n} needs 'image_id' and 'keypoints' [x, y, v, ...] ({exc})") from exc
             lay = self._layout(len(kp), layout, path)
             if names:
                 if not isinstance(image_id, (int, str)) or image_id not in names:
-                    raise ValueError(f"{path}: annotation {n} refers to image_id {image_id!r}, which 'images' lacks")
+                    raise InputError(f"{path}: annotation {n} refers to image_id {image_id!r}, which 'images' lacks")
             else:
                 try:
                     image_id = checks.count("image_id", image_id, 0)
                 except ValueError as exc:
-                    raise ValueError(f"{path}: annotation {n}: without 'images', {exc} (the 0-based frame index)") \
+                    raise InputError(f"{path}: annotation {n}: without 'images', {exc} (the 0-based frame index)") \
                         from exc
             person = person_from(kp[:, :2], np.where(kp[:, 2] >= 1, 1.0, kp[:, 2]), lay, keep_unseen=True)
             if person is None:
@@ -419,11 +420,11 @@ class KeypointFile:
                 data = {k: z[k] for k in z.files}
             kp = np.asarray(data["keypoints"], dtype=np.float64)
         except (KeyError, ValueError, OSError) as exc:
-            raise ValueError(f"{path}: needs an array 'keypoints' (F, [P,] K, 2 or 3) ({exc})") from exc
+            raise InputError(f"{path}: needs an array 'keypoints' (F, [P,] K, 2 or 3) ({exc})") from exc
         if kp.ndim == 3:
             kp = kp[:, None]
         if kp.ndim != 4 or kp.shape[-1] not in (2, 3):
-            raise ValueError(f"{path}: 'keypoints' must be (F, [P,] K, 2 or 3), got {data['keypoints'].shape}")
+            raise InputError(f"{path}: 'keypoints' must be (F, [P,] K, 2 or 3), got {data['keypoints'].shape}")
         if "scores" in data:
             scores = np.asarray(data["scores"], dtype=np.float64).reshape(kp.shape[:3])
         elif kp.shape[-1] == 3:
@@ -433,7 +434,7 @@ class KeypointFile:
         lay = self._layout(kp.shape[2], layout or (str(data["layout"]) if "layout" in data else None), path)
         names = [Path(str(n)).stem for n in data["names"]] if "names" in data else None
         if names is not None and len(names) != len(kp):
-            raise ValueError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")
+            raise InputError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")
         for f in range(len(kp)):
             people = [p for p in (person_from(kp[f, i, :, :2], scores[f, i], lay, keep_unseen=True)
                                   for i in range(kp.shape[1])) if p]

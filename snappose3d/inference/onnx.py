@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checks import InputError
 from ..diffusion.ddim import sample_batched, sample_loop
 from ..models.config import ONNX_CONFIG_KEY, Config
 from ..skeleton import root_relative
@@ -24,7 +25,7 @@ def cpu_session(path: Path, threads: int = 0):
     try:
         return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
     except Exception as exc:  # ORT raises its own exception types for unreadable files
-        raise ValueError(f"{path}: not a readable ONNX model ({exc})") from exc
+        raise InputError(f"{path}: not a readable ONNX model ({exc})") from exc
 
 
 class OnnxLifter:
@@ -38,13 +39,13 @@ class OnnxLifter:
         self.session = cpu_session(path, threads)
         meta = self.session.get_modelmeta().custom_metadata_map
         if ONNX_CONFIG_KEY not in meta:
-            raise ValueError(f"{path}: not a snappose3d ONNX export (metadata {ONNX_CONFIG_KEY!r} missing)")
+            raise InputError(f"{path}: not a snappose3d ONNX export (metadata {ONNX_CONFIG_KEY!r} missing)")
         try:
             config = json.loads(meta[ONNX_CONFIG_KEY])
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: its config metadata is not JSON ({exc})") from exc
+            raise InputError(f"{path}: its config metadata is not JSON ({exc})") from exc
         if not isinstance(config, dict):
-            raise ValueError(f"{path}: its config metadata must be a JSON object, not a {type(config).__name__}")
+            raise InputError(f"{path}: its config metadata must be a JSON object, not a {type(config).__name__}")
         self.config = Config.from_dict(config)
         self._inputs = {i.name for i in self.session.get_inputs()}  # "visible" is pruned where unused
 

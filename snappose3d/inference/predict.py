@@ -10,6 +10,7 @@ a video (in the JSON) and each person's motion files (:mod:`snappose3d.motion`).
 """
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,11 +19,12 @@ import numpy as np
 
 from .. import checks
 from ..camera import ASSUMED_FOV_DEG
+from ..checks import InputError
 from ..figures import person_number
 from ..files import FolderLock
 from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
 from . import DEFAULT_BATCH_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
-from .api import SnapPose3D
+from .api import RECORD_DECIMALS, RECORD_UNITS, Sampling, SnapPose3D, json_values
 from .detect import Detector, Person
 from .media import Frame, Media
 from .sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, VideoDocument, VideoPictures, Viewer,
@@ -31,12 +33,8 @@ from .sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, VideoDoc
 FORMAT = "snappose3d.predict/1"
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
 UNITS = {"track": "id, the same for the same person across a video's frames",
-         "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "pose_3d": "m, camera frame (x right, y down, z forward), "
-         "root-relative", "hypotheses": "m, as pose_3d", "joint_std": "m", "time_s": "s",
-         "confidence": "m^2, mean per-coordinate variance over the hypotheses (lower = surer)",
-         "root_camera": "m, the root (pelvis) in the camera frame", "root_camera_std": "m, its spread over the hypotheses",
-         "pose_3d_camera": "m, pose_3d placed at root_camera", "pose_3d_smoothed": "m, as pose_3d, smoothed over time",
-         "root_camera_smoothed": "m, as root_camera, smoothed over time"}
+         "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "time_s": "s", **RECORD_UNITS,
+         "pose_3d_smoothed": "m, as pose_3d, smoothed over time", "root_camera_smoothed": "m, as root_camera, smoothed over time"}
 SMOOTHING = ("offline", "online")
 Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
 EXPORTS = ("bvh", "trc", "csv")
@@ -71,30 +69,26 @@ def _dropped_note(people: int, frames: int) -> str:
             "people_dropped); raise --max-people to find them")
 
 
-def _round(a, decimals: int):
-    """Nested lists for JSON, NaN (and infinities) as null."""
-    a = np.round(np.asarray(a, dtype=float), decimals)
-    if np.isfinite(a).all():
-        return a.tolist()  # one C pass: the hypotheses are most of a frame's record
-    return np.where(np.isfinite(a), a, None).tolist()
-
-
-def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], hypotheses: int, steps: int,
-                seed: int, aggregation: str = "median", min_visibility: float = VISIBLE_THRESHOLD,
-                images: list[np.ndarray] | None = None, intrinsics: Intrinsics | None = None) -> list[dict]:
-    """The JSON records of ``people`` (one frame or several of one size), lifted in one batch;
-    ``images`` (one RGB frame per person) feed a model with the image branch; ``intrinsics``
-    ((fx, fy), (cx, cy)) px place the roots (without them, an assumed field of view).
-    Joints scoring below ``min_visibility``, or 0 (no position), are hidden from the lifter;
-    a person hiding more joints than the model takes, or whose keypoints the lifter refuses
-    (e.g. far outside the image), is recorded with ``pose_3d`` null and a note."""
+def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, int], sampling: Sampling,
+                min_visibility: float = VISIBLE_THRESHOLD, images: list[np.ndarray] | None = None) -> list[dict]:
+    """The JSON records of ``people`` (one frame or several of one size), lifted in one batch
+    with the checked ``sampling`` options (:meth:`SnapPose3D.check_options`, whose intrinsics
+    place the roots; without them, an assumed field of view); ``images`` (one RGB frame per
+    person) feed a model with the image branch. Joints scoring below ``min_visibility``, or 0
+    (no position), are hidden from the lifter; a person hiding more joints than the model
+    takes, or whose keypoints the lifter refuses (:class:`InputError`, e.g. far outside the
+    image), is recorded with ``pose_3d`` null and a note. Any other error stops the run."""
+    intrinsics = sampling.intrinsics
+    lift = functools.partial(model.lift, image_size=image_size, hypotheses=sampling.hypotheses, steps=sampling.steps,
+                             aggregation=sampling.aggregation, seed=sampling.seed, intrinsics=intrinsics)
     if intrinsics is not None:  # the camera's fault, not a person's: the run stops here
         checks.focal_for_image(intrinsics[0], image_size)
     records, liftable = [], []
     for p in people:
         visible = (p.scores >= min_visibility) & (p.scores > 0)
         rec = {"track": p.track,
-               "box": _round(p.box, 1), "keypoints_2d": _round(p.keypoints, 1), "keypoint_scores": _round(p.scores, 3),
+               "box": json_values(p.box, 1), "keypoints_2d": json_values(p.keypoints, 1),
+               "keypoint_scores": json_values(p.scores, 3),
                "visible": visible.tolist(), "pose_3d": None, "hypotheses": None, "joint_std": None,
                "confidence": None, "root_camera": None, "root_camera_std": None, "pose_3d_camera": None, "note": None}
         hidden = int((~visible).sum())
@@ -110,24 +104,19 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     vis = np.stack([records[i]["visible"] for i in liftable])
     frames = None if images is None else [images[i] for i in liftable]
     try:
-        groups = [(liftable, model.lift(k2d, image_size, hypotheses, steps, aggregation, seed, visible=vis,
-                                        images=frames, intrinsics=intrinsics))]
-    except ValueError:
+        groups = [(liftable, lift(k2d, visible=vis, images=frames))]
+    except InputError:
         # Someone's keypoints are refused: lift each person alone, so that the others still come out.
         groups = []
         for n, i in enumerate(liftable):
             try:
-                groups.append(([i], model.lift(k2d[n:n + 1], image_size, hypotheses, steps, aggregation, seed,
-                                               visible=vis[n:n + 1], images=None if frames is None else frames[n:n + 1],
-                                               intrinsics=intrinsics)))
-            except ValueError as exc:
+                groups.append(([i], lift(k2d[n:n + 1], visible=vis[n:n + 1],
+                                         images=None if frames is None else frames[n:n + 1])))
+            except InputError as exc:
                 records[i]["note"] = f"not lifted: {exc}"
     for indices, res in groups:
         for n, i in enumerate(indices):
-            records[i].update(pose_3d=_round(res.pose_3d[n], 4), hypotheses=_round(res.hypotheses[n], 4),
-                              joint_std=_round(res.joint_std[n], 4), confidence=float(res.confidence[n]),
-                              root_camera=_round(res.root_camera[n], 4), root_camera_std=_round(res.root_camera_std[n], 4),
-                              pose_3d_camera=_round(res.pose_3d_camera[n], 4))
+            records[i].update(res.record(n))
     return records
 
 
@@ -157,51 +146,65 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     motion files; ``viewer`` writes ``<name>.html``. Every file lands whole (through a temporary
     name, or ``<name>.json.partial`` for a video's JSON while it streams) and ``out`` is locked
     for the run (:class:`snappose3d.files.FolderLock`)."""
-    # Options are checked here, once: lift_people takes a ValueError from lift as the person's fault.
-    hypotheses, steps, seed, f, c = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
-    batch_frames = checks.count("batch_frames", batch_frames)
-    if intrinsics is not None:
-        intrinsics = (tuple(f.tolist()), tuple(c.tolist()))
+    # Options are checked here, once: lift_people takes an InputError from lift as the person's fault.
+    sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
     if smooth is not None and smooth not in SMOOTHING:
-        raise ValueError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
+        raise InputError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
     if smooth is not None and media.kind != "video":
-        raise ValueError("smoothing follows people over time: it needs a video")
+        raise InputError("smoothing follows people over time: it needs a video")
     unknown = sorted(set(export) - set(EXPORTS))
     if unknown:
-        raise ValueError(f"unknown export format {', '.join(unknown)}; known: {', '.join(EXPORTS)}")
+        raise InputError(f"unknown export format {', '.join(unknown)}; known: {', '.join(EXPORTS)}")
+    opts = Options(sampling, checks.count("batch_frames", batch_frames), min_visibility, smooth, tuple(export),
+                   pictures, viewer, progress)
     out = Path(out)
     with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
-        return _predict(media, out, model, detector, hypotheses, steps, seed, aggregation, batch_frames, pictures,
-                        progress, min_visibility, intrinsics, smooth, tuple(export), viewer)
+        return _predict(media, out, model, detector, opts)
 
 
-def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hypotheses: int, steps: int, seed: int,
-             aggregation: str, batch_frames: int, pictures: bool, progress: bool, min_visibility: float,
-             intrinsics: Intrinsics | None, smooth: str | None, export: tuple[str, ...], viewer: bool) -> Summary:
+@dataclass(frozen=True)
+class Options:
+    """A predict run's checked options (see :func:`predict`)."""
+
+    sampling: Sampling
+    batch_frames: int
+    min_visibility: float
+    smooth: str | None
+    export: tuple[str, ...]
+    pictures: bool
+    viewer: bool
+    progress: bool
+
+    def header(self, media: Media, model: SnapPose3D) -> dict:
+        """The document's fields before its frames."""
+        s, intrinsics = self.sampling, self.sampling.intrinsics
+        return {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
+                "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": s.hypotheses,
+                "steps": s.steps, "seed": s.seed, "aggregation": s.aggregation,
+                "visibility_threshold": self.min_visibility, "input_norm": model.input_norm, "smoothing": self.smooth,
+                "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
+                                                                    map(float, [*intrinsics[0], *intrinsics[1]]))),
+                # Without intrinsics the roots (and models whose input needs them) assume this field of
+                # view (degrees, along the longer side).
+                "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
+
+
+def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, opts: Options) -> Summary:
     """The stages: detection and lifting of each batch of frames, causal smoothing (online),
     the outputs of each frame; after the last frame, offline smoothing and each output's end."""
     from tqdm import tqdm
 
     summary = Summary()
-    header = {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
-              "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": hypotheses,
-              "steps": steps, "seed": seed, "aggregation": aggregation, "visibility_threshold": min_visibility,
-              "input_norm": model.input_norm, "smoothing": smooth,
-              "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
-                                                                  map(float, [*intrinsics[0], *intrinsics[1]]))),
-              # Without intrinsics the roots (and models whose input needs them) assume this field of
-              # view (degrees, along the longer side).
-              "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
+    header = opts.header(media, model)
     video = media.kind == "video"
-    beside = Beside(max(PICTURES_AHEAD, batch_frames))  # a video's pictures, made in the background
-    online = OnlineTracks(media.fps or FALLBACK_FPS) if smooth == "online" else None
-    outputs = _Outputs(out, media.name, header, pictures, viewer, export, smooth, media.fps or FALLBACK_FPS,
-                       beside) if video else None
-    bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not progress or not video)
+    fps = media.fps or FALLBACK_FPS
+    beside = Beside(max(PICTURES_AHEAD, opts.batch_frames))  # a video's pictures, made in the background
+    online = OnlineTracks(fps) if opts.smooth == "online" else None
+    outputs = _Outputs(out, media.name, header, opts, fps, beside) if video else None
+    bar = tqdm(total=media.frame_count, desc=media.name, unit="frame", disable=not opts.progress or not video)
     try:
-        for batch in _batches(media, batch_frames if video else 1):
-            for f, people, n_dropped in _detect_and_lift(batch, model, detector, hypotheses, steps, seed,
-                                                         aggregation, min_visibility, intrinsics):
+        for batch in _batches(media, opts.batch_frames if video else 1):
+            for f, people, n_dropped in _detect_and_lift(batch, model, detector, opts):
                 frame = {"index": f.index, "name": f.name, "time_s": f.time_s,
                          "image_size": [f.image.shape[1], f.image.shape[0]], "people": people,
                          "people_dropped": n_dropped}
@@ -211,7 +214,7 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
                 if video:
                     outputs.add(f, frame)
                 else:  # each image is an input of its own, written whole before the next
-                    image = _Outputs(out, media.output_stem(f), header, pictures, viewer, export, None, FALLBACK_FPS)
+                    image = _Outputs(out, media.output_stem(f), header, opts, fps)
                     notes = [f"{f.name}: {why}" for name, why in media.truncated if name == f.name]
                     if n_dropped:
                         notes.append(_dropped_note(n_dropped, 1))
@@ -236,14 +239,13 @@ def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, hyp
         if summary.dropped:
             notes.append(_dropped_note(summary.dropped, summary.frames_dropping))
         summary.warnings += notes
-        summary.written += outputs.finish({"truncated": bool(media.truncated), "warnings": notes}, progress)
+        summary.written += outputs.finish({"truncated": bool(media.truncated), "warnings": notes}, opts.progress)
     summary.skipped = list(media.skipped)
     return summary
 
 
-def _detect_and_lift(batch: list[Frame], model: SnapPose3D, detector: Detector, hypotheses: int, steps: int,
-                     seed: int, aggregation: str, min_visibility: float,
-                     intrinsics: Intrinsics | None) -> list[tuple[Frame, list[dict], int]]:
+def _detect_and_lift(batch: list[Frame], model: SnapPose3D, detector: Detector,
+                     opts: Options) -> list[tuple[Frame, list[dict], int]]:
     """Each frame of ``batch`` (one image, or frames of one video, which share their size)
     with its people's records, lifted in one batch, and the people beyond the detector's limit."""
     found, dropped = [], []
@@ -251,8 +253,8 @@ def _detect_and_lift(batch: list[Frame], model: SnapPose3D, detector: Detector, 
         found.append(detector(f.image, f.index, f.name))
         dropped.append(detector.dropped)  # people beyond --max-people: counted, never silent
     size = (batch[0].image.shape[1], batch[0].image.shape[0])
-    records = lift_people(model, [p for ps in found for p in ps], size, hypotheses, steps, seed, aggregation,
-                          min_visibility, [f.image for f, ps in zip(batch, found) for _ in ps], intrinsics)
+    records = lift_people(model, [p for ps in found for p in ps], size, opts.sampling, opts.min_visibility,
+                          [f.image for f, ps in zip(batch, found) for _ in ps])
     out = []
     for f, ps, n_dropped in zip(batch, found, dropped):
         out.append((f, records[:len(ps)], n_dropped))
@@ -261,24 +263,24 @@ def _detect_and_lift(batch: list[Frame], model: SnapPose3D, detector: Detector, 
 
 
 class _Outputs:
-    """One input's document (``<stem>.json``) and its sinks: the MP4 or PNG (``pictures``),
-    the viewer, the motion files (``export``); ``beside`` draws a video's pictures (None: an
-    image's, drawn at once). ``smooth`` "offline" smooths the document before it lands."""
+    """One input's document (``<stem>.json``) and its sinks, as ``opts`` asks: the MP4 or PNG,
+    the viewer, the motion files; ``beside`` draws a video's pictures (None: an image's,
+    drawn at once). Smoothed offline, the document is smoothed before it lands."""
 
-    def __init__(self, out: Path, stem: str, header: dict, pictures: bool, viewer: bool, export: tuple[str, ...],
-                 smooth: str | None, fps: float, beside: Beside | None = None):
+    def __init__(self, out: Path, stem: str, header: dict, opts: Options, fps: float, beside: Beside | None = None):
         video = beside is not None
-        self.stem, self.fps, self.smooth, self.video, self.beside = stem, fps, smooth, video, beside
+        self.stem, self.fps, self.video, self.beside = stem, fps, video, beside
+        self.smooth = opts.smooth if video else None
         self.document = (VideoDocument if video else ImageDocument)(out / f"{stem}.json", header)
         self.sinks: list[Sink] = []
-        if viewer:
+        if opts.viewer:
             self.sinks.append(Viewer(out / f"{stem}.html", beside))
-        if export:
-            self.sinks.append(Motion(out, stem, export, phased=video))
-        if pictures and video:  # the MP4 lands last: drawn at the end when smoothed offline
-            self.sinks.append(VideoPictures(out / f"{stem}.mp4", fps, beside, smoothed_online=smooth == "online",
-                                            smoothed_at_end=smooth == "offline"))
-        elif pictures:
+        if opts.export:
+            self.sinks.append(Motion(out, stem, opts.export, phased=video))
+        if opts.pictures and video:  # the MP4 lands last: drawn at the end when smoothed offline
+            self.sinks.append(VideoPictures(out / f"{stem}.mp4", fps, beside, smoothed_online=self.smooth == "online",
+                                            smoothed_at_end=self.smooth == "offline"))
+        elif opts.pictures:
             self.sinks.insert(0, Picture(out / f"{stem}.png"))
 
     def add(self, frame: Frame, record: dict) -> None:
@@ -332,8 +334,8 @@ def smooth_offline(doc: dict, fps: float, step: Callable[[int], object] | None =
         pose_s = smooth(pose, std, fps)
         root_s = smooth(root[:, None], _rms(root_std), fps)[:, 0]
         for i, k in where:
-            doc["frames"][i]["people"][k].update(pose_3d_smoothed=_round(pose_s[i], 4),
-                                                 root_camera_smoothed=_round(root_s[i], 4))
+            doc["frames"][i]["people"][k].update(pose_3d_smoothed=json_values(pose_s[i], RECORD_DECIMALS),
+                                                 root_camera_smoothed=json_values(root_s[i], RECORD_DECIMALS))
         if step is not None:
             step(1)
 
@@ -359,4 +361,5 @@ class OnlineTracks:
                 continue
             pose_s = pose_f.update(np.asarray(p["pose_3d"], float), np.asarray(p["joint_std"], float))
             root_s = root_f.update(np.asarray(p["root_camera"], float)[None], _rms(p["root_camera_std"]))
-            p.update(pose_3d_smoothed=_round(pose_s, 4), root_camera_smoothed=_round(root_s[0], 4))
+            p.update(pose_3d_smoothed=json_values(pose_s, RECORD_DECIMALS),
+                     root_camera_smoothed=json_values(root_s[0], RECORD_DECIMALS))
