@@ -37,7 +37,7 @@ from snappose3d.inference.detect import KeypointFile, Person
 from snappose3d.inference.media import Media
 from snappose3d.inference.predict import predict
 from snappose3d.models.checkpoint import load_lifter, load_training_state
-from snappose3d.training.trainer import LOG_FIELDS
+from snappose3d.training.run_folder import LOG_FIELDS
 
 TESTS = Path(__file__).resolve().parent
 SAMPLE = TESTS.parent / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"

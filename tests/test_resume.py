@@ -167,16 +167,38 @@ def test_resume_with_another_config_is_an_error_naming_the_difference(run):
 
 
 def test_a_state_copied_in_from_another_run_is_an_error(run, tmp_path):
-    # Run B (seed 3) leaves its state.pt in run A's folder; resuming there with B's config
-    # would continue B over A's log and best weights.
+    # Run B leaves its state.pt in run A's folder; resuming there would continue B over A's
+    # log and best weights. B has A's config: only the run ids tell them apart.
     out, cfg, data = run
-    other_cfg = _toml(tmp_path / "b.toml", train_={"seed": 3})
-    train(load_config(other_cfg), None, tmp_path / "b", rows=synthetic_rows(200))
+    train(load_config(cfg), None, tmp_path / "b", rows=synthetic_rows(200))
+    ids = [json.loads((folder / "run.json").read_text())["run_id"] for folder in (out, tmp_path / "b")]
+    assert ids[0] != ids[1] and all(len(i) == 32 for i in ids)
+    assert torch.load(out / "state.pt", weights_only=False)["run_id"] == ids[0]
     shutil.copy(tmp_path / "b" / "state.pt", out / "state.pt")
     before = _snapshot(out)
+    res = _cli_train(cfg, data, out, "--resume")
+    _one_error_line(res, f"belongs to run '{ids[1]}', not to this folder's run '{ids[0]}'")
+    assert _snapshot(out) == before
+    # A folder from before run ids (no run.json): a state of another config is told by it.
+    other_cfg = _toml(tmp_path / "c.toml", train_={"seed": 3})
+    train(load_config(other_cfg), None, tmp_path / "c", rows=synthetic_rows(200))
+    shutil.copy(tmp_path / "c" / "state.pt", out / "state.pt")
+    (out / "run.json").unlink()
     res = _cli_train(other_cfg, data, out, "--resume")
     _one_error_line(res, "was written by another run", "train.seed 0 vs 3")
-    assert _snapshot(out) == before
+
+
+def test_a_run_from_before_run_ids_resumes_and_gets_one(run):
+    out, cfg, data = run
+    (out / "run.json").unlink()
+    st = torch.load(out / "state.pt", weights_only=False)
+    del st["run_id"]
+    torch.save(st, out / "state.pt")
+    train(load_config(_toml(out.parent / "longer.toml", train_={"epochs": 3})), None, out, resume=True,
+          rows=synthetic_rows(200))
+    run_id = json.loads((out / "run.json").read_text())["run_id"]
+    assert torch.load(out / "state.pt", weights_only=False)["run_id"] == run_id
+    assert [r["epoch"] for r in csv.DictReader((out / "log.csv").open())] == ["1", "2", "3"]
 
 
 @pytest.mark.parametrize("section,key,value,message", [

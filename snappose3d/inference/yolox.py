@@ -86,7 +86,9 @@ class PersonBoxes:
     def _nms(self, boxes: np.ndarray) -> np.ndarray:
         """(N, 5) boxes and scores -> those NMS keeps, best first."""
         xywh = np.concatenate([boxes[:, :2], boxes[:, 2:4] - boxes[:, :2]], axis=1)
-        chosen = np.asarray(cv2.dnn.NMSBoxes(xywh.tolist(), boxes[:, 4].tolist(), self.min_score, NMS_IOU), int).ravel()
+        # The boxes scored min_score or more already; OpenCV's threshold is strict (and float32),
+        # so it would drop a box scoring min_score exactly: 0 keeps every scored box.
+        chosen = np.asarray(cv2.dnn.NMSBoxes(xywh.tolist(), boxes[:, 4].tolist(), 0.0, NMS_IOU), int).ravel()
         chosen = chosen[np.argsort(-boxes[chosen, 4], kind="stable")]
         return boxes[chosen].reshape(-1, 5)
 

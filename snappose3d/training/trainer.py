@@ -9,10 +9,10 @@ Single process by default, on ``device`` (:func:`snappose3d.models.device.resolv
 a GPU when there is one; bf16 autocast for the forward pass on a GPU that has it). Under
 ``torchrun`` (WORLD_SIZE > 1) each process takes a disjoint share of every batch through
 torch DDP: NCCL with each process on the GPU of its local rank, gloo on the CPU. Rank 0
-holds the run folder's lock and writes it: ``config.json``, ``log.csv`` (one row a epoch),
-``last.safetensors``, ``best.safetensors`` (lowest validation MPJPE) and ``state.pt``
-(model, optimiser, epoch, iteration, best, config) for ``--resume``, each replaced whole
-(:mod:`snappose3d.files`), the state last. Every epoch draws its frames, flips and noise
+holds the run folder's lock and writes it (:mod:`.run_folder`: the run's id, config, log,
+checkpoints and state for ``--resume``). A run is named steps over a frozen
+:class:`RunSpec`: build (model, optimiser, counters), the data, each epoch's batches (one
+generator over the three sources), the end of an epoch (validate, save, log). Every epoch draws its frames, flips and noise
 from generators seeded by (seed, epoch, rank), so a resumed run repeats what an
 uninterrupted one would have done. The generators stay on the CPU whatever the device (what
 they draw is moved to it), so a seed draws the same on any device.
@@ -20,13 +20,12 @@ they draw is moved to it), so a seed draws the same on any device.
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import datetime
-import io
-import json
 import os
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,20 +39,16 @@ from ..camera import rotate_rows
 from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.rows import Rows
 from ..data.synthesis import PoseStream
-from ..files import FolderLock, write_atomic
+from ..files import FolderLock
 from ..metrics import mpjpe
-from ..models.checkpoint import check_tensors, load_training_state, save_training_state, save_weights
+from ..models.checkpoint import check_tensors
 from ..models.config import Config, ModelConfig
 from ..models.device import autocast, rank_device, resolve_device, to_device
 from ..models.lifter import Lifter
 from ..skeleton import FLIP_PERM, flip_joints, hide_random_joints
+from .run_folder import RunFolder
 
 VAL_SUBJECT = "S8"  # its subaction-2 sequences are held out for validation
-LOG_FIELDS = ("epoch", "iteration", "loss", "val_mpjpe_mm", "lr", "samples_per_s", "seconds")
-# A folder holding any of these holds a run: a new run there needs overwrite.
-RUN_FILES = ("state.pt", "log.csv", "last.safetensors", "best.safetensors")
-# The settings a resumed run may change (a longer run, another machine); any other is an error.
-RESUMABLE_CHANGES = ("train.epochs", "train.threads", "train.workers")
 DDP_TIMEOUT = datetime.timedelta(hours=1)
 
 
@@ -277,10 +272,10 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
     """Train ``config`` on ``data`` (the h36m folder, or an image dataset) into ``out``; returns the lifter.
 
     ``resume`` continues the run in ``out`` from its state.pt (an error if there is none,
-    or if it does not fit ``config``: only ``train.epochs``, ``threads`` and ``workers``
-    may change); without it, a folder that already holds a run (a state, a log or a
-    checkpoint) is an error unless ``overwrite``, which deletes that run first. Rank 0
-    holds the folder's lock (:class:`snappose3d.files.FolderLock`) for the whole run.
+    if it is another run's, or if it does not fit ``config``: only ``train.epochs``,
+    ``threads`` and ``workers`` may change; :class:`RunFolder`); without it, a folder that
+    already holds a run is an error unless ``overwrite``, which deletes that run first.
+    Rank 0 holds the folder's lock (:class:`snappose3d.files.FolderLock`) for the whole run.
     ``keypoints`` and ``cameras`` read Human3.6M from VideoPose3D's files (:func:`training_rows`);
     ``rows`` (as :func:`training_rows` gives them) skips the data loading, for tests;
     ``max_iterations`` stops early (a smoke run) after that many iterations (optimiser updates); ``init`` is a
@@ -302,11 +297,169 @@ def train(config: Config, data: str | Path, out: str | Path, *, resume: bool = F
         # a barrier: a timeout that outlasts an image model's validation and a large state.
         dist.init_process_group("nccl" if dev.type == "cuda" else "gloo", timeout=DDP_TIMEOUT)
     rank = dist.get_rank() if world > 1 else 0
+    spec = RunSpec(config, data, Path(out), resume, overwrite, cache_dir, rows, keypoints, cameras, max_iterations,
+                   init, backbone_weights, bandai, stream, world, rank, dev)
     if resume:
-        _require_state(Path(out))  # before the lock creates the folder; checked again under it
+        RunFolder(spec.out).require_state()  # before the lock creates the folder; checked again under it
     with FolderLock(out) if rank == 0 else contextlib.nullcontext():
-        return _train(config, data, Path(out), resume, overwrite, cache_dir, rows, keypoints, cameras,
-                      max_iterations, init, backbone_weights, bandai, stream, world, rank, dev)
+        return _train(spec)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What :func:`train` was asked (see there), with the process's place in the run."""
+
+    config: Config
+    data: str | Path
+    out: Path
+    resume: bool
+    overwrite: bool
+    cache_dir: str | Path | None
+    rows: Rows | None
+    keypoints: str | Path | None
+    cameras: str | Path | None
+    max_iterations: int | None
+    init: str | Path | None
+    backbone_weights: str | Path | None
+    bandai: str | Path | None
+    stream: PoseStream | None
+    world: int  # processes
+    rank: int  # this one's
+    device: torch.device
+
+
+@dataclass
+class Counters:
+    """Where the run is: the next epoch, the best validation so far (mm), optimiser updates done."""
+
+    epoch: int = 0
+    best: float = float("inf")
+    iteration: int = 0
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """The rows a run trains and validates on, and the batch sources beside them."""
+
+    pose_2d: np.ndarray  # (N, 17, 2) float32, normalised (lifter_arrays)
+    pose_3d: np.ndarray  # (N, 17, 3) float32 metres, the lifter's frame
+    frame: np.ndarray  # (N,) each row's frame number (for train.frame_stride)
+    train_idx: np.ndarray  # rows trained on (positions)
+    val_idx: np.ndarray  # rows validated on
+    stream: PoseStream | None  # mixed data: batches drawn from it, the rows only validate
+    image_frames: list  # an image model's [train, validation] ImageFrames, else []
+    val_frames: object | None  # the validation rows' ImageFrames (an image model)
+
+
+def _build(spec: RunSpec, folder: RunFolder) -> tuple[Lifter, torch.optim.Optimizer, Counters, bool]:
+    """The model (initialised, fine-tuned from ``init``, its backbone loaded, or resumed), its
+    optimiser and the counters; and whether the run resumes."""
+    config, tc = spec.config, spec.config.train
+    st = folder.resume_state(config) if spec.resume else None
+    torch.manual_seed(tc.seed)
+    lifter = Lifter(config)
+    if spec.init is not None and not spec.resume:
+        fresh = load_initial_weights(lifter, spec.init)
+        if spec.rank == 0:
+            print(f"initialised from {spec.init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
+    if spec.backbone_weights is not None:
+        if lifter.image_context is None:
+            raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
+        from ..models.backbone import load_official_hrnet
+        load_official_hrnet(lifter.image_context.backbone, spec.backbone_weights)
+    elif config.model.uses_image and config.model.backbone_frozen and spec.init is None and not spec.resume:
+        raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
+                         "or --init): frozen at its random initialisation it would give meaningless features; "
+                         "set model.backbone_frozen = false to train it from scratch")
+    lifter.to(spec.device)  # before the optimiser, whose state (loaded below) then follows the weights there
+    opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
+    counters = Counters()
+    if st is not None:  # every rank loads it (to the CPU, then copied to its device)
+        check_tensors(st["model"], lifter.state_dict(), folder.state_path)
+        try:
+            lifter.load_state_dict(st["model"])
+            opt.load_state_dict(st["optimizer"])
+            counters = Counters(int(st["epoch"]) + 1, float(st["best"]), int(st["iteration"]))
+        except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{folder.state_path}: the training state does not fit the config ({exc})") from exc
+    return lifter, opt, counters, st is not None
+
+
+def _training_data(spec: RunSpec) -> TrainingData:
+    """The rows (read, or the caller's), the mixed stream, the split, checked."""
+    config, tc = spec.config, spec.config.train
+    rows, stream, image_frames = spec.rows, spec.stream, []
+    if rows is None:
+        rows, image_frames = training_rows(config, spec.data, keypoints=spec.keypoints, cameras=spec.cameras,
+                                           cache_dir=spec.cache_dir)
+    if stream is None and tc.data == "mixed":
+        stream = mixed_stream(config, spec.data, spec.bandai, spec.cache_dir)
+    train_idx, val_idx = split_validation(rows, tc.val_frames, tc.seed)
+    _check_training_rows(rows, train_idx, tc, stream is not None)
+    # An image model validates on the crops of the same rows (they follow the train split's).
+    val_frames = image_frames[1].subset(rows.frame[val_idx]) if image_frames else None
+    pose_2d, pose_3d = lifter_arrays(rows, config.model.input_norm)
+    return TrainingData(pose_2d, pose_3d, rows.frame, train_idx, val_idx, stream, image_frames, val_frames)
+
+
+def _epoch_batches(spec: RunSpec, data: TrainingData, epoch: int, rng: np.random.Generator
+                   ) -> tuple[int, Iterator[tuple]]:
+    """This epoch's number of batches and this rank's share of each, as ``train_step``'s
+    inputs, from one of three sources: an image model's crops (data-loader processes), the
+    mixed stream (drawn afresh each batch), or the rows (this epoch's frames, flips and
+    hidden joints drawn from ``rng`` up front, in this order)."""
+    config, tc = spec.config, spec.config.train
+    per_rank = max(1, tc.batch_size // spec.world)
+    phase = rng.integers(tc.frame_stride)
+    order = data.train_idx[data.frame[data.train_idx] % tc.frame_stride == phase]  # this epoch's rows
+    order = rng.permutation(order)
+    n_batches = len(order) // tc.batch_size
+    if data.stream is not None:  # drawn afresh each batch; the rows above only validate
+        order, n_batches = order[:0], tc.samples_per_epoch // tc.batch_size
+    flips = rng.random(len(order)) < 0.5 if tc.flip else np.zeros(len(order), bool)
+    if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
+        from ..data.images import mirrored
+        flips = mirrored(tc.seed, epoch, order)
+    visible = hide_joints(rng, len(order), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
+
+    def crops() -> Iterator[tuple]:
+        for batch in _image_loader(data.image_frames[0], order, tc, spec.rank, per_rank, epoch, spec.device):
+            yield batch["pose_2d"], batch["pose_3d"], None, batch["images"], batch["crop_joints"]
+
+    def streamed() -> Iterator[tuple]:
+        sl = slice(spec.rank * per_rank, (spec.rank + 1) * per_rank)
+        while True:  # every rank draws the whole batch (one stream), then takes its share
+            batch_2d, batch_3d, vis_b = stream_batch(data.stream, config, rng, tc.batch_size)
+            flip_b = rng.random(tc.batch_size) < 0.5 if tc.flip else np.zeros(tc.batch_size, bool)
+            batch_2d, batch_3d = flip_batch(batch_2d[sl], batch_3d[sl], flip_b[sl])
+            vis_b = np.where(flip_b[sl, None], vis_b[sl][:, list(FLIP_PERM)], vis_b[sl])  # hidden joints swap too
+            yield torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), torch.from_numpy(vis_b)
+
+    def from_rows() -> Iterator[tuple]:
+        for b in range(n_batches):
+            sl = slice(b * tc.batch_size + spec.rank * per_rank, b * tc.batch_size + (spec.rank + 1) * per_rank)
+            batch_2d, batch_3d = flip_batch(data.pose_2d[order[sl]], data.pose_3d[order[sl]], flips[sl])
+            vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
+            yield torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), vis
+
+    source = crops if data.image_frames else streamed if data.stream is not None else from_rows
+    return n_batches, source()
+
+
+def _end_epoch(spec: RunSpec, folder: RunFolder, lifter: Lifter, opt: torch.optim.Optimizer, counters: Counters,
+               data: TrainingData, epoch: int, losses: list[float], seconds: float, last_epoch: bool) -> None:
+    """Rank 0: validate (every ``val_every`` epochs and at the end), save the epoch, print it."""
+    tc = spec.config.train
+    if spec.rank != 0:
+        return
+    val = float("nan")
+    if (epoch + 1) % tc.val_every == 0 or last_epoch:
+        val = validate(lifter, data.pose_2d[data.val_idx], data.pose_3d[data.val_idx], tc.val_hypotheses,
+                       tc.val_steps, frames=data.val_frames, workers=tc.workers)
+    row = [epoch + 1, counters.iteration, np.mean(losses) if losses else float("nan"), val,
+           opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]
+    counters.best = folder.end_epoch(lifter, opt, spec.config, row, epoch, counters.best)
+    print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm ({row[5]:.0f} samples/s)", flush=True)
 
 
 def _check_training_rows(rows: Rows, train_idx: np.ndarray, tc, streamed: bool) -> None:
@@ -322,246 +475,51 @@ def _check_training_rows(rows: Rows, train_idx: np.ndarray, tc, streamed: bool) 
                          f"{tc.batch_size}: lower train.batch_size or bring more rows")
 
 
-def _train(config: Config, data, out: Path, resume: bool, overwrite: bool, cache_dir, rows, keypoints, cameras,
-           max_iterations, init, backbone_weights, bandai, stream, world: int, rank: int,
-           dev: torch.device) -> Lifter:
-    tc = config.train
+def _train(spec: RunSpec) -> Lifter:
+    """Build, read the data (after every check on the folder and the model: those fail in
+    seconds), start the folder, then each epoch: its batches through ``train_step``, its end."""
+    tc = spec.config.train
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
-    state_path = out / "state.pt"
-    st = _resume_state(config, out) if resume else None
-    old_run = _old_run(out, overwrite) if not resume and rank == 0 else []
-
-    torch.manual_seed(tc.seed)
-    lifter = Lifter(config)
-    if init is not None and not resume:
-        fresh = load_initial_weights(lifter, init)
-        if rank == 0:
-            print(f"initialised from {init}; new tensors: {', '.join(fresh) or 'none'}", flush=True)
-    if backbone_weights is not None:
-        if lifter.image_context is None:
-            raise ValueError("--backbone-weights is for image models (model.context 'image' or 'both')")
-        from ..models.backbone import load_official_hrnet
-        load_official_hrnet(lifter.image_context.backbone, backbone_weights)
-    elif config.model.uses_image and config.model.backbone_frozen and init is None and not resume:
-        raise ValueError("a frozen backbone needs pretrained weights (--backbone-weights pose_hrnet_w32_256x192.pth, "
-                         "or --init): frozen at its random initialisation it would give meaningless features; "
-                         "set model.backbone_frozen = false to train it from scratch")
-    lifter.to(dev)  # before the optimiser, whose state (loaded below) then follows the weights there
-    opt = torch.optim.Adam([p for p in lifter.parameters() if p.requires_grad], lr=tc.lr)
-    start_epoch, best, iteration = 0, float("inf"), 0
-    if st is not None:  # every rank loads it (to the CPU, then copied to its device)
-        check_tensors(st["model"], lifter.state_dict(), state_path)
-        try:
-            lifter.load_state_dict(st["model"])
-            opt.load_state_dict(st["optimizer"])
-            start_epoch, best, iteration = int(st["epoch"]) + 1, float(st["best"]), int(st["iteration"])
-        except (RuntimeError, ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{state_path}: the training state does not fit the config ({exc})") from exc
-
-    # The data comes after every check on the run folder and the model: those fail in seconds.
-    image_frames = []
-    if rows is None:
-        rows, image_frames = training_rows(config, data, keypoints=keypoints, cameras=cameras, cache_dir=cache_dir)
-    if stream is None and tc.data == "mixed":
-        stream = mixed_stream(config, data, bandai, cache_dir)
-    train_idx, val_idx = split_validation(rows, tc.val_frames, tc.seed)
-    _check_training_rows(rows, train_idx, tc, stream is not None)
-    # An image model validates on the crops of the same rows (they follow the train split's).
-    val_frames = image_frames[1].subset(rows.frame[val_idx]) if image_frames else None
-    pose_2d, pose_3d = lifter_arrays(rows, config.model.input_norm)
-    frame = rows.frame
-
-    if rank == 0:
-        for name in old_run:  # overwrite: deleted only now, once the new run has its data and model
-            (out / name).unlink(missing_ok=True)
-        write_atomic(out / "config.json", json.dumps(config.to_dict(), indent=2))
-        if st is not None:
-            _truncate_log(out / "log.csv", start_epoch)
-        else:
-            write_atomic(out / "log.csv", _csv_line(LOG_FIELDS))
-    if world > 1:
-        model = DistributedDataParallel(lifter, device_ids=[dev.index] if dev.type == "cuda" else None)
+    folder = RunFolder(spec.out)
+    old_run = folder.old_run(spec.overwrite) if not spec.resume and spec.rank == 0 else []
+    lifter, opt, counters, resumed = _build(spec, folder)
+    data = _training_data(spec)
+    if spec.rank == 0:  # overwrite: the old run deleted only now, once the new one has its data and model
+        folder.begin(spec.config, counters.epoch if resumed else None, old_run)
+    if spec.world > 1:
+        model = DistributedDataParallel(lifter, device_ids=[spec.device.index] if spec.device.type == "cuda" else None)
     else:
         model = lifter
-    per_rank = max(1, tc.batch_size // world)
-
-    for epoch in range(start_epoch, tc.epochs):
+    stop = spec.max_iterations
+    for epoch in range(counters.epoch, tc.epochs):
         rng = np.random.default_rng([tc.seed, epoch])
-        phase = rng.integers(tc.frame_stride)
-        order = train_idx[frame[train_idx] % tc.frame_stride == phase]  # this epoch's rows, in its order
-        order = rng.permutation(order)
-        n_batches = len(order) // tc.batch_size
-        if stream is not None:  # drawn afresh each batch; the rows above only validate
-            order, n_batches = order[:0], tc.samples_per_epoch // tc.batch_size
-        flips = rng.random(len(order)) < 0.5 if tc.flip else np.zeros(len(order), bool)
-        if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
-            from ..data.images import mirrored
-            flips = mirrored(tc.seed, epoch, order)
-        visible = hide_joints(rng, len(order), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
-        gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, rank))
+        n_batches, batches = _epoch_batches(spec, data, epoch, rng)
+        gen = torch.Generator().manual_seed(epoch_seed(tc, epoch, spec.rank))
         lifter.train()
         t0, losses = time.time(), []
-        loader = _image_loader(image_frames[0], order, tc, rank, per_rank, epoch, dev) if image_frames else None
-        batches = iter(loader) if loader is not None else None
-        bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=rank != 0, leave=False)
+        bar = tqdm(range(n_batches), desc=f"epoch {epoch + 1}/{tc.epochs}", disable=spec.rank != 0, leave=False)
         for b in bar:
             for group in opt.param_groups:
-                group["lr"] = learning_rate(tc, epoch, iteration)
-            if batches is not None:
-                batch = next(batches)
-                inputs = (batch["pose_2d"], batch["pose_3d"], None, batch["images"], batch["crop_joints"])
-            elif stream is not None:  # every rank draws the whole batch (one stream), then takes its share
-                batch_2d, batch_3d, vis_b = stream_batch(stream, config, rng, tc.batch_size)
-                flip_b = rng.random(tc.batch_size) < 0.5 if tc.flip else np.zeros(tc.batch_size, bool)
-                sl = slice(rank * per_rank, (rank + 1) * per_rank)
-                batch_2d, batch_3d = flip_batch(batch_2d[sl], batch_3d[sl], flip_b[sl])
-                vis_b = vis_b[sl]
-                vis_b = np.where(flip_b[sl, None], vis_b[:, list(FLIP_PERM)], vis_b)  # hidden joints swap sides too
-                inputs = (torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), torch.from_numpy(vis_b))
-            else:
-                sl = slice(b * tc.batch_size + rank * per_rank, b * tc.batch_size + (rank + 1) * per_rank)
-                batch_2d, batch_3d = flip_batch(pose_2d[order[sl]], pose_3d[order[sl]], flips[sl])
-                vis = torch.from_numpy(visible[sl]) if tc.hide_max_joints else None
-                inputs = (torch.from_numpy(batch_2d), torch.from_numpy(batch_3d), vis)
-            loss = train_step(model, opt, inputs, gen, dev)
-            iteration += 1
+                group["lr"] = learning_rate(tc, epoch, counters.iteration)
+            loss = train_step(model, opt, next(batches), gen, spec.device)
+            counters.iteration += 1
             losses.append(loss.item())
             if not np.isfinite(losses[-1]):  # every later step would be NaN too: stop before writing this epoch
-                raise ValueError(f"the loss became {losses[-1]} at epoch {epoch + 1}, iteration {iteration}: "
+                raise ValueError(f"the loss became {losses[-1]} at epoch {epoch + 1}, iteration {counters.iteration}: "
                                  "training diverged (lower train.lr) or its inputs hold NaN; the files of the "
                                  "last finished epoch are kept")
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.4f}",
                             samples_s=f"{(b + 1) * tc.batch_size / (time.time() - t0):.0f}")
-            if max_iterations is not None and iteration >= max_iterations:
+            if stop is not None and counters.iteration >= stop:
                 break
-        seconds = time.time() - t0
-        val = float("nan")
-        last_epoch = epoch == tc.epochs - 1 or (max_iterations is not None and iteration >= max_iterations)
-        if rank == 0 and ((epoch + 1) % tc.val_every == 0 or last_epoch):
-            val = validate(lifter, pose_2d[val_idx], pose_3d[val_idx], tc.val_hypotheses, tc.val_steps,
-                           frames=val_frames, workers=tc.workers)
-        if rank == 0:
-            row = [epoch + 1, iteration, np.mean(losses) if losses else float("nan"), val,
-                   opt.param_groups[0]["lr"], len(losses) * tc.batch_size / max(seconds, 1e-9), seconds]
-            meta = {"epoch": epoch + 1, "iteration": iteration, "val_mpjpe_mm": val}
-            save_weights(lifter, out / "last.safetensors", meta)
-            if val < best:
-                best = val
-                save_weights(lifter, out / "best.safetensors", meta)
-            _append_log(out / "log.csv", [f"{v:.6g}" if isinstance(v, float) else v for v in row])
-            # The state comes last: it commits the epoch. A kill before it redoes this epoch on
-            # resume, which drops the log rows past the saved state, so that the log holds every
-            # epoch once (each file itself is replaced whole, never torn).
-            save_training_state(state_path, {"model": lifter.state_dict(), "optimizer": opt.state_dict(),
-                                             "epoch": epoch, "best": best, "iteration": iteration,
-                                             "config": config.to_dict()})
-            print(f"epoch {epoch + 1}: loss {row[2]:.5f} val MPJPE {val:.1f} mm "
-                  f"({row[5]:.0f} samples/s)", flush=True)
-        if world > 1:
+        last_epoch = epoch == tc.epochs - 1 or (stop is not None and counters.iteration >= stop)
+        _end_epoch(spec, folder, lifter, opt, counters, data, epoch, losses, time.time() - t0, last_epoch)
+        if spec.world > 1:
             dist.barrier()  # the others wait here, not inside the next epoch's first all-reduce
         if last_epoch:
             break
-    if world > 1:
+    if spec.world > 1:
         dist.barrier()
         dist.destroy_process_group()
     return lifter
-
-
-def _csv_line(values) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(values)
-    return buf.getvalue()
-
-
-def _append_log(path: Path, values) -> None:
-    """Add one row to the log. The file is rewritten whole and renamed into place
-    (:func:`write_atomic`) rather than appended to: a kill or a full disk then leaves the
-    previous log, never a torn last line, and at one row an epoch the rewrite costs nothing."""
-    text = path.read_text() if path.is_file() else _csv_line(LOG_FIELDS)
-    write_atomic(path, text + _csv_line(values))
-
-
-def _truncate_log(path: Path, epochs_kept: int) -> None:
-    """Keep the header and the rows of the first ``epochs_kept`` epochs (a header alone if
-    the log is missing)."""
-    if not path.is_file():
-        write_atomic(path, _csv_line(LOG_FIELDS))
-        return
-    lines = path.read_text().splitlines()
-    kept = [_csv_line(LOG_FIELDS).rstrip("\n")]
-    for n, line in enumerate(lines[1:], start=2):
-        try:
-            epoch = int(line.split(",")[0]) if line else None
-        except ValueError:
-            raise ValueError(f"{path}: line {n} is not a row of the training log: {line[:60]!r}") from None
-        if epoch is not None and epoch <= epochs_kept:
-            kept.append(line)
-    write_atomic(path, "\n".join(kept) + "\n")
-
-
-def _require_state(out: Path) -> Path:
-    state_path = out / "state.pt"
-    if not state_path.is_file():
-        raise FileNotFoundError(f"cannot resume: {state_path} is missing (no training state in {out}); "
-                                "start a new run without --resume")
-    return state_path
-
-
-def _resume_state(config: Config, out: Path) -> dict:
-    """The run's state.pt, checked: it exists, reads, has what a resume needs, and was
-    written for ``config`` (up to RESUMABLE_CHANGES)."""
-    state_path = _require_state(out)
-    st = load_training_state(state_path)
-    lacking = [k for k in ("model", "optimizer", "epoch", "best", "iteration") if k not in st]
-    if lacking:
-        raise ValueError(f"{state_path}: not a training state (no {', '.join(lacking)})")
-    if "config" in st:
-        saved, source = st["config"], state_path
-    elif (out / "config.json").is_file():  # a state written before states held their config
-        source = out / "config.json"
-        try:
-            saved = json.loads(source.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{source}: not valid JSON ({exc})") from exc
-    else:
-        return st  # the tensor shapes are still checked
-    try:
-        theirs = Config.from_dict(saved).to_dict()  # defaults filled in, lists as tuples
-    except ValueError as exc:
-        raise ValueError(f"{source}: the run's config is not valid: {exc}") from exc
-    if source == state_path and (out / "config.json").is_file():
-        # A state.pt copied in from another run would resume that run over this folder's log and best weights.
-        try:
-            folder = Config.from_dict(json.loads((out / "config.json").read_text())).to_dict()
-        except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
-            raise ValueError(f"{out / 'config.json'}: not this run's config ({exc})") from exc
-        mixed = _config_differences(folder, theirs)
-        if mixed:
-            raise ValueError(f"{state_path} was written by another run than {out / 'config.json'} describes "
-                             f"(config.json vs state.pt: {'; '.join(mixed)}); put it back in its own run folder")
-    differ = _config_differences(theirs, config.to_dict())
-    if differ:
-        raise ValueError(f"{out}: this run was trained with another config (run's vs given: {'; '.join(differ)}); "
-                         "resume it with its own config, or start a new run (--overwrite replaces this one)")
-    return st
-
-
-def _config_differences(theirs: dict, ours: dict) -> list[str]:
-    """'section.key run's-value vs given-value' for the settings a resumed run may not change."""
-    differ = []
-    for section in ("model", "train", "synthesis"):
-        a, b = theirs.get(section, {}), ours.get(section, {})
-        for key in sorted(set(a) | set(b)):
-            if f"{section}.{key}" not in RESUMABLE_CHANGES and a.get(key) != b.get(key):
-                differ.append(f"{section}.{key} {a.get(key)!r} vs {b.get(key)!r}")
-    return differ
-
-
-def _old_run(out: Path, overwrite: bool) -> list[str]:
-    """A new run: the files of the run already in ``out``, to delete (an error unless ``overwrite``)."""
-    found = [name for name in RUN_FILES if (out / name).exists()]
-    if found and not overwrite:
-        raise FileExistsError(f"{out} already holds a training run ({', '.join(found)}): continue it with --resume, "
-                              "or replace it with --overwrite")
-    return found

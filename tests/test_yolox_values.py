@@ -1,0 +1,152 @@
+"""yolox: the box decode, NMS and tiles against values worked out by hand (issue #29, item 2).
+
+The ONNX session is replaced by a stand-in that returns a tiny synthetic output tensor, so no
+model runs: what is tested is the decode around it.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from snappose3d.inference import onnx, yolox
+
+# Anchors: 52 x 52 cells at stride 8, then 26 x 26 at 16, 13 x 13 at 32 (416 / stride),
+# 2704 + 676 + 169 = 3549 rows, each grid row-major (index = y * n + x).
+ROWS = 52 * 52 + 26 * 26 + 13 * 13
+
+
+class FakeSession:
+    def __init__(self, out):
+        self.out, self.inputs = out, []
+
+    def run(self, names, feed):
+        self.inputs.append(feed["images"])
+        return [self.out[None]]
+
+
+def _boxes(monkeypatch, out, **kw):
+    session = FakeSession(out)
+    monkeypatch.setattr(onnx, "cpu_session", lambda path, threads=0: session)
+    return yolox.PersonBoxes(**kw), session
+
+
+def _output():
+    out = np.zeros((ROWS, 85), np.float32)
+    # Row 107 = stride 8, cell x = 3, y = 2 (2 * 52 + 3): offsets (0.5, 0.25), log sizes
+    # (ln 2, ln 4); objectness 0.9 x person 0.8 = 0.72.
+    out[107, :6] = [0.5, 0.25, math.log(2), math.log(4), 0.9, 0.8]
+    # Row 2809 = stride 16 (from 2704), cell x = 1, y = 4 (4 * 26 + 1 = 105): offsets 0, sizes
+    # (ln 1, ln 0.5); 0.5 x 0.7 = 0.35.
+    out[2809, :6] = [0, 0, 0, math.log(0.5), 0.5, 0.7]
+    # Row 3463 = stride 32 (from 3380), cell x = 5, y = 6 (6 * 13 + 5 = 83): offsets (0.5, 0.5),
+    # sizes 1; 0.6 x 0.51 = 0.306 >= MIN_SCORE 0.3: kept.
+    out[3463, :6] = [0.5, 0.5, 0, 0, 0.6, 0.51]
+    # Row 3381 (stride 32, cell 1, 0): offsets 0, sizes 1; 0.6 x 0.5 = 0.3 exactly: kept (>=).
+    out[3381, :6] = [0, 0, 0, 0, 0.6, 0.5]
+    # Row 3380 (stride 32, cell 0, 0): 0.5 x 0.59 = 0.295 < 0.3: dropped.
+    out[3380, :6] = [0, 0, 0, 0, 0.5, 0.59]
+    # Row 0: a confident object of class 1, not a person: 0.9 x 0.1 = 0.09, dropped.
+    out[0, :7] = [0, 0, 0, 0, 0.9, 0.1, 0.9]
+    return out
+
+
+def test_box_decode_by_hand(monkeypatch):
+    det, session = _boxes(monkeypatch, _output())
+    image = np.zeros((104, 208, 3), np.uint8)  # scale min(416 / 104, 416 / 208) = 2
+    image[..., 0] = 255  # red
+    boxes = det(image)
+    # Row 107: centre ((0.5 + 3) * 8, (0.25 + 2) * 8) = (28, 18), half sizes (2 * 8 / 2, 4 * 8 / 2)
+    # = (8, 16): (20, 2, 36, 34) input px, / 2 = (10, 1, 18, 17).
+    # Row 2809: centre (1 * 16, 4 * 16) = (16, 64), half (1 * 16 / 2, 0.5 * 16 / 2) = (8, 4):
+    # (8, 60, 24, 68), / 2 = (4, 30, 12, 34).
+    # Row 3463: centre (5.5 * 32, 6.5 * 32) = (176, 208), half 16: (160, 192, 192, 224), / 2 =
+    # (80, 96, 96, 112). Row 3381: centre (32, 0), half 16: (16, -16, 48, 16), / 2 = (8, -8, 24, 8).
+    # Best score first.
+    np.testing.assert_allclose(boxes, [[10, 1, 18, 17, 0.72], [4, 30, 12, 34, 0.35], [80, 96, 96, 112, 0.306],
+                                       [8, -8, 24, 8, 0.3]], rtol=0, atol=1e-5)
+    # The input: (1, 3, 416, 416) float32, BGR (YOLOX's training order), the 208 x 416 resized
+    # picture at the top left, grey 114 below it.
+    (x,) = session.inputs
+    assert x.shape == (1, 3, 416, 416) and x.dtype == np.float32
+    assert (x[0, 2, :208] == 255).all() and (x[0, 0, :208] == 0).all() and (x[0, 1, :208] == 0).all()
+    assert (x[0, :, 208:] == 114).all()
+    # A higher min_score keeps only the first box.
+    det, _ = _boxes(monkeypatch, _output(), min_score=0.5)
+    np.testing.assert_allclose(det(image), [[10, 1, 18, 17, 0.72]], atol=1e-5)
+
+
+def test_decode_of_a_wide_image_scales_by_the_width(monkeypatch):
+    # 832 x 104 (w x h): scale min(416 / 104, 416 / 832) = 0.5, so boxes are doubled.
+    out = np.zeros((ROWS, 85), np.float32)
+    out[107, :6] = [0.5, 0.25, math.log(2), math.log(4), 0.9, 0.8]
+    det, session = _boxes(monkeypatch, out)
+    np.testing.assert_allclose(det(np.zeros((104, 832, 3), np.uint8)), [[40, 4, 72, 68, 0.72]], atol=1e-4)
+    assert (session.inputs[0][0, :, 52:] == 114).all()  # 104 * 0.5 = 52 rows of picture
+
+
+def test_nms_by_hand(monkeypatch):
+    det, _ = _boxes(monkeypatch, np.zeros((ROWS, 85), np.float32))
+    a = [0, 0, 10, 10, 0.9]
+    b = [1, 0, 11, 10, 0.8]  # IoU with a: 9 x 10 = 90 / (100 + 100 - 90) = 0.818 > 0.45: dropped
+    c = [5, 0, 15, 10, 0.7]  # with a: 50 / 150 = 0.333 <= 0.45: kept; with b: 60 / 140 = 0.43
+    d = [0, 20, 10, 30, 0.95]  # apart: kept, and first
+    out = det._nms(np.array([c, b, a, d], float))
+    np.testing.assert_allclose(out, [d, a, c])
+    assert det._nms(np.zeros((0, 5))).shape == (0, 5)
+
+
+def test_tiles_by_hand():
+    assert yolox.tiles(800, 600) == []  # 800 <= 640 * 1.25
+    assert yolox.tiles(600, 800) == []
+    # 801 x 600: side 640, step 640 * 0.75 = 480; x: ceil((801 - 640) / 480) + 1 = 2 tiles at
+    # 0 and 161; y: 600 <= 640, one row at 0, cut to the frame's height.
+    assert yolox.tiles(801, 600) == [(0, 0, 640, 600), (161, 0, 801, 600)]
+    # 1920 x 1080: x: ceil(1280 / 480) + 1 = 4 at round(i * 1280 / 3) = 0, 427, 853, 1280;
+    # y: ceil(440 / 480) + 1 = 2 at 0 and 440.
+    want = [(x, y, x + 640, y + 640) for y in (0, 440) for x in (0, 427, 853, 1280)]
+    assert yolox.tiles(1920, 1080) == want
+    # 8000 x 6000: side ceil(8000 / 3) = 2667, step 2000.25; x: ceil(5333 / 2000.25) + 1 = 4 at
+    # 0, round(1777.67) = 1778, round(3555.33) = 3555, 5333; y: ceil(3333 / 2000.25) + 1 = 3 at
+    # 0, round(1666.5) = 1666 (to even), 3333: 12 tiles.
+    t = yolox.tiles(8000, 6000)
+    assert len(t) == 12
+    assert [x for x, _, _, _ in t[:4]] == [0, 1778, 3555, 5333]
+    assert [y for _, y, _, _ in t[::4]] == [0, 1666, 3333]
+    assert all(x1 - x0 == 2667 and y1 - y0 == 2667 for x0, y0, x1, y1 in t)
+
+
+class CannedBoxes(yolox.PersonBoxes):
+    """Boxes by the shape of the picture asked about, instead of a model."""
+
+    def __init__(self, canned):
+        self.min_score, self.canned, self.asked = yolox.MIN_SCORE, canned, []
+
+    def __call__(self, image_rgb):
+        self.asked.append(image_rgb.shape[:2])
+        return np.array(self.canned.get(image_rgb.shape[:2], np.zeros((0, 5))), float).reshape(-1, 5)
+
+
+def test_tiled_keeps_small_whole_people_of_the_tiles():
+    # 801 x 600 frame: tiles (0, 0)-(640, 600) and (161, 0)-(801, 600), both 600 x 640 (h x w).
+    # The frame's pass finds one person; each tile returns the same boxes in its own pixels:
+    # p (inside, 100 tall <= 0.5 x 600), q (touching the tile's right edge at x >= 640 - 6.4),
+    # r (too tall: 400 > 300), s (at the left edge x <= 0 + 6.4; tile 0 is at the frame's edge,
+    # so s is kept there, but cut in tile 1, whose left edge is inner).
+    frame = [[300, 100, 500, 500, 0.9]]
+    tile = [[100, 100, 150, 200, 0.8], [600, 100, 636, 200, 0.7], [200, 100, 300, 500, 0.6], [2, 300, 40, 400, 0.5]]
+    det = CannedBoxes({(600, 801): frame, (600, 640): tile})
+    out = det.tiled(np.zeros((600, 801, 3), np.uint8))
+    assert det.asked == [(600, 801), (600, 640), (600, 640)]
+    # tile 0 keeps p, s (q touches x1 = 640 < 801: an inner edge; r too tall); tile 1 keeps p
+    # moved by 161: (261, 100, 311, 200), and q at (761, 100, 797, 200) (its right edge 801 is
+    # the frame's); s cut. Best first (p and its copy tie at 0.8: compared in x order).
+    out = out[np.lexsort((out[:, 0], -out[:, 4]))]
+    want = [[300, 100, 500, 500, 0.9], [100, 100, 150, 200, 0.8], [261, 100, 311, 200, 0.8],
+            [761, 100, 797, 200, 0.7], [2, 300, 40, 400, 0.5]]
+    np.testing.assert_allclose(out, want)
+
+
+def test_missing_model_file(monkeypatch, tmp_path):
+    monkeypatch.setattr(yolox, "MODEL", tmp_path / "none.onnx")
+    with pytest.raises(FileNotFoundError, match="the person detector's model is missing"):
+        yolox.PersonBoxes()
