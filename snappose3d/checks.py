@@ -132,6 +132,16 @@ def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:
                              f"{MAX_FOV_DEG:g}); focal lengths are in pixels, for this image's size")
 
 
+def principal_point_in_image(c: ArrayLike, image_size: tuple[float, float]) -> None:
+    """Refuse a principal point (px) outside the image: the intrinsics are of another image
+    (a crop, another resolution) or in another convention (cx, cy given as offsets)."""
+    cx, cy = np.asarray(c, dtype=np.float64).ravel()[:2]
+    w, h = image_size
+    if not (0 <= cx <= w and 0 <= cy <= h):
+        raise InputError(f"the principal point ({cx:g}, {cy:g}) px lies outside the {w:g} x {h:g} px image: are "
+                         "the intrinsics of another image size, or cx, cy offsets from the centre?")
+
+
 def image_sizes(wh: ArrayLike, frames: int, name: str = "image_size") -> np.ndarray:
     """(w, h) or (N, 2) image sizes in pixels -> (N, 2) float64, every one finite and positive."""
     a = pairs(name, wh, frames, "(width, height) px")

@@ -175,7 +175,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
              hidden_baseline: Path | None, cache_dir: Path | None, device: str) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from . import provenance
-    from .evaluation.runner import evaluate as run, load_rows, markdown, write
+    from .evaluation.runner import check_hidden, evaluate as run, load_rows, markdown, write
     from .files import FolderLock
     from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
     from .models.checkpoint import load_lifter
@@ -197,6 +197,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
             lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS).to(dev)
             twin_lifter = load_lifter(twin).to(dev) if twin is not None else None
             baseline = load_lifter(hidden_baseline).to(dev) if hidden_baseline is not None else None
+            check_hidden(lifter.config, hidden)  # before minutes of reading data
             rows, report, frames = load_rows(dataset, data, stride, cache_dir, split, layout, keypoints=keypoints,
                                              cameras=cameras)
             res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,

@@ -331,3 +331,25 @@ def test_fuzz_load(tmp_path, data, suffix):
     path.write_bytes(data)
     with pytest.raises(ValueError, match=str(path)):
         SnapPose3D.load(path)
+
+
+def test_a_keypoint_files_own_layout_and_the_layout_given_must_agree(tmp_path):
+    from snappose3d.inference.detect import KeypointFile
+
+    path = tmp_path / "kp.npz"
+    np.savez(path, keypoints=np.zeros((2, 17, 3)), layout="h36m")
+    assert KeypointFile(path).by_index.keys() == KeypointFile(path, "h36m").by_index.keys() == {0, 1}
+    with pytest.raises(InputError, match=r"says its keypoints are in layout 'h36m', but layout 'coco' was given"):
+        KeypointFile(path, "coco")  # both 17 joints: only the file's word tells them apart
+
+
+@pytest.mark.parametrize("c, refused", [((0.0, 0.0), False), ((640.0, 480.0), False), ((320.0, 240.0), False),
+                                        ((-0.5, 240.0), True), ((320.0, 480.5), True), ((-50000.0, 240.0), True)])
+def test_a_principal_point_outside_the_image_is_refused(c, refused):
+    from snappose3d.checks import principal_point_in_image
+
+    if not refused:  # the image's corners and its centre are principal points a camera may have
+        principal_point_in_image(c, (640, 480))
+        return
+    with pytest.raises(InputError, match=r"lies outside the 640 x 480 px image"):
+        principal_point_in_image(c, (640, 480))

@@ -117,6 +117,18 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
     return rows, report, frames
 
 
+def check_hidden(config, hidden: tuple[int, ...]) -> None:
+    """Refuse ``--hidden-joints`` counts the model cannot lift (before any data is read)."""
+    if not hidden:
+        return
+    if not config.model.visibility:
+        raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
+    most = max(hidden)
+    if most > config.train.hide_max_joints:
+        raise ValueError(f"--hidden-joints {most}: this model was trained with at most {config.train.hide_max_joints} "
+                         "joints hidden, and lifting refuses more")
+
+
 def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
              out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None,
@@ -127,12 +139,10 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
     for pose-only models, and the twin is pose-only."""
     checks.poses_in_metres("the dataset's 3D poses", rows.pose_3d)
-    cfg = lifter.config
-    most = max(hidden, default=0)
-    if hidden and cfg.model.visibility and most > cfg.train.hide_max_joints:
-        raise ValueError(f"--hidden-joints {most}: this model was trained with at most {cfg.train.hide_max_joints} "
-                         "joints hidden, and lifting refuses more")
+    check_hidden(lifter.config, hidden)
     visible = rows.visible
+    if hidden and visible is not None:
+        raise ValueError("--hidden-joints draws its own hidden joints: use a dataset without a visibility mask")
     x, rot = rows_inputs(rows, lifter.config.model.input_norm)  # rot: the lifter's frame -> the camera's
     gt = rows.pose_3d.astype(np.float64) * 1000
     metrics = METRICS[dataset]
@@ -179,10 +189,6 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
         results["sweep_steps"] = sweep_steps(lifter, x[sub], gt_model[sub], hypotheses=hypotheses, seed=seed,
                                              visible=vis_sub)
     if hidden:
-        if not lifter.config.model.visibility:
-            raise ValueError("--hidden-joints needs a model trained with a visibility mask (model.visibility)")
-        if visible is not None:
-            raise ValueError("--hidden-joints draws its own hidden joints: use a dataset without a visibility mask")
         results["sweep_hidden"] = sweep_hidden(lifter, rows, gt, (0, *hidden), hypotheses, steps, seed, hyps,
                                                hidden_baseline)
     if out is not None:

@@ -177,6 +177,7 @@ class SnapPose3D:
         w, h = checks.image_sizes(image_size, 1)[0]
         if f is not None:
             checks.focal_for_image(f, (w, h))
+            checks.principal_point_in_image(c, (w, h))
         checks.keypoints(k2d, np.broadcast_to([w, h], (len(k2d), 2)), vis)
         hidden_count = (~vis).sum(1)
         if hidden_count.max(initial=0) > self.max_hidden_joints:

@@ -431,7 +431,11 @@ class KeypointFile:
             scores = kp[..., 2]
         else:
             scores = np.ones(kp.shape[:3])
-        lay = self._layout(kp.shape[2], layout or (str(data["layout"]) if "layout" in data else None), path)
+        stored = str(data["layout"]) if "layout" in data else None
+        if layout is not None and stored is not None and layout != stored:
+            raise InputError(f"{path}: the file says its keypoints are in layout {stored!r}, but layout "
+                             f"{layout!r} was given; which is right?")
+        lay = self._layout(kp.shape[2], layout or stored, path)
         names = [Path(str(n)).stem for n in data["names"]] if "names" in data else None
         if names is not None and len(names) != len(kp):
             raise InputError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")

@@ -83,6 +83,7 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
                              aggregation=sampling.aggregation, seed=sampling.seed, intrinsics=intrinsics)
     if intrinsics is not None:  # the camera's fault, not a person's: the run stops here
         checks.focal_for_image(intrinsics[0], image_size)
+        checks.principal_point_in_image(intrinsics[1], image_size)
     records, liftable = [], []
     for p in people:
         visible = (p.scores >= min_visibility) & (p.scores > 0)
