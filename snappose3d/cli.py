@@ -307,9 +307,11 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 
 
 @main.command()
-@click.argument("source", type=click.Path(path_type=Path))
+@click.argument("sources", nargs=-1, required=True, metavar="SOURCE...")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for <name>.json and the pictures (<name>.png per image, <name>.mp4 for a video).")
+@click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Several inputs: worker processes (0: one a core); a rerun skips the inputs already done.")
 @click.option("--keypoints", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="2D keypoints to use instead of the detector: COCO-style .json or .npz (see the README).")
 @click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
@@ -334,11 +336,12 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
                    "(--smooth: the whole video; --smooth online: causal, frame by frame).")
 @click.option("--export", "export", default="", metavar="bvh,trc,csv",
               help="Also write each person's motion as BVH (Blender), TRC (OpenSim) and/or CSV.")
-def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None, checkpoint: Path | None,
-            hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int, batch_frames: int,
-            min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None, smooth: str | None,
-            export: str) -> None:
-    """3D poses of the people in SOURCE: an image, a folder of images or a video."""
+def predict(sources: tuple[str, ...], out: Path, workers: int, keypoints: Path | None, layout: str | None,
+            checkpoint: Path | None, hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int,
+            batch_frames: int, min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None,
+            smooth: str | None, export: str) -> None:
+    """3D poses of the people in SOURCE: an image, a folder of images or a video; or many inputs
+    (several SOURCEs, a folder of videos, a glob pattern, a .txt list of paths) on every core."""
     from .files import FolderLock
     from .inference.api import SnapPose3D
     from .inference.detect import BlazePoseDetector, KeypointFile
@@ -349,6 +352,15 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
         raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
     camera, calibrated = _intrinsics(intrinsics) if intrinsics is not None else (None, None)
     formats = tuple(v for v in export.replace(" ", "").lower().split(",") if v)
+    if _many(sources):
+        if keypoints is not None:
+            raise click.UsageError("--keypoints is one input's keypoints: give one SOURCE with it")
+        _predict_many(sources, out, workers, checkpoint, max_people, calibrated,
+                      dict(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation,
+                           batch_frames=batch_frames, pictures=pictures, min_visibility=min_visibility,
+                           intrinsics=camera, smooth=smooth, export=formats, viewer=viewer))
+        return
+    source = Path(sources[0])
     try:
         media = Media(source)
         # The first frame, from a reader of its own (the run's keeps its own record of what it reads).
@@ -383,6 +395,45 @@ def predict(source: Path, out: Path, keypoints: Path | None, layout: str | None,
         for name, why in summary.skipped:
             click.echo(f"skipped {name}: {why}", err=True)
         raise click.ClickException(f"{len(summary.skipped)} input file(s) could not be read")
+
+
+def _many(sources: tuple[str, ...]) -> bool:
+    """Whether SOURCE... is a batch: several, a list file, a glob pattern, or a folder holding videos."""
+    import glob
+
+    from .inference.batch import LIST_SUFFIXES, VIDEO_SUFFIXES
+
+    if len(sources) != 1:
+        return True
+    path = Path(sources[0])
+    if path.is_dir():
+        return any(p.suffix.lower() in VIDEO_SUFFIXES for p in path.iterdir() if p.is_file())
+    return path.suffix.lower() in LIST_SUFFIXES or (not path.exists() and glob.has_magic(sources[0]))
+
+
+def _predict_many(sources: tuple[str, ...], out: Path, workers: int, checkpoint: Path | None, max_people: int,
+                  calibrated: tuple[float, float] | None, settings: dict) -> None:
+    import functools
+
+    from .inference import batch
+    from .inference.api import SnapPose3D
+    from .inference.predict import options
+
+    try:
+        inputs = batch.expand(sources)
+        opts = options(**settings)
+        input_norm = SnapPose3D.load(checkpoint).input_norm  # the same model the workers load, read once here
+        summary = batch.run(inputs, out, opts, functools.partial(batch.default_runtime, checkpoint, max_people),
+                            input_norm, workers, calibrated=calibrated)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    click.echo(f"{len(inputs)} input(s): {len(summary.done)} done ({summary.frames} frame(s), {summary.people} people), "
+               f"{len(summary.skipped)} skipped (complete, made with the same options), {len(summary.failed)} failed")
+    for path, why in summary.failed:
+        click.echo(f"failed {path}: {why}", err=True)
+    if summary.failed:
+        raise click.ClickException(f"{len(summary.failed)} input(s) failed (listed above); a rerun retries them "
+                                   "and skips the others")
 
 
 def _intrinsics(value: str) -> tuple[tuple[tuple[float, float], tuple[float, float]], tuple[float, float] | None]:

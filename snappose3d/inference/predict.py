@@ -147,20 +147,30 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     motion files; ``viewer`` writes ``<name>.html``. Every file lands whole (through a temporary
     name, or ``<name>.json.partial`` for a video's JSON while it streams) and ``out`` is locked
     for the run (:class:`snappose3d.files.FolderLock`)."""
-    # Options are checked here, once: lift_people takes an InputError from lift as the person's fault.
+    opts = options(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation, batch_frames=batch_frames,
+                   pictures=pictures, progress=progress, min_visibility=min_visibility, intrinsics=intrinsics,
+                   smooth=smooth, export=export, viewer=viewer)
+    if smooth is not None and media.kind != "video":
+        raise InputError("smoothing follows people over time: it needs a video")
+    out = Path(out)
+    with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
+        return predict_locked(media, out, model, detector, opts)
+
+
+def options(*, hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS, seed: int = 0,
+            aggregation: str = "median", batch_frames: int = DEFAULT_BATCH_FRAMES, pictures: bool = True,
+            progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
+            smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True) -> Options:
+    """:func:`predict`'s options, checked once (lift_people takes an InputError from lift as
+    the person's fault, so the options must be right before it)."""
     sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
     if smooth is not None and smooth not in SMOOTHING:
         raise InputError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
-    if smooth is not None and media.kind != "video":
-        raise InputError("smoothing follows people over time: it needs a video")
     unknown = sorted(set(export) - set(EXPORTS))
     if unknown:
         raise InputError(f"unknown export format {', '.join(unknown)}; known: {', '.join(EXPORTS)}")
-    opts = Options(sampling, checks.count("batch_frames", batch_frames), min_visibility, smooth, tuple(export),
+    return Options(sampling, checks.count("batch_frames", batch_frames), min_visibility, smooth, tuple(export),
                    pictures, viewer, progress)
-    out = Path(out)
-    with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
-        return _predict(media, out, model, detector, opts)
 
 
 @dataclass(frozen=True)
@@ -178,21 +188,28 @@ class Options:
 
     def header(self, media: Media, model: SnapPose3D) -> dict:
         """The document's fields before its frames."""
-        s, intrinsics = self.sampling, self.sampling.intrinsics
-        return {"format": FORMAT, "source": str(media.path), "kind": "video" if media.kind == "video" else "image",
-                "fps": media.fps, "joint_names": list(JOINT_NAMES), "units": UNITS, "hypotheses": s.hypotheses,
-                "steps": s.steps, "seed": s.seed, "aggregation": s.aggregation,
-                "visibility_threshold": self.min_visibility, "input_norm": model.input_norm, "smoothing": self.smooth,
-                "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
-                                                                    map(float, [*intrinsics[0], *intrinsics[1]]))),
-                # Without intrinsics the roots (and models whose input needs them) assume this field of
-                # view (degrees, along the longer side).
-                "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
+        return options_header(self, media.path, "video" if media.kind == "video" else "image", model.input_norm,
+                              media.fps)
 
 
-def _predict(media: Media, out: Path, model: SnapPose3D, detector: Detector, opts: Options) -> Summary:
-    """The stages: detection and lifting of each batch of frames, causal smoothing (online),
-    the outputs of each frame; after the last frame, offline smoothing and each output's end."""
+def options_header(opts: Options, source: Path, kind: str, input_norm: str, fps: float | None = None) -> dict:
+    """A document's fields before its frames, for ``source`` of ``kind`` ("video" or "image")."""
+    s, intrinsics = opts.sampling, opts.sampling.intrinsics
+    return {"format": FORMAT, "source": str(source), "kind": kind, "fps": fps, "joint_names": list(JOINT_NAMES),
+            "units": UNITS, "hypotheses": s.hypotheses, "steps": s.steps, "seed": s.seed, "aggregation": s.aggregation,
+            "visibility_threshold": opts.min_visibility, "input_norm": input_norm, "smoothing": opts.smooth,
+            "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
+                                                                map(float, [*intrinsics[0], *intrinsics[1]]))),
+            # Without intrinsics the roots (and models whose input needs them) assume this field of
+            # view (degrees, along the longer side).
+            "assumed_fov_deg": ASSUMED_FOV_DEG if intrinsics is None else None}
+
+
+def predict_locked(media: Media, out: Path, model: SnapPose3D, detector: Detector, opts: Options) -> Summary:
+    """:func:`predict` with checked ``opts``, ``out``'s lock held by the caller (a batch's
+    workers write into their parent's folder). The stages: detection and lifting of each batch
+    of frames, causal smoothing (online), the outputs of each frame; after the last frame,
+    offline smoothing and each output's end."""
     from tqdm import tqdm
 
     summary = Summary()
