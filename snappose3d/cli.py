@@ -288,6 +288,41 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
     click.echo(f"wrote {out / 'demo.json'} and {out / 'demo.png'}")
 
 
+@main.command("lift")
+@click.argument("keypoints", type=click.Path(dir_okay=False, exists=True, path_type=Path))
+@click.option("--image-size", required=True, metavar="W,H", help="The images' width and height in px.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for pose_3d.npy, joint_std.npy, confidence.npy, root_camera.npy and lift.json.")
+@click.option("--layout", default="h36m", show_default=True, help="The keypoints' joint order.")
+@click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Lifter checkpoint (default: the shipped model).")
+@_sampling_options
+@click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
+@click.option("--chunk", type=click.IntRange(min=1), default=4096, show_default=True,
+              help="Rows lifted at a time: memory is bounded by a chunk.")
+@click.option("--hypotheses-out/--no-hypotheses-out", default=False, show_default=True,
+              help="Also write hypotheses.npy (N, H, 17, 3): H times the size of pose_3d.")
+def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, checkpoint: Path | None, hypotheses: int,
+                 steps: int, seed: int, aggregation: str, chunk: int, hypotheses_out: bool) -> None:
+    """Lift a large keypoint array (KEYPOINTS: .npy of (N, K, 2 or 3) px, the third value a
+    score, read from disk a chunk at a time; or .npz with 'keypoints' and optional 'scores')."""
+    from .inference.lift_file import lift_file
+
+    try:
+        w, h = (float(v) for v in image_size.split(","))
+    except ValueError as exc:
+        raise click.BadParameter(f"W,H in px, got {image_size!r}", param_hint="--image-size") from exc
+    try:
+        summary = lift_file(keypoints, (w, h), out, checkpoint=checkpoint, layout=layout, hypotheses=hypotheses,
+                            steps=steps, seed=seed, aggregation=aggregation, chunk_size=chunk,
+                            write_hypotheses=hypotheses_out)
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from exc
+    if summary["refused"]:
+        click.echo(f"warning: {summary['refused']} row(s) not lifted (NaN; reasons in {out / 'lift.json'})", err=True)
+    click.echo(f"{summary['rows']} row(s) lifted into {out}")
+
+
 @main.command()
 @click.option("--onnx", "onnx_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Where to write the ONNX model (one denoising step; see the README).")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable, Iterator
 from typing import Protocol
 
 import numpy as np
@@ -21,6 +22,9 @@ DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
 # Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
 DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
 DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
+# Rows lifted at a time by lift_chunks: at H = 20 a chunk's hypotheses are 4096 x 20 x 17 x 3
+# float64, about 33 MB.
+CHUNK_ROWS = 4096
 
 
 # The units of a lifted person's record (:meth:`LiftResult.record`), as the JSON outputs state them.
@@ -203,6 +207,61 @@ class SnapPose3D:
         root, root_std = root_position(pose, hyps, k2d, fr, cr, vis)
         return LiftResult(pose_3d=pose, hypotheses=hyps, joint_std=agg.joint_spread(hyps),
                           confidence=agg.confidence(hyps), visible=vis, root_camera=root, root_camera_std=root_std)
+
+    def lift_chunks(self, keypoints_2d: np.ndarray, image_size: tuple[float, float], *, chunk_size: int = CHUNK_ROWS,
+                    visible: np.ndarray | None = None, seed: int = 0, skip_refused: bool = False,
+                    progress: Callable[[int, int], object] | None = None,
+                    **options) -> Iterator[tuple[slice, LiftResult, dict[int, str]]]:
+        """:meth:`lift` over many rows in chunks of ``chunk_size``, with memory bounded by a
+        chunk whatever N: yields (rows, result, refused) in order. ``keypoints_2d`` (and
+        ``visible``) may be memory-mapped arrays (``np.load(path, mmap_mode="r")``): only a
+        chunk is read at a time. Chunk k samples with seed ``seed + k``. With ``skip_refused``,
+        a chunk holding rows the lifter refuses is lifted row by row: those rows come back NaN
+        and ``refused`` maps each (its index in ``keypoints_2d``) to the reason; without, the
+        refusal is raised. ``progress(rows done, rows)`` is called after each chunk.
+        ``options`` are :meth:`lift`'s (hypotheses, steps, aggregation, layout, intrinsics,
+        batch_size)."""
+        chunk_size = checks.count("chunk_size", chunk_size)
+        n = len(keypoints_2d)
+        if visible is not None and len(visible) != n:
+            raise InputError(f"visible has {len(visible)} rows for {n} rows of keypoints")
+        for k, start in enumerate(range(0, n, chunk_size)):
+            rows = slice(start, min(start + chunk_size, n))
+            k2d = np.asarray(keypoints_2d[rows])
+            vis = None if visible is None else np.asarray(visible[rows])
+            refused: dict[int, str] = {}
+            try:
+                result = self.lift(k2d, image_size, seed=seed + k, visible=vis, **options)
+            except InputError:
+                if not skip_refused:
+                    raise
+                result, refused = self._lift_rows(k2d, image_size, seed + k, vis, start, options)
+            if progress is not None:
+                progress(rows.stop, n)
+            yield rows, result, refused
+
+    def _lift_rows(self, k2d: np.ndarray, image_size, seed: int, vis: np.ndarray | None, start: int,
+                   options: dict) -> tuple[LiftResult, dict[int, str]]:
+        """A chunk lifted row by row: refused rows NaN, with their reasons by absolute index."""
+        parts, refused = [], {}
+        for i in range(len(k2d)):
+            try:
+                parts.append(self.lift(k2d[i:i + 1], image_size, seed=seed, visible=None if vis is None else vis[i:i + 1],
+                                       **options))
+            except InputError as exc:
+                refused[start + i] = str(exc)
+                parts.append(None)
+        like = next((r for r in parts if r is not None), None)
+        if like is None:  # every row refused: NaN of the shapes a lift gives
+            like = LiftResult(np.zeros((1, NUM_JOINTS, 3)), np.zeros((1, options.get("hypotheses", DEFAULT_HYPOTHESES),
+                                                                      NUM_JOINTS, 3)),
+                              np.zeros((1, NUM_JOINTS)), np.zeros(1), np.zeros((1, NUM_JOINTS), bool), np.zeros((1, 3)),
+                              np.zeros((1, 3)))
+        fields = ("pose_3d", "hypotheses", "joint_std", "confidence", "visible", "root_camera", "root_camera_std")
+        blank = {f: np.full_like(getattr(like, f), np.nan if f != "visible" else False, dtype=float if f != "visible"
+                                 else bool) for f in fields}
+        return LiftResult(**{f: np.concatenate([getattr(r, f) if r is not None else blank[f] for r in parts])
+                             for f in fields}), refused
 
     @property
     def input_norm(self) -> str:
