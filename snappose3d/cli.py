@@ -347,6 +347,9 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
               help="Folder for <name>.json and the pictures (<name>.png per image, <name>.mp4 for a video).")
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
               help="Several inputs: worker processes (0: one a core); a rerun skips the inputs already done.")
+@click.option("--ray", "ray_address", default=None, metavar="auto|HOST:PORT",
+              help="Several inputs: one Ray task each on this cluster (pip install 'snappose3d[cluster]'), "
+                   "instead of local workers.")
 @click.option("--keypoints", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="2D keypoints to use instead of the detector: COCO-style .json or .npz (see the README).")
 @click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
@@ -371,7 +374,8 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
                    "(--smooth: the whole video; --smooth online: causal, frame by frame).")
 @click.option("--export", "export", default="", metavar="bvh,trc,csv",
               help="Also write each person's motion as BVH (Blender), TRC (OpenSim) and/or CSV.")
-def predict(sources: tuple[str, ...], out: Path, workers: int, keypoints: Path | None, layout: str | None,
+def predict(sources: tuple[str, ...], out: Path, workers: int, ray_address: str | None, keypoints: Path | None,
+            layout: str | None,
             checkpoint: Path | None, hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int,
             batch_frames: int, min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None,
             smooth: str | None, export: str) -> None:
@@ -390,7 +394,7 @@ def predict(sources: tuple[str, ...], out: Path, workers: int, keypoints: Path |
     if _many(sources):
         if keypoints is not None:
             raise click.UsageError("--keypoints is one input's keypoints: give one SOURCE with it")
-        _predict_many(sources, out, workers, checkpoint, max_people, calibrated,
+        _predict_many(sources, out, workers, ray_address, checkpoint, max_people, calibrated,
                       dict(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation,
                            batch_frames=batch_frames, pictures=pictures, min_visibility=min_visibility,
                            intrinsics=camera, smooth=smooth, export=formats, viewer=viewer))
@@ -446,8 +450,8 @@ def _many(sources: tuple[str, ...]) -> bool:
     return path.suffix.lower() in LIST_SUFFIXES or (not path.exists() and glob.has_magic(sources[0]))
 
 
-def _predict_many(sources: tuple[str, ...], out: Path, workers: int, checkpoint: Path | None, max_people: int,
-                  calibrated: tuple[float, float] | None, settings: dict) -> None:
+def _predict_many(sources: tuple[str, ...], out: Path, workers: int, ray_address: str | None, checkpoint: Path | None,
+                  max_people: int, calibrated: tuple[float, float] | None, settings: dict) -> None:
     import functools
 
     from .inference import batch
@@ -458,8 +462,15 @@ def _predict_many(sources: tuple[str, ...], out: Path, workers: int, checkpoint:
         inputs = batch.expand(sources)
         opts = options(**settings)
         input_norm = SnapPose3D.load(checkpoint).input_norm  # the same model the workers load, read once here
-        summary = batch.run(inputs, out, opts, functools.partial(batch.default_runtime, checkpoint, max_people),
-                            input_norm, workers, calibrated=calibrated)
+        make = functools.partial(batch.default_runtime, checkpoint, max_people)
+        if ray_address is not None:
+            try:
+                import ray  # noqa: F401
+            except ImportError as exc:
+                raise click.UsageError("--ray needs Ray: pip install 'snappose3d[cluster]'") from exc
+            summary = batch.run_ray(inputs, out, opts, make, input_norm, ray_address, calibrated=calibrated)
+        else:
+            summary = batch.run(inputs, out, opts, make, input_norm, workers, calibrated=calibrated)
     except (OSError, ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from exc
     click.echo(f"{len(inputs)} input(s): {len(summary.done)} done ({summary.frames} frame(s), {summary.people} people), "

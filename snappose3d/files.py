@@ -177,7 +177,7 @@ class FolderLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._held[key] = (fd, 1)
-        self._remove_stale_temporaries()
+        self.remove_stale_temporaries()
         return self.folder
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -192,7 +192,9 @@ class FolderLock:
         os.ftruncate(fd, 0)
         os.close(fd)  # releases the flock; the (empty) lock file stays: removing it would race
 
-    def _remove_stale_temporaries(self) -> None:
+    def remove_stale_temporaries(self) -> None:
+        """Remove the AtomicFile temporaries of processes no longer alive (done on entering; a
+        holder whose workers may have died calls it again)."""
         for p in self.folder.iterdir():
             m = _TEMPORARY.match(p.name)
             if m and int(m.group(1)) != os.getpid() and not _pid_alive(int(m.group(1))):

@@ -6,11 +6,14 @@ each is predicted as one :func:`.predict.predict` would, into ``<out>/<stem>.*``
 cores // workers threads, so that workers x threads <= cores), while the parent holds the
 folder's lock. An input whose outputs are complete and were made with the same options (its
 JSON's header) is skipped, so that a rerun does only what is left or failed; every file lands
-whole (:mod:`snappose3d.files`), so that a killed batch leaves no half-written output.
+whole (:mod:`snappose3d.files`), so that a killed batch leaves no half-written output. On a Ray
+cluster (:func:`run_ray`, the ``cluster`` extra) each input is a Ray task instead, retried on
+another worker when its worker dies.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import glob
 import json
 import multiprocessing
@@ -40,6 +43,20 @@ class BatchSummary:
     failed: list[tuple[Path, str]] = field(default_factory=list)  # (input, error)
     frames: int = 0
     people: int = 0
+
+    def add(self, path: Path, result: Callable[[], tuple[int, int]]) -> None:
+        """One input's end: ``result()`` gives its (frames, people) or raises what failed it."""
+        try:
+            frames, people = result()
+        except BrokenProcessPool as exc:
+            self.failed.append((path, f"its worker process died ({exc})"))
+        except Exception as exc:  # one input's failure is reported, never the batch's end
+            cause = getattr(exc, "cause", None) or exc  # a Ray task's error holds the task's own
+            self.failed.append((path, f"{type(cause).__name__}: {cause}"))
+        else:
+            self.done.append(path)
+            self.frames += frames
+            self.people += people
 
 
 def expand(sources: list[str | Path]) -> list[Path]:
@@ -153,7 +170,8 @@ def run(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], tupl
     threads = max(1, cores // workers)
     summary = BatchSummary()
     opts = dataclasses.replace(opts, progress=False)  # one bar for the batch, not one per input
-    with FolderLock(out):
+    lock = FolderLock(out)
+    with lock:
         todo = []
         for path in inputs:
             (summary.skipped if complete(path, out, opts, input_norm) else todo).append(path)
@@ -163,20 +181,54 @@ def run(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], tupl
                                  initargs=(make, threads), mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(_one, path, out, opts, calibrated): path for path in todo}
             for future in as_completed(futures):
-                path = futures[future]
-                try:
-                    frames, people = future.result()
-                except BrokenProcessPool as exc:
-                    summary.failed.append((path, f"its worker process died ({exc})"))
-                except Exception as exc:  # one input's failure is reported, never the batch's end
-                    summary.failed.append((path, f"{type(exc).__name__}: {exc}"))
-                else:
-                    summary.done.append(path)
-                    summary.frames += frames
-                    summary.people += people
+                summary.add(futures[future], future.result)
                 bar.update(1)
         bar.close()
+        lock.remove_stale_temporaries()  # a worker that died mid-file left its temporaries
+    return _sorted(summary, inputs)
+
+
+def _sorted(summary: BatchSummary, inputs: list[Path]) -> BatchSummary:
     order = {p: i for i, p in enumerate(inputs)}
     summary.done.sort(key=order.get)
     summary.failed.sort(key=lambda f: order[f[0]])
     return summary
+
+
+def _ray_one(path: Path, out: Path, opts: Options, calibrated, make: Callable[[int], tuple], threads: int):
+    """One input as a Ray task: the worker process makes its model and detector once."""
+    if not _worker:
+        _init_worker(make, threads)
+    return _one(path, out, opts, calibrated)
+
+
+def run_ray(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], tuple], input_norm: str,
+            address: str = "auto", progress: bool = True, calibrated: tuple[float, float] | None = None,
+            threads: int = 1, max_retries: int = 2) -> BatchSummary:
+    """:func:`run` on a Ray cluster: each input not complete already is a task of ``threads``
+    CPU, retried up to ``max_retries`` times when its worker dies (its files then land whole
+    from the retry); an input whose task raises fails alone. ``address``: "auto" (the cluster
+    this machine runs or belongs to) or HOST:PORT; a Ray already initialised is used as it
+    is. The workers must see ``out`` and the inputs at the same paths (a shared folder)."""
+    import ray
+    from tqdm import tqdm
+
+    if not ray.is_initialized():
+        ray.init(address=address, log_to_driver=False)
+    task = ray.remote(num_cpus=threads, max_retries=max_retries)(_ray_one)
+    summary = BatchSummary()
+    opts = dataclasses.replace(opts, progress=False)
+    lock = FolderLock(out)
+    with lock:
+        todo = []
+        for path in inputs:
+            (summary.skipped if complete(path, out, opts, input_norm) else todo).append(path)
+        refs = {task.remote(path, out, opts, calibrated, make, threads): path for path in todo}
+        with tqdm(total=len(todo), desc="inputs", unit="input", disable=not progress) as bar:
+            pending = list(refs)
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                summary.add(refs[ready[0]], functools.partial(ray.get, ready[0]))  # a dead worker past its retries fails
+                bar.update(1)
+        lock.remove_stale_temporaries()  # a worker that died mid-file left its temporaries
+    return _sorted(summary, inputs)
