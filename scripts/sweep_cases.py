@@ -89,6 +89,12 @@ class Inputs:
         cv2.imwrite(str(self.folder / "b.png"), img[:, ::-1])
         (self.folder / "broken.jpg").write_bytes(b"\xff\xd8\xff not a jpeg")
         (self.folder / "notes.txt").write_text("not an image")
+        self.videos = root / "videos"  # a batch: two videos
+        self.videos.mkdir()
+        shutil.copy(self.video, self.videos / "walk.mp4")
+        shutil.copy(self.video, self.videos / "walk_again.mp4")
+        (root / "videos.txt").write_text("videos/walk.mp4\nvideos/walk_again.mp4\n")
+        (root / "nothing.txt").write_text("hello\n")
         self.good_folder = root / "good_images"
         self.good_folder.mkdir()
         shutil.copy(PHOTO, self.good_folder / "a.jpg")
@@ -422,6 +428,16 @@ def predict_cases(inp: Inputs) -> list[Case]:
     cases.append(Case("folder + a COCO dataset naming its images", "ok",
                       _cli(good, "--keypoints", str(inp.root / "kp_coco_dataset.json"), *FAST, "--no-viewer"),
                       frames=2, files={".json": 2, ".png": 2}))
+    # Many inputs: worker processes, a list file, a glob.
+    batch_files = {".json": 2, ".mp4": 2, ".html": 2}
+    for name, args in (("a folder of 2 videos, --workers 2", [str(inp.videos), "--workers", "2"]),
+                       ("a folder of 2 videos, --workers 1", [str(inp.videos), "--workers", "1"]),
+                       ("a list file of 2 videos", [str(inp.root / "videos.txt")]),
+                       ("a quoted glob of 2 videos", [str(inp.videos / "*.mp4")]),
+                       ("2 videos as 2 SOURCEs, --smooth --export csv", [str(inp.videos / "walk.mp4"),
+                                                                        str(inp.videos / "walk_again.mp4"),
+                                                                        "--smooth", "--export", "csv"])):
+        cases.append(Case(name, "ok", _cli(*args, *FAST), frames=2 * FRAMES, files=batch_files))
     # Sampling options, on the photo's people from the COCO file.
     coco = str(inp.root / "kp_coco.json")
     for h, k, agg in itertools.product(("1", "20"), ("1", "2", "20"), ("median", "average", "random")):
@@ -509,6 +525,10 @@ def predict_cases(inp: Inputs) -> list[Case]:
         ("a junk ONNX model", [photo, "--checkpoint", str(inp.root / "junk.onnx")], "junk.onnx"),
         ("a missing checkpoint", [photo, "--checkpoint", str(inp.root / "absent.onnx")], "absent.onnx"),
         ("-H abc", [photo, "-H", "abc"], "abc"),
+        ("several SOURCEs with --keypoints", [video, photo, "--keypoints", kp], "give one SOURCE with it"),
+        ("a .txt that lists no file", [str(inp.root / "nothing.txt")], "none of its 1 entries is a file"),
+        ("two inputs of one stem", [video, str(inp.videos / "walk.mp4")], "would both write walk.json"),
+        ("--workers -1", [str(inp.videos), "--workers", "-1"], "workers"),
     ]
     for name, args, phrase in bad:
         cases.append(Case(name, "refused", _cli(*args), phrase))
