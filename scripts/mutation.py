@@ -12,7 +12,10 @@ Each module is mutated alone, in its own scratch copy of the package and the tes
 it in ``MODULES`` run against its mutants, so that a run is fast. mutmut's own config is
 written into the scratch copy's ``pyproject.toml`` (``[tool.mutmut]``): the repository's is not
 touched and holds no mutmut section. The data-dependent tests are skipped
-(``SNAPPOSE3D_DATA`` points at a missing folder unless ``--data`` is given).
+(``SNAPPOSE3D_DATA`` points at a missing folder unless ``--data`` is given). The parts that
+need a model file to run at all (``NOT_MUTATED``: blazepose's ``BlazePose`` class and
+``_outputs``, which drive the LiteRT interpreters) get mutmut's ``# pragma: no mutate block``
+in the scratch copy only, so that only the pure-numpy pre- and post-processing is mutated.
 
 Writes ``docs/results/mutation/results.json`` and ``results.md``: per module the mutants,
 killed, survived, timeout and other counts and the percentage killed; then every surviving
@@ -60,28 +63,48 @@ MODULES: dict[str, tuple[str, list[str]]] = {
 }
 # Functions of a module left out of its mutation: the parts that need a model file (ONNX or
 # LiteRT) to run at all, which the issue leaves out ("pre- and post-processing ... that need
-# no model file"). Regular expressions on the source lines (mutmut's do_not_mutate_patterns
-# skips every statement that starts on a matching line).
-NOT_MUTATED: dict[str, list[str]] = {}
+# no model file"). Names of functions or classes (top level, or "Class.method"); in the scratch
+# copy their header line gets mutmut's ``# pragma: no mutate block``, which skips the whole
+# definition (the repository's source is not touched). yolox needs none: its tests replace the
+# ONNX session, so that all of it, decoding and NMS included, runs without the model.
+NOT_MUTATED: dict[str, list[str]] = {
+    # the LiteRT interpreters: BlazePose's methods all run a model (or only call those that do)
+    "blazepose": ["BlazePose", "_outputs"],
+}
+
+# Tests of a mapped file left out of a module's mutation runs (pytest --deselect): the lifter's
+# training sanity checks (a tiny model overfitting one pose) take 16 to 18 s each, which every
+# mutant of the sampler would pay; tests/test_sampler_values.py checks the loss and the sampler
+# directly instead.
+DESELECT: dict[str, list[str]] = {
+    "sampler": ["tests/test_lifter.py::test_tiny_diffusion_overfits_one_pose",
+                "tests/test_lifter.py::test_tiny_twin_overfits"],
+}
 
 KILLED, SURVIVED, TIMEOUT = "killed", "survived", "timeout"
 
 
-def mutmut_config(source: str, tests: list[str]) -> str:
+def mutmut_config(source: str, tests: list[str], deselect: list[str] | None = None) -> str:
     def toml_list(items):
         return "[" + ", ".join(json.dumps(i) for i in items) + "]"
+    extra = [a for t in deselect or [] for a in ("--deselect", t)]
     return (
         "\n[tool.mutmut]\n"
         'source_paths = ["snappose3d"]\n'
         f"only_mutate = {toml_list([source])}\n"
         f"pytest_add_cli_args_test_selection = {toml_list(tests)}\n"
-        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
+        f"pytest_add_cli_args = {toml_list(['-p', 'no:cacheprovider', '-x', '-q', *extra])}\n"
         "use_git_change_detection = false\n"
         "use_setproctitle = false\n"
+        # mutmut's timeout is 15 x the covering tests' own time + 1 s; on a machine shared with
+        # a training run a quick test (a few ms) plus a late import can pass 1 s, which reports a
+        # mutant its tests do fail as a timeout: 10 s more leaves only real hangs.
+        "timeout_constant = 10.0\n"
     )
 
 
-def prepare(work: Path, source: str, tests: list[str]) -> None:
+def prepare(work: Path, source: str, tests: list[str], names: list[str] | None = None,
+            deselect: list[str] | None = None) -> None:
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
@@ -90,7 +113,39 @@ def prepare(work: Path, source: str, tests: list[str]) -> None:
     shutil.copytree(ROOT / "tests", work / "tests", ignore=ignore)
     text = (ROOT / "pyproject.toml").read_text()
     text = re.sub(r"\n\[tool\.mutmut\].*?(?=\n\[|\Z)", "", text, flags=re.S)  # none there; in case
-    (work / "pyproject.toml").write_text(text + mutmut_config(source, tests))
+    (work / "pyproject.toml").write_text(text + mutmut_config(source, tests, deselect))
+    if names:
+        path = work / source
+        path.write_text(exclude(path.read_text(), names))
+
+
+PRAGMA = "  # pragma: no mutate block"
+
+
+def exclude(text: str, names: list[str]) -> str:
+    """``text`` with mutmut's block pragma on the header line (the one ending in ``:``) of each
+    function or class named: mutmut then makes no mutant in it. Line numbers are kept."""
+    tree, lines = ast.parse(text), text.splitlines()
+    found: dict[str, ast.AST] = {}
+
+    def visit(node, prefix):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                found.setdefault(prefix + child.name, child)
+                visit(child, prefix + child.name + ".")
+    visit(tree, "")
+    for name in names:
+        node = found.get(name)
+        if node is None:
+            raise SystemExit(f"NOT_MUTATED: no function or class {name!r} in the source")
+        # the header ends on the last line before the body's first statement that ends in ':'
+        i = node.body[0].lineno - 2
+        while i >= node.lineno - 1 and not lines[i].rstrip().endswith(":"):
+            i -= 1
+        if i < node.lineno - 1 or "#" in lines[i]:
+            raise SystemExit(f"NOT_MUTATED: cannot find {name!r}'s header line (or it has a comment)")
+        lines[i] = lines[i].rstrip() + PRAGMA
+    return "\n".join(lines) + "\n"
 
 
 _COLLECT = r"""
@@ -153,8 +208,10 @@ def run_module(name: str, args) -> dict:
     source, tests = MODULES[name]
     present = [t for t in tests if (ROOT / t).is_file()]
     missing = sorted(set(tests) - set(present))
+    if not present:  # mutmut would run the whole test suite
+        raise SystemExit(f"[{name}] none of its test files is present: {' '.join(tests)}")
     work = Path(args.work) / name
-    prepare(work, source, present)
+    prepare(work, source, present, NOT_MUTATED.get(name), DESELECT.get(name))
     env = dict(os.environ, SNAPPOSE3D_DATA=args.data, PYTHONDONTWRITEBYTECODE="1")
     cmd = [sys.executable, "-m", "mutmut", "run", "--max-children", str(args.max_children)]
     print(f"[{name}] {' '.join(cmd)}  (tests: {' '.join(present)})", flush=True)
@@ -221,6 +278,11 @@ def write_report(results: dict[str, dict]) -> None:
         tests = ", ".join(Path(t).name for t in r["tests"])
         md.append(f"| {name} | {tests} | {r['mutants']} | {c.get(KILLED, 0)} | {c.get(SURVIVED, 0)} | "
                   f"{c.get(TIMEOUT, 0)} | {other} | {r['killed_percent']} |")
+    md += [""] + [f"{name}: without {', '.join(f'`{t}`' for t in tests)} (slow training checks, see DESELECT)."
+                  for name, tests in DESELECT.items() if name in results]
+    md += [f"{name}: only the functions that need no model file are mutated; left out: "
+           f"{', '.join(f'`{n}`' for n in names)} (see NOT_MUTATED)." for name, names in NOT_MUTATED.items()
+           if name in results]
     md += ["", "## Survivors", "",
            "Every mutant not killed, with the line of the original file it changes. \"equivalent\" means",
            "it cannot change any observable behaviour; \"survived, not yet killed\" that no test tells it",

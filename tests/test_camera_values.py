@@ -184,3 +184,217 @@ def test_load_h36m_cameras_fields_and_errors(tmp_path):
         camera.load_h36m_cameras(path)
     with pytest.raises(FileNotFoundError, match="Human3.6M camera file not found"):
         camera.load_h36m_cameras(tmp_path / "none.pkl")
+
+
+# --- issue #29: the survivors of the first mutation runs -------------------------------------
+# np.longdouble (80-bit on x86-64 Linux) keeps its precision through NumPy arithmetic, so an
+# input not converted to float64 shows in the output's dtype: the functions promise float64.
+LONG = np.longdouble
+needs_long = pytest.mark.skipif(np.finfo(LONG).eps == np.finfo(np.float64).eps,
+                                reason="np.longdouble is float64 on this platform")
+S = np.sqrt(0.5)  # cos 45 deg = sin 45 deg
+# The quarter turn about y taking the ray (1, 0, 1) / sqrt(2) onto the optical axis z:
+# R_y(-45 deg) = [[c, 0, -s], [0, 1, 0], [s, 0, c]]; Q (1, 0, 1) / sqrt(2) = (0, 0, 1).
+Q45 = np.array([[S, 0, -S], [0, 1, 0], [S, 0, S]])
+
+
+@needs_long
+def test_outputs_are_float64_for_extended_precision_inputs():
+    x = np.array([[0.5, -0.25, 2.0]])
+    assert camera.project(x.astype(LONG), F, C).dtype == np.float64
+    assert camera.project(x, F.astype(LONG), C.astype(LONG)).dtype == np.float64  # _params
+    xy = np.array([[250.0, 125.0]])
+    for fn in (camera.normalize_screen, camera.unnormalize_screen):
+        assert fn(xy.astype(LONG), 1000, 500).dtype == np.float64
+        assert fn(xy, LONG(1000), 500).dtype == np.float64
+        assert fn(xy, 1000, LONG(500)).dtype == np.float64
+    f, c = camera.assumed_intrinsics(np.array([[640.0, 480.0]], LONG))
+    assert f.dtype == c.dtype == np.float64
+    r = camera.rotation_between(np.array([0.0, 0, 1], LONG), np.array([[1.0, 0, 0]]))
+    assert r.dtype == np.float64
+    assert camera.rotate_rows(np.ones((1, 1, 3), LONG), np.eye(3)[None]).dtype == np.float64
+    assert camera.rotate_rows(np.ones((1, 1, 3)), np.eye(3, dtype=LONG)[None]).dtype == np.float64
+    k = np.array([[[100.0, 200.0], [300.0, 400.0]]])
+    wh = np.array([[1000.0, 500.0]])
+    assert camera.lifter_inputs(k.astype(LONG), wh, "person")[0].dtype == np.float64
+    f, c = np.array([[100.0, 200.0]]), np.array([[100.0, 200.0]])
+    assert camera.normalize_inputs(k, wh, "rays", None, f.astype(LONG), c).dtype == np.float64
+    assert camera.normalize_inputs(k, wh, "rays", None, f, c.astype(LONG)).dtype == np.float64
+    uv = _pinhole(POSE + T)[None]
+    root, sd = camera.root_position(POSE[None], POSE[None, None], uv, F.astype(LONG), C.astype(LONG))
+    assert root.dtype == sd.dtype == np.float64
+
+
+@needs_long
+def test_load_h36m_cameras_converts_every_field(tmp_path):
+    r = np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0]], LONG)
+    raw = {("S9", "55011271"): {"R": r, "T": np.array([[1.0], [2.0], [3.0]], LONG),
+                                "f": np.array([[1145.0], [1144.0]], LONG), "c": np.array([[512.0], [515.0]], LONG),
+                                "k": np.array([[-0.25], [0.25], [-0.5]], LONG), "p": np.array([[-0.125], [0.5]], LONG),
+                                "w": 1920, "h": 1080, "id": "cam-A"}}
+    path = tmp_path / "cameras.pkl"
+    path.write_bytes(pickle.dumps(raw))
+    cam = camera.load_h36m_cameras(path)[("S9", "55011271")]
+    np.testing.assert_array_equal(cam.R, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_array_equal(cam.T, [1, 2, 3])
+    np.testing.assert_array_equal(cam.f, [1145, 1144])
+    np.testing.assert_array_equal(cam.c, [512, 515])
+    np.testing.assert_array_equal(cam.k, [-0.25, 0.25, -0.5])
+    np.testing.assert_array_equal(cam.p, [-0.125, 0.5])
+    for v in (cam.R, cam.T, cam.f, cam.c, cam.k, cam.p):
+        assert v.dtype == np.float64
+    # The stored id names the camera, not the key.
+    assert (cam.width, cam.height, cam.name) == (1920, 1080, "cam-A")
+    path.write_bytes(pickle.dumps((1, 2)))
+    with pytest.raises(ValueError, match=r"cameras.pkl: not a Human3.6M cameras.pkl \(a tuple, not a dict keyed "
+                                         r"\(subject, camera id\)\)$"):
+        camera.load_h36m_cameras(path)
+
+
+def test_camera_project_applies_tangential_distortion_only_when_asked():
+    x = np.array([[0.5, -0.25, 2.0]])
+    # p = (0.01, 0.02) alone: (752.5, 262.84375), see test_project_pinhole_and_distortion_by_hand
+    # (400 - 137.15625 = 262.84375).
+    cam = camera.Camera(R=np.eye(3), T=np.zeros(3), f=F, c=C, p=np.array([0.01, 0.02]))
+    np.testing.assert_allclose(cam.project(x), [[752.5, 262.84375]])
+    # distort=False: the plain pinhole, neither k nor p.
+    cam = camera.Camera(R=np.eye(3), T=np.zeros(3), f=F, c=C, k=np.array([0.1, 0, 0]), p=np.array([0.01, 0.02]))
+    np.testing.assert_allclose(cam.project(x, distort=False), [[750, 262.5]])
+
+
+def test_project_parameter_shapes_by_hand():
+    x = np.array([[0.5, -0.25, 2.0]])  # x / z = 0.25, y / z = -0.125, r^2 = 0.078125
+    # One camera's k and p as columns (Human3.6M stores them so) are flattened.
+    np.testing.assert_allclose(camera.project(x, F, C, k=[[0.1], [0], [0]]), [[751.953125, 261.42578125]])
+    np.testing.assert_allclose(camera.project(x, F, C, p=[[0.01], [0.02]]), [[752.5, 262.84375]])
+    # k2 = 1: radial 1 + r^4 = 1.006103515625 on both coordinates:
+    # u = 250 * 1.006103515625 + 500 = 751.52587890625, v = 400 - 137.5 * 1.006103515625 = 261.6607666015625.
+    np.testing.assert_allclose(camera.project(x, F, C, k=[0, 1, 0]), [[751.52587890625, 261.6607666015625]])
+    # Two points, each its own r^2: the second x / z = 0, y / z = 0.5, r^2 = 0.25, radial
+    # 1 + 0.1 * 0.25 = 1.025: u = 500, v = 1100 * 0.5 * 1.025 + 400 = 963.75.
+    x2 = np.array([[0.5, -0.25, 2.0], [0.0, 0.5, 1.0]])
+    np.testing.assert_allclose(camera.project(x2, F, C, k=[0.1, 0, 0]),
+                               [[751.953125, 261.42578125], [500, 963.75]])
+    # Per-point focal lengths (N, 2): the second point at twice the focal length:
+    # u = 2000 * 0.25 + 500 = 1000, v = 2200 * -0.125 + 400 = 125.
+    f2 = np.array([[1000.0, 1100.0], [2000.0, 2200.0]])
+    np.testing.assert_allclose(camera.project(np.array([[0.5, -0.25, 2.0]] * 2), f2, C), [[750, 262.5], [1000, 125]])
+
+
+def test_screen_normalisation_of_a_single_point_and_size():
+    # A (2,) point: w = 1000, h = 500: (-0.5 + 1) * 500 = 250, (-0.25 + 0.5) * 500 = 125.
+    np.testing.assert_allclose(camera.unnormalize_screen(np.array([-0.5, -0.25]), 1000, 500), [250, 125])
+    np.testing.assert_allclose(camera.normalize_screen(np.array([250.0, 125.0]), 1000, 500), [-0.5, -0.25])
+    # One (2,) image size: 640 x 480, f = 320 / tan(30 deg) = 320 sqrt(3), c = (320, 240).
+    f, c = camera.assumed_intrinsics(np.array([640.0, 480.0]))
+    np.testing.assert_allclose(f, [320 * 3 ** 0.5] * 2)
+    np.testing.assert_allclose(c, [320, 240])
+
+
+def test_estimate_translation_counts_any_nonzero_mask_value_once():
+    # Both joints on the principal point (a = 0): the constraints are tx = -x_j, ty = -y_j and
+    # leave tz free (pinv: 0). Joint 0 at (0, 0, 0), joint 1 at (1, 2, 0): tx = -(0 + 1) / 2 =
+    # -0.5, ty = -(0 + 2) / 2 = -1. The mask value 2 is "visible", not a weight (as a weight,
+    # 2^2 = 4 in the squares: tx = -4 / 5 = -0.8).
+    pose = np.array([[[0.0, 0, 0], [1.0, 2.0, 0]]])
+    uv = np.tile(C, (1, 2, 1))
+    t = camera.estimate_translation(pose, uv, F, C, np.array([[1, 2]]))
+    np.testing.assert_allclose(t[0], [-0.5, -1.0, 0.0], atol=1e-12)
+
+
+def test_root_position_skips_hidden_joints_of_pose_and_hypotheses():
+    uv = _pinhole(POSE + T)[None]
+    uv[0, 1] = np.nan  # hidden: takes no part, in the pose's fit and in each hypothesis'
+    visible = np.ones((1, 6), bool)
+    visible[0, 1] = False
+    hyp = np.stack([POSE, POSE])[None]
+    root, sd = camera.root_position(POSE[None], hyp, uv, F, C, visible)
+    np.testing.assert_allclose(root[0], T, atol=1e-9)
+    np.testing.assert_allclose(sd, 0.0, atol=1e-9)
+
+
+def test_rotation_between_per_row_vectors_by_hand():
+    # Rodrigues, R = I + K + K^2 / (1 + cos), K the cross-product matrix of v = a x b:
+    # x onto y: v = z, cos 0: R = [[0, -1, 0], [1, 0, 0], [0, 0, 1]] (a quarter turn about z);
+    # y onto z: v = x: R = [[1, 0, 0], [0, 0, -1], [0, 1, 0]] (a quarter turn about x).
+    r = camera.rotation_between(np.array([[1.0, 0, 0], [0, 1.0, 0]]), np.array([[0, 1.0, 0], [0, 0, 1.0]]))
+    np.testing.assert_allclose(r[0], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(r[1], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=1e-12)
+
+
+def test_rotation_between_opposite_vectors_by_hand():
+    import warnings
+
+    # x onto -x, exactly opposite (1 + cos = 0): no 0 / 0 on the way. The axis is x times the
+    # basis vector of x's smallest component (the first, y): z; R = 2 z z^T - I = diag(-1, -1, 1).
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = camera.rotation_between(np.array([1.0, 0, 0]), np.array([[-1.0, 0, 0]]))
+    np.testing.assert_array_equal(r[0], np.diag([-1.0, -1.0, 1.0]))
+    # a = (2/3, 2/3, 1/3), a unit vector whose cross with z, (2/3, -2/3, 0), is not one: the
+    # axis is normalised to n = (1, -1, 0) / sqrt(2), R = 2 n n^T - I = [[0, -1, 0], [-1, 0, 0], [0, 0, -1]].
+    a = np.array([2.0, 2.0, 1.0]) / 3
+    r = camera.rotation_between(a, -a[None])
+    np.testing.assert_allclose(r[0], [[0, -1, 0], [-1, 0, 0], [0, 0, -1]], atol=1e-12)
+
+
+def test_person_normalisation_per_frame_and_of_a_tiny_box():
+    # Every joint visible (no mask). Frame 0: (0, 0), (200, 100): centre (100, 50), half of the
+    # longer side 100 -> (-1, -0.5), (1, 0.5). Frame 1: (0, 0), (300, 60): centre (150, 30),
+    # half 150 -> (-1, -0.2), (1, 0.2). Frame 2: a box under a pixel, (0, 0), (1, 0.5): centre
+    # (0.5, 0.25), half 0.5 (only a zero-size box is held at 1e-9) -> (-1, -0.5), (1, 0.5).
+    k = np.array([[[0.0, 0], [200, 100]], [[0, 0], [300, 60]], [[0, 0], [1, 0.5]]])
+    out = camera.normalize_inputs(k, np.array([1000.0, 500.0]), "person")
+    np.testing.assert_allclose(out, [[[-1, -0.5], [1, 0.5]], [[-1, -0.2], [1, 0.2]], [[-1, -0.5], [1, 0.5]]])
+
+
+def test_crop_off_the_axis_by_hand():
+    # f = 100, c = (500, 400); the box (500, 350)-(700, 450) is centred on (600, 400), whose
+    # ray (1, 0, 1) is 45 degrees to the right: Q = Q45. The rays turned by Q (X @ Q.T = Q X):
+    # (500, 400): ray (0, 0, 1) -> (-s, 0, c): on the plane z = 1 (-1, 0);
+    # (700, 400): ray (2, 0, 1) -> (2c - s, 0, 2s + c) = (1, 0, 3) / sqrt(2): (1/3, 0);
+    # (600, 450): ray (1, 0.5, 1) -> (0, 0.5, sqrt(2)): (0, 0.5 / sqrt(2)) = (0, 0.353553...);
+    # (600, 350): (0, -0.353553...). Their box: x -1 .. 1/3, y -0.3536 .. 0.3536: centre
+    # (-1/3, 0), half of the longer side (4/3) / 2 = 2/3: (-1, 0), (1, 0), (0.5, +-0.53033...)
+    # (0.353553 * 1.5 = 3 / (4 sqrt(2)) = 0.5303300858899106).
+    k = np.array([[[500.0, 400.0], [700.0, 400.0], [600.0, 450.0], [600.0, 350.0]]])
+    out, q = camera.lifter_inputs(k, np.array([[1000.0, 800.0]]), "crop", None, np.array([[100.0, 100.0]]),
+                                  np.array([[500.0, 400.0]]))
+    np.testing.assert_allclose(q[0], Q45, atol=1e-12)
+    y = 3 / (4 * 2 ** 0.5)
+    np.testing.assert_allclose(out[0], [[-1, 0], [1, 0], [0.5, y], [0.5, -y]], atol=1e-12)
+
+
+def test_crop_and_rays_with_assumed_intrinsics_by_hand():
+    # 1000 x 800 image: f = 500 / tan(30 deg) = 500 sqrt(3) = 866.025..., c = (500, 400).
+    fa = 500 * 3 ** 0.5
+    k = np.array([[[400.0, 400.0], [600.0, 400.0], [500.0, 300.0], [500.0, 500.0]]])
+    wh = np.array([[1000.0, 800.0]])
+    # crop: the box centred on c, so Q = I; rays (+-100 / fa, 0), (0, +-100 / fa), half 100 / fa.
+    out, q = camera.lifter_inputs(k, wh, "crop")
+    np.testing.assert_allclose(q[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(out[0], [[-1, 0], [1, 0], [0, -1], [0, 1]], atol=1e-12)
+    # rays with f given but no c: both are assumed (one without the other is not used).
+    out = camera.normalize_inputs(k, wh, "rays", None, np.array([[100.0, 100.0]]), None)
+    np.testing.assert_allclose(out[0], [[-100 / fa, 0], [100 / fa, 0], [0, -100 / fa], [0, 100 / fa]], atol=1e-12)
+
+
+def test_view_rotation_of_two_frames_by_hand():
+    # f = 100, c = (500, 400). Frame 0 centred on c: Q = I. Frame 1 centred on (600, 400),
+    # the ray (1, 0, 1): Q45 (each frame's ray normalised on its own).
+    k = np.array([[[450.0, 400.0], [550.0, 400.0]], [[550.0, 350.0], [650.0, 450.0]]])
+    f, c = np.array([[100.0, 100.0]] * 2), np.array([[500.0, 400.0]] * 2)
+    q = camera.view_rotation(k, np.array([1000.0, 800.0]), "crop", None, f, c)
+    np.testing.assert_allclose(q[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(q[1], Q45, atol=1e-12)
+
+
+def test_rotate_rows_keeps_the_points_shape():
+    # Row vectors times each frame's matrix: a row vector e_i @ R is R's row i.
+    r = np.array([[[0.0, -1, 0], [1, 0, 0], [0, 0, 1]], [[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]])
+    # (N, 3): one point a frame; x @ R0 = (0, -1, 0), y @ R1 = (0, 0, -1).
+    out = camera.rotate_rows(np.array([[1.0, 0, 0], [0, 1.0, 0]]), r)
+    np.testing.assert_array_equal(out, [[0, -1, 0], [0, 0, -1]])
+    # (N, 2, 3): frame 0 x, z -> R0 rows 0 and 2; frame 1 y, x -> R1 rows 1 and 0.
+    p = np.array([[[1.0, 0, 0], [0, 0, 1.0]], [[0, 1.0, 0], [1.0, 0, 0]]])
+    np.testing.assert_array_equal(camera.rotate_rows(p, r), [[[0, -1, 0], [0, 0, 1]], [[0, 0, -1], [1, 0, 0]]])

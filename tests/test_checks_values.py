@@ -208,3 +208,70 @@ def test_camera_forms():
         checks.camera([1, 2, 3])
     with pytest.raises(ValueError, match=r"^intrinsics: focal length f must be positive"):
         checks.camera(((0, 1100), (320, 240)))
+
+
+# --- issue #29: the survivors of the first mutation runs -------------------------------------
+def test_camera_matrix_principal_point_at_the_origin_and_messages():
+    # cx = cy = 0: the last column is (0, 0, 1) but so is the bottom row: not transposed.
+    assert checks.camera_matrix([[500.0, 0, 0], [0, 500.0, 0], [0, 0, 1.0]]) == ((500.0, 500.0), (0.0, 0.0))
+    msg = ("the intrinsic matrix [[1000.0, 0.0, 0.0], [0.0, 1100.0, 0.0], [320.0, 240.0, 1.0]] is transposed "
+           "(MATLAB's convention, cx and cy in its bottom row): give its transpose, [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+    with pytest.raises(checks.InputError, match="^" + re.escape(msg) + "$"):
+        checks.camera_matrix([[1000.0, 0, 0], [0, 1100.0, 0], [320.0, 240.0, 1.0]])
+    with pytest.raises(checks.InputError, match=r"^the intrinsic matrix must have shape \(3, 3\), got \(2, 2\)$"):
+        checks.camera_matrix([[1.0, 0.0], [0.0, 1.0]])
+
+
+def _two_frames():
+    # Frame 0: _pose()'s 100 x 160 px spread from (200, 100). Frame 1: every joint at (300, 250)
+    # but joint 3 at (301.5, 250.5): it spans 1.5 x 0.5 px (measured from its own corner, not
+    # from frame 0's (200, 100)).
+    k0, wh, vis = _pose()
+    k1 = np.full((1, 17, 2), [300.0, 250.0])
+    k1[0, 3] = [301.5, 250.5]
+    return np.concatenate([k0, k1]), np.concatenate([wh, wh]), np.concatenate([vis, vis])
+
+
+def test_min_extent_is_judged_per_frame():
+    k, wh, vis = _two_frames()
+    msg = "the keypoints of frame 1 span only 1.5 x 0.5 px in a 400 x 300 image: are they normalised? Give pixels"
+    with pytest.raises(checks.InputError, match="^" + re.escape(msg) + "$"):
+        checks.keypoints(k, wh, vis)
+    # Frame 1 with a single visible joint has no extent to judge, whatever frame 0 holds.
+    vis[1, 1:] = False
+    checks.keypoints(k, wh, vis)
+
+
+def _alternating(length):
+    """A pose whose 16 bones are all exactly ``length`` long: a joint at x = 0 or x = length
+    by the parity of its depth (depths by hand from PARENTS, as in _chain), so that every bone
+    is |length - 0|, with no rounding."""
+    depth = np.array([0, 1, 2, 3, 1, 2, 3, 1, 2, 3, 4, 3, 4, 5, 3, 4, 5])
+    p = np.zeros((1, 17, 3), np.asarray(length).dtype)
+    p[0, :, 0] = np.where(depth % 2 == 1, length, 0)
+    return p
+
+
+def test_median_bone_limits_are_inclusive():
+    checks.poses_in_metres("pose_3d", _alternating(0.05))  # exactly MEDIAN_BONE_M's ends
+    checks.poses_in_metres("pose_3d", _alternating(1.0))
+    # The millimetres guess starts above 100 x the upper limit: 100 gets none, 100.5 gets it.
+    with pytest.raises(checks.InputError, match=re.escape("its median bone is 100, a person's")):
+        checks.poses_in_metres("pose_3d", _alternating(100.0))
+    with pytest.raises(checks.InputError, match=re.escape("its median bone is 100.5 (millimetres?), a person's")):
+        checks.poses_in_metres("pose_3d", _alternating(100.5))
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).eps == np.finfo(np.float64).eps, reason="longdouble is float64 here")
+def test_median_bone_is_judged_in_float64():
+    # 0.05 (the float64 nearest, 0.05000000000000000277) less 2e-19, kept in extended precision:
+    # as float64 it rounds back to 0.05, the lower limit itself, and passes.
+    checks.poses_in_metres("pose_3d", _alternating(np.longdouble(0.05) - np.longdouble(2e-19)))
+
+
+def test_principal_point_outside_the_image_message():
+    msg = ("the principal point (700, 240) px lies outside the 640 x 480 px image: are the intrinsics of another "
+           "image size, or cx, cy offsets from the centre?")
+    with pytest.raises(checks.InputError, match="^" + re.escape(msg) + "$"):
+        checks.principal_point_in_image((700.0, 240.0), (640, 480))
+    checks.principal_point_in_image((640.0, 0.0), (640, 480))  # on the edge: inside

@@ -110,3 +110,68 @@ def test_per_group_means_by_hand():
         metrics.per_group([1.0, 2.0, 3.0], ["a", "b"])
     empty = metrics.per_group([], [])
     assert np.isnan(empty[metrics.MEAN_OVER_GROUPS]) and np.isnan(empty[metrics.MEAN_OVER_FRAMES])
+
+
+# --- issue #29: the survivors of the first mutation runs -------------------------------------
+LONG = np.longdouble
+needs_long = pytest.mark.skipif(np.finfo(LONG).eps == np.finfo(np.float64).eps,
+                                reason="np.longdouble is float64 on this platform")
+
+
+@needs_long
+def test_extended_precision_inputs_are_computed_in_float64():
+    # joint_errors: (3, 4, 0) -> 5, in float64 whatever the inputs' dtype.
+    a, b = np.array([[3.0, 4.0, 0.0]]), np.zeros((1, 3))
+    for p, g in ((a.astype(LONG), b), (a, b.astype(LONG))):
+        e = metrics.joint_errors(p, g)
+        assert e.dtype == np.float64 and e[0] == 5.0
+    # procrustes_align: NumPy's SVD has no extended precision, so the inputs must be float64
+    # by then. gt = pred shifted by (10, 20, 30): aligned = gt.
+    gt = AXES + [10.0, 20.0, 30.0]
+    for p, g in ((AXES.astype(LONG), gt), (AXES, gt.astype(LONG))):
+        out = metrics.procrustes_align(p, g)
+        assert out.dtype == np.float64
+        np.testing.assert_allclose(out, gt, atol=1e-12)
+
+
+def test_joint_errors_of_infinite_joints_warn_nothing():
+    import warnings
+
+    # inf - inf is NaN (an "invalid" operation) inside, but the joint is reported missing, silently.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        e = metrics.joint_errors(np.array([[np.inf, 0, 0], [3.0, 4.0, 0]]), np.array([[np.inf, 0, 0], [0.0, 0, 0]]))
+    assert np.isnan(e[0]) and e[1] == 5.0
+
+
+def test_procrustes_of_one_valid_joint_and_of_a_small_pose():
+    # One valid joint: its centroid is itself (divided by its count 1): the centred poses are
+    # 0, the scale 0 / 1e-12 = 0, and the aligned joint is the gt centroid, the gt joint itself.
+    pred = np.array([[0.0, 0, 0], [np.nan, 0, 0]])
+    gt = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    out = metrics.procrustes_align(pred, gt)
+    np.testing.assert_allclose(out[0], [1, 2, 3], atol=1e-12)
+    assert np.isnan(out[1]).all()
+    # pred = AXES / 100 (scatter sum 28 / 10^4 < 1): the scale is 100, aligned = gt exactly
+    # (the 1e-12 floor only guards a zero scatter).
+    np.testing.assert_allclose(metrics.procrustes_align(AXES / 100, AXES), AXES, atol=1e-9)
+
+
+def test_pck_and_auc_per_frame_by_hand():
+    # Two frames, joints 0 and 1 scored. Frame 0 errors 0 and 0: PCK(150) 1, AUC 1. Frame 1
+    # errors 200 and 0: PCK 1/2; AUC: joint 0 within no threshold, joint 1 within all 31: 1/2.
+    gt = np.zeros((2, 2, 3))
+    pred = np.zeros((2, 2, 3))
+    pred[1, 0] = [200.0, 0, 0]
+    np.testing.assert_array_equal(metrics.pck(pred, gt, 150.0, joints=(0, 1)), [1.0, 0.5])
+    np.testing.assert_allclose(metrics.auc(pred, gt, joints=(0, 1)), [1.0, 0.5])
+
+
+def test_per_group_of_nothing_warns_nothing():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "Mean of empty slice"
+        out = metrics.per_group([], [])
+    assert list(out) == [metrics.MEAN_OVER_GROUPS, metrics.MEAN_OVER_FRAMES]
+    assert np.isnan(out[metrics.MEAN_OVER_GROUPS]) and np.isnan(out[metrics.MEAN_OVER_FRAMES])

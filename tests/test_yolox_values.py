@@ -150,3 +150,96 @@ def test_missing_model_file(monkeypatch, tmp_path):
     monkeypatch.setattr(yolox, "MODEL", tmp_path / "none.onnx")
     with pytest.raises(FileNotFoundError, match="the person detector's model is missing"):
         yolox.PersonBoxes()
+
+
+# --- issue #29: the survivors of the first mutation runs -------------------------------------
+def test_the_session_is_made_from_the_model_file_with_the_threads(monkeypatch):
+    made = []
+
+    def cpu_session(path, threads):  # both arguments required, as onnx.cpu_session's are given
+        made.append((path, threads))
+        return FakeSession(np.zeros((ROWS, 85), np.float32))
+
+    monkeypatch.setattr(onnx, "cpu_session", cpu_session)
+    yolox.PersonBoxes()
+    yolox.PersonBoxes(threads=3)
+    assert made == [(yolox.MODEL, 0), (yolox.MODEL, 3)]  # 0: ONNX Runtime's choice
+
+
+def test_decode_of_a_tall_image_scales_by_the_height(monkeypatch):
+    # 104 x 208 (w x h): scale min(416 / 208, 416 / 104) = 2: row 107's box (20, 2, 36, 34)
+    # input px / 2 = (10, 1, 18, 17); the picture fills the left 208 columns, grey beyond.
+    out = np.zeros((ROWS, 85), np.float32)
+    out[107, :6] = [0.5, 0.25, math.log(2), math.log(4), 0.9, 0.8]
+    det, session = _boxes(monkeypatch, out)
+    np.testing.assert_allclose(det(np.zeros((208, 104, 3), np.uint8)), [[10, 1, 18, 17, 0.72]], atol=1e-5)
+    x = session.inputs[0]
+    assert (x[0, :, :, :208] == 0).all() and (x[0, :, :, 208:] == 114).all()
+
+
+def test_a_one_pixel_thin_image_is_resized_to_one_row(monkeypatch):
+    # 832 x 1 (w x h): scale min(416, 0.5) = 0.5: 416 x max(1, int(0.5) = 0) = 416 x 1 px of
+    # picture (red, BGR channel 2), then grey 114 from row 1 on.
+    det, session = _boxes(monkeypatch, np.zeros((ROWS, 85), np.float32))
+    image = np.zeros((1, 832, 3), np.uint8)
+    image[..., 0] = 255
+    det(image)
+    x = session.inputs[0]
+    assert (x[0, 2, 0] == 255).all() and (x[0, :, 1:] == 114).all()
+    # The same on its side: 1 x 832: one column of picture, grey from column 1 on.
+    det(np.ascontiguousarray(image.transpose(1, 0, 2)))
+    x = session.inputs[1]
+    assert (x[0, 2, :, 0] == 255).all() and (x[0, :, :, 1:] == 114).all()
+
+
+def test_nms_measures_boxes_by_their_corners(monkeypatch):
+    det, _ = _boxes(monkeypatch, np.zeros((ROWS, 85), np.float32))
+    # Far from the origin, side by side, not overlapping (x 100..110 and 111..121): both kept.
+    a, b = [100, 0, 110, 10, 0.9], [111, 0, 121, 10, 0.8]
+    np.testing.assert_allclose(det._nms(np.array([a, b], float)), [a, b])
+
+
+def test_tiles_of_a_frame_thinner_than_a_tile():
+    # 2000 x 100: side max(640, ceil(2000 / 3) = 667) = 667, step 667 * 0.75 = 500.25; x:
+    # ceil(1333 / 500.25) + 1 = 4 at round(i * 1333 / 3) = 0, 444, 889, 1333; y: 100 <= 667,
+    # one row at 0, cut to the frame's height 100.
+    assert yolox.tiles(2000, 100) == [(0, 0, 667, 100), (444, 0, 1111, 100), (889, 0, 1556, 100),
+                                      (1333, 0, 2000, 100)]
+
+
+def test_tiled_cuts_at_the_inner_top_and_bottom_edges():
+    # 600 x 801 frame (w x h): tiles (0, 0)-(600, 640) and (0, 161)-(600, 801), both 640 x 600
+    # (h x w): edge max(0.01 * 600, 1) = 6 px; a tile keeps people at most 0.5 x 640 = 320 tall.
+    # Tile 0's bottom (640 < 801) and tile 1's top (161 > 0) are inner edges.
+    frame = [[200, 300, 400, 700, 0.95]]
+    tile = [[100, 100, 150, 200, 0.9],  # t1 inside: kept in both
+            [100, 2, 150, 100, 0.85],  # t2 at the top (2 <= 6): cut in tile 1 only
+            [100, 500, 150, 636, 0.8],  # t3 at the bottom (636 >= 634): cut in tile 0 only
+            [300, 6, 350, 100, 0.75],  # t4 on the top limit (6 <= 6): cut in tile 1 only
+            [300, 534, 350, 634, 0.7],  # t5 on the bottom limit (634 >= 634): cut in tile 0 only
+            [400, 100, 450, 500, 0.65],  # t6 400 tall > 320: dropped in both
+            [500, 200, 550, 520, 0.6]]  # t7 exactly 320 tall: not too tall, kept in both
+    det = CannedBoxes({(801, 600): frame, (640, 600): tile})
+    out = det.tiled(np.zeros((801, 600, 3), np.uint8))
+    assert det.asked == [(801, 600), (640, 600), (640, 600)]
+    # Tile 1's boxes move down by 161. No two overlap by more than NMS_IOU (t7 and its copy:
+    # 159 / 481 = 0.33). Best first, ties by x then y.
+    out = out[np.lexsort((out[:, 1], out[:, 0], -out[:, 4]))]
+    want = [[200, 300, 400, 700, 0.95], [100, 100, 150, 200, 0.9], [100, 261, 150, 361, 0.9],
+            [100, 2, 150, 100, 0.85], [100, 661, 150, 797, 0.8], [300, 6, 350, 100, 0.75],
+            [300, 695, 350, 795, 0.7], [500, 200, 550, 520, 0.6], [500, 361, 550, 681, 0.6]]
+    np.testing.assert_allclose(out, want)
+
+
+def test_tiled_cuts_at_the_inner_left_and_right_edges_exactly():
+    # 801 x 600 frame: tiles (0, 0)-(640, 600) and (161, 0)-(801, 600); edge 0.01 * 640 = 6.4 px.
+    frame = [[300, 100, 500, 500, 0.95]]
+    tile = [[8, 100, 50, 200, 0.9],  # 8 > 6.4 from tile 1's inner left edge: kept in both
+            [6.4, 300, 50, 400, 0.8],  # on the limit of tile 1's left edge: cut there
+            [590, 100, 633.6, 200, 0.7]]  # on the limit 640 - 6.4 of tile 0's inner right edge: cut there
+    det = CannedBoxes({(600, 801): frame, (600, 640): tile})
+    out = det.tiled(np.zeros((600, 801, 3), np.uint8))
+    out = out[np.lexsort((out[:, 0], -out[:, 4]))]
+    want = [[300, 100, 500, 500, 0.95], [8, 100, 50, 200, 0.9], [169, 100, 211, 200, 0.9],
+            [6.4, 300, 50, 400, 0.8], [751, 100, 794.6, 200, 0.7]]
+    np.testing.assert_allclose(out, want)
