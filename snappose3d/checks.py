@@ -135,9 +135,10 @@ def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:
 def principal_point_in_image(c: ArrayLike, image_size: tuple[float, float]) -> None:
     """Refuse a principal point (px) outside the image: the intrinsics are of another image
     (a crop, another resolution) or in another convention (cx, cy given as offsets)."""
-    cx, cy = np.asarray(c, dtype=np.float64).ravel()[:2]
     w, h = image_size
-    if not (0 <= cx <= w and 0 <= cy <= h):
+    for cx, cy in np.asarray(c, dtype=np.float64).reshape(-1, 2):  # one point, or one per frame
+        if 0 <= cx <= w and 0 <= cy <= h:
+            continue
         raise InputError(f"the principal point ({cx:g}, {cy:g}) px lies outside the {w:g} x {h:g} px image: are "
                          "the intrinsics of another image size, or cx, cy offsets from the centre?")
 

@@ -353,3 +353,10 @@ def test_a_principal_point_outside_the_image_is_refused(c, refused):
         return
     with pytest.raises(InputError, match=r"lies outside the 640 x 480 px image"):
         principal_point_in_image(c, (640, 480))
+
+
+def test_every_principal_point_of_several_is_checked():
+    from snappose3d.checks import principal_point_in_image
+
+    with pytest.raises(InputError, match=r"principal point \(700, 240\) px lies outside"):
+        principal_point_in_image([[320.0, 240.0], [700.0, 240.0]], (640, 480))  # the second is outside
