@@ -150,11 +150,16 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     opts = options(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation, batch_frames=batch_frames,
                    pictures=pictures, progress=progress, min_visibility=min_visibility, intrinsics=intrinsics,
                    smooth=smooth, export=export, viewer=viewer)
-    if smooth is not None and media.kind != "video":
-        raise InputError("smoothing follows people over time: it needs a video")
+    check_media(opts, media)
     out = Path(out)
     with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
         return predict_locked(media, out, model, detector, opts)
+
+
+def check_media(opts: Options, media: Media) -> None:
+    """Refuse options the input cannot take: smoothing needs a video."""
+    if opts.smooth is not None and media.kind != "video":
+        raise InputError("smoothing follows people over time: it needs a video")
 
 
 def options(*, hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS, seed: int = 0,
