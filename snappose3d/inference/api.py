@@ -1,9 +1,11 @@
 """The Python API: ``SnapPose3D.load().lift(keypoints_2d, image_size=(w, h))``."""
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable, Iterator
 from typing import Protocol
 
 import numpy as np
@@ -64,6 +66,14 @@ class LiftResult:
         """(N, 17, 3) metres: the pose placed in the camera frame."""
         return self.pose_3d + self.root_camera[:, None]
 
+    @classmethod
+    def nan(cls, n: int, hypotheses: int) -> "LiftResult":
+        """``n`` rows of no result: NaN values, no joint seen (0 rows: an empty batch's result)."""
+        j = NUM_JOINTS
+        return cls(pose_3d=np.full((n, j, 3), np.nan), hypotheses=np.full((n, hypotheses, j, 3), np.nan),
+                   joint_std=np.full((n, j), np.nan), confidence=np.full(n, np.nan), visible=np.zeros((n, j), bool),
+                   root_camera=np.full((n, 3), np.nan), root_camera_std=np.full((n, 3), np.nan))
+
     def record(self, n: int) -> dict:
         """Row ``n`` as a JSON person record: the fields of RECORD_UNITS, in those units, to
         RECORD_DECIMALS decimals, NaN as null."""
@@ -90,6 +100,21 @@ class Sampling:
     def intrinsics(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
         """((fx, fy), (cx, cy)) px as plain floats, or None."""
         return None if self.f is None else (tuple(self.f.tolist()), tuple(self.c.tolist()))
+
+
+def lift_each(lift: Callable[..., LiftResult], keypoints_2d: np.ndarray, visible: np.ndarray | None = None,
+              images: list | None = None) -> list[LiftResult | InputError]:
+    """Each row through ``lift(keypoints, visible=..., images=...)`` alone (with its own image,
+    where ``images`` has one a row): its result, or the refusal it raised, so that one row's
+    refusal does not take the others with it."""
+    out: list[LiftResult | InputError] = []
+    for i in range(len(keypoints_2d)):
+        try:
+            out.append(lift(keypoints_2d[i:i + 1], visible=None if visible is None else visible[i:i + 1],
+                            images=None if images is None else images[i:i + 1]))
+        except InputError as exc:
+            out.append(exc)
+    return out
 
 
 class LifterRuntime(Protocol):
@@ -193,9 +218,7 @@ class SnapPose3D:
             raise InputError(f"frame {i} has too few visible joints to lift: {names} hidden "
                              f"({hidden_count[i]}; this model takes at most {self.max_hidden_joints})")
         if len(k2d) == 0:  # an empty batch (a frame with no one in it) lifts to empty arrays
-            return LiftResult(pose_3d=np.zeros((0, NUM_JOINTS, 3)), hypotheses=np.zeros((0, hypotheses, NUM_JOINTS, 3)),
-                              joint_std=np.zeros((0, NUM_JOINTS)), confidence=np.zeros(0), visible=vis,
-                              root_camera=np.zeros((0, 3)), root_camera_std=np.zeros((0, 3)))
+            return LiftResult.nan(0, hypotheses)
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
         crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
@@ -243,25 +266,14 @@ class SnapPose3D:
     def _lift_rows(self, k2d: np.ndarray, image_size, seed: int, vis: np.ndarray | None, start: int,
                    options: dict) -> tuple[LiftResult, dict[int, str]]:
         """A chunk lifted row by row: refused rows NaN, with their reasons by absolute index."""
-        parts, refused = [], {}
-        for i in range(len(k2d)):
-            try:
-                parts.append(self.lift(k2d[i:i + 1], image_size, seed=seed, visible=None if vis is None else vis[i:i + 1],
-                                       **options))
-            except InputError as exc:
-                refused[start + i] = str(exc)
-                parts.append(None)
-        like = next((r for r in parts if r is not None), None)
-        if like is None:  # every row refused: NaN of the shapes a lift gives
-            like = LiftResult(np.zeros((1, NUM_JOINTS, 3)), np.zeros((1, options.get("hypotheses", DEFAULT_HYPOTHESES),
-                                                                      NUM_JOINTS, 3)),
-                              np.zeros((1, NUM_JOINTS)), np.zeros(1), np.zeros((1, NUM_JOINTS), bool), np.zeros((1, 3)),
-                              np.zeros((1, 3)))
-        fields = ("pose_3d", "hypotheses", "joint_std", "confidence", "visible", "root_camera", "root_camera_std")
-        blank = {f: np.full_like(getattr(like, f), np.nan if f != "visible" else False, dtype=float if f != "visible"
-                                 else bool) for f in fields}
-        return LiftResult(**{f: np.concatenate([getattr(r, f) if r is not None else blank[f] for r in parts])
-                             for f in fields}), refused
+        parts = lift_each(functools.partial(self.lift, image_size=image_size, seed=seed, **options), k2d, vis)
+        done = [i for i, r in enumerate(parts) if isinstance(r, LiftResult)]
+        out = LiftResult.nan(len(k2d), parts[done[0]].hypotheses.shape[1] if done else
+                             options.get("hypotheses", DEFAULT_HYPOTHESES))
+        arrays = [f.name for f in dataclasses.fields(LiftResult) if f.name != "joint_names"] if done else []
+        for name in arrays:
+            getattr(out, name)[done] = np.concatenate([getattr(parts[i], name) for i in done])
+        return out, {start + i: str(r) for i, r in enumerate(parts) if isinstance(r, InputError)}
 
     @property
     def input_norm(self) -> str:

@@ -24,7 +24,7 @@ from ..figures import person_number
 from ..files import FolderLock
 from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
 from . import DEFAULT_BATCH_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
-from .api import RECORD_DECIMALS, RECORD_UNITS, Sampling, SnapPose3D, json_values
+from .api import RECORD_DECIMALS, RECORD_UNITS, Sampling, SnapPose3D, json_values, lift_each
 from .detect import Detector, Person
 from .media import Frame, Media
 from .sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, VideoDocument, VideoPictures, Viewer,
@@ -109,12 +109,11 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     except InputError:
         # Someone's keypoints are refused: lift each person alone, so that the others still come out.
         groups = []
-        for n, i in enumerate(liftable):
-            try:
-                groups.append(([i], lift(k2d[n:n + 1], visible=vis[n:n + 1],
-                                         images=None if frames is None else frames[n:n + 1])))
-            except InputError as exc:
-                records[i]["note"] = f"not lifted: {exc}"
+        for i, res in zip(liftable, lift_each(lift, k2d, vis, frames)):
+            if isinstance(res, InputError):
+                records[i]["note"] = f"not lifted: {res}"
+            else:
+                groups.append(([i], res))
     for indices, res in groups:
         for n, i in enumerate(indices):
             records[i].update(res.record(n))
