@@ -132,6 +132,16 @@ def focal_for_image(f: ArrayLike, image_size: tuple[float, float]) -> None:
                              f"{MAX_FOV_DEG:g}); focal lengths are in pixels, for this image's size")
 
 
+def stated_layout(source: object, stored: str | None, given: str | None) -> str | None:
+    """The joint layout of keypoints read from ``source``: ``given``, else the file's own
+    (``stored``); refused when both are named and differ (two 17-joint layouts, say COCO's and
+    Human3.6M's, would be read silently wrong)."""
+    if given is not None and stored is not None and given != stored:
+        raise InputError(f"{source}: the file says its keypoints are in layout {stored!r}, but layout "
+                         f"{given!r} was given; which is right?")
+    return given if given is not None else stored
+
+
 def principal_point_in_image(c: ArrayLike, image_size: tuple[float, float]) -> None:
     """Refuse a principal point (px) outside the image: the intrinsics are of another image
     (a crop, another resolution) or in another convention (cx, cy given as offsets)."""

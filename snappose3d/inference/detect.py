@@ -432,10 +432,7 @@ class KeypointFile:
         else:
             scores = np.ones(kp.shape[:3])
         stored = str(data["layout"]) if "layout" in data else None
-        if layout is not None and stored is not None and layout != stored:
-            raise InputError(f"{path}: the file says its keypoints are in layout {stored!r}, but layout "
-                             f"{layout!r} was given; which is right?")
-        lay = self._layout(kp.shape[2], layout or stored, path)
+        lay = self._layout(kp.shape[2], checks.stated_layout(path, stored, layout), path)
         names = [Path(str(n)).stem for n in data["names"]] if "names" in data else None
         if names is not None and len(names) != len(kp):
             raise InputError(f"{path}: 'names' has {len(names)} entries for {len(kp)} frames")

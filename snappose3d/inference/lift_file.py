@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..checks import InputError
 from ..files import AtomicFile, FolderLock, write_atomic
 from ..skeleton import NUM_JOINTS
@@ -26,19 +27,17 @@ MAX_REASONS = 1000  # refused rows listed with their reasons in lift.json (the c
 
 def read_keypoints(path: Path) -> tuple[np.ndarray, np.ndarray | None, str | None]:
     """(keypoints (N, K, 2) px, scores (N, K) or None, the file's layout or None)."""
+    if path.suffix.lower() not in (".npy", ".npz"):
+        raise InputError(f"{path}: keypoints must be an .npy or .npz file")
     try:
         if path.suffix.lower() == ".npy":
             kp, scores, layout = np.load(path, mmap_mode="r", allow_pickle=False), None, None
-        elif path.suffix.lower() == ".npz":
+        else:
             with np.load(path, allow_pickle=False) as z:
                 kp = z["keypoints"]
                 scores = z["scores"] if "scores" in z.files else None
                 layout = str(z["layout"]) if "layout" in z.files else None
-        else:
-            raise InputError(f"{path}: keypoints must be an .npy or .npz file")
     except (OSError, ValueError, KeyError) as exc:
-        if isinstance(exc, InputError):
-            raise
         raise InputError(f"{path}: not a readable keypoint array ({exc})") from exc
     if kp.ndim != 3 or kp.shape[-1] not in (2, 3):
         raise InputError(f"{path}: keypoints must be (N, K, 2 or 3), got {kp.shape}")
@@ -56,9 +55,7 @@ def lift_file(path: Path, image_size: tuple[float, float], out: Path, *, checkpo
 
     path, out = Path(path), Path(out)
     kp, scores, stored = read_keypoints(path)
-    if stored is not None and stored != layout:
-        raise InputError(f"{path}: the file says its keypoints are in layout {stored!r}, but layout {layout!r} "
-                         "was given; which is right?")
+    layout = checks.stated_layout(path, stored, layout)
     model = SnapPose3D.load(checkpoint)
     n, h = len(kp), options.get("hypotheses", 20)
     shapes = {"pose_3d": (n, NUM_JOINTS, 3), "joint_std": (n, NUM_JOINTS), "confidence": (n,), "root_camera": (n, 3)}
