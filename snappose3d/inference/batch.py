@@ -12,13 +12,14 @@ another worker when its worker dies.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import glob
 import json
 import multiprocessing
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -167,13 +168,7 @@ def run(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], tupl
     cores = os.cpu_count() or 1
     workers = workers or cores
     threads = max(1, cores // workers)
-    summary = BatchSummary()
-    opts = dataclasses.replace(opts, progress=False)  # one bar for the batch, not one per input
-    lock = FolderLock(out)
-    with lock:
-        todo = []
-        for path in inputs:
-            (summary.skipped if complete(path, out, opts, input_norm) else todo).append(path)
+    with _batch(inputs, out, opts, input_norm) as (summary, todo, opts):
         bar = tqdm(total=len(todo), desc="inputs", unit="input", disable=not progress)
         # spawn: a forked child would share the parent's ONNX Runtime and LiteRT thread pools.
         with ProcessPoolExecutor(max_workers=min(workers, max(1, len(todo))), initializer=_init_worker,
@@ -183,15 +178,28 @@ def run(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], tupl
                 summary.add(futures[future], future.result)
                 bar.update(1)
         bar.close()
-        lock.remove_stale_temporaries()  # a worker that died mid-file left its temporaries
-    return _sorted(summary, inputs)
+    return summary
 
 
-def _sorted(summary: BatchSummary, inputs: list[Path]) -> BatchSummary:
+@contextlib.contextmanager
+def _batch(inputs: list[Path], out: Path, opts: Options,
+           input_norm: str) -> Iterator[tuple[BatchSummary, list[Path], Options]]:
+    """A batch's frame, for the local pool and Ray alike: ``out``'s lock held; (the summary with
+    the inputs complete already skipped, the inputs to do, the options for the workers: one
+    progress bar for the batch, none an input); at the end the temporaries of workers that died
+    mid-file removed and the summary in the inputs' order."""
+    summary = BatchSummary()
+    opts = dataclasses.replace(opts, progress=False)
+    lock = FolderLock(out)
+    with lock:
+        todo = []
+        for path in inputs:
+            (summary.skipped if complete(path, out, opts, input_norm) else todo).append(path)
+        yield summary, todo, opts
+        lock.remove_stale_temporaries()
     order = {p: i for i, p in enumerate(inputs)}
     summary.done.sort(key=order.get)
     summary.failed.sort(key=lambda f: order[f[0]])
-    return summary
 
 
 def _ray_one(path: Path, out: Path, opts: Options, calibrated, make: Callable[[int], tuple], threads: int):
@@ -215,13 +223,7 @@ def run_ray(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], 
     if not ray.is_initialized():
         ray.init(address=address, log_to_driver=False)
     task = ray.remote(num_cpus=threads, max_retries=max_retries)(_ray_one)
-    summary = BatchSummary()
-    opts = dataclasses.replace(opts, progress=False)
-    lock = FolderLock(out)
-    with lock:
-        todo = []
-        for path in inputs:
-            (summary.skipped if complete(path, out, opts, input_norm) else todo).append(path)
+    with _batch(inputs, out, opts, input_norm) as (summary, todo, opts):
         refs = {task.remote(path, out, opts, calibrated, make, threads): path for path in todo}
         with tqdm(total=len(todo), desc="inputs", unit="input", disable=not progress) as bar:
             pending = list(refs)
@@ -229,5 +231,4 @@ def run_ray(inputs: list[Path], out: Path, opts: Options, make: Callable[[int], 
                 ready, pending = ray.wait(pending, num_returns=1)
                 summary.add(refs[ready[0]], functools.partial(ray.get, ready[0]))  # a dead worker past its retries fails
                 bar.update(1)
-        lock.remove_stale_temporaries()  # a worker that died mid-file left its temporaries
-    return _sorted(summary, inputs)
+    return summary
