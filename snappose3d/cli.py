@@ -385,7 +385,8 @@ def predict(sources: tuple[str, ...], out: Path, workers: int, ray_address: str 
     from .inference.api import SnapPose3D
     from .inference.detect import BlazePoseDetector, KeypointFile
     from .inference.media import Media
-    from .inference.predict import predict as run
+    from .checks import InputError
+    from .inference.predict import check_calibration, predict as run
 
     if layout is not None and keypoints is None:
         raise click.UsageError("--layout names the order of --keypoints; give --keypoints too")
@@ -402,15 +403,10 @@ def predict(sources: tuple[str, ...], out: Path, workers: int, ray_address: str 
     source = Path(sources[0])
     try:
         media = Media(source)
-        # The first frame, from a reader of its own (the run's keeps its own record of what it reads).
-        probe = next(iter(Media(source)), None) if calibrated is not None else None
-        if probe is not None:
-            h, w = probe.image.shape[:2]
-            if (w, h) != calibrated:
-                raise click.BadParameter(f"the calibration is for {calibrated[0]:g} x {calibrated[1]:g} px images, "
-                                         f"{source} is {w} x {h}: its intrinsics would place people "
-                                         "wrongly (calibrate at this size, or scale fx, fy, cx, cy)",
-                                         param_hint="--intrinsics")
+        try:
+            check_calibration(source, calibrated)
+        except InputError as exc:
+            raise click.BadParameter(str(exc), param_hint="--intrinsics") from exc
         with FolderLock(out):  # taken first, so that a second run into --out fails at once
             model = SnapPose3D.load(checkpoint)
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)

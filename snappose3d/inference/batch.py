@@ -143,15 +143,11 @@ def _init_worker(make: Callable[[int], tuple], threads: int) -> None:
 def _one(path: Path, out: Path, opts: Options, calibrated: tuple[float, float] | None) -> tuple[int, int]:
     """Predict one input in a worker: (frames, people). ``calibrated``: the (w, h) px the
     intrinsics are for, checked against the input's first frame."""
-    from .predict import check_media, predict_locked
+    from .predict import check_calibration, check_media, predict_locked
 
     media = Media(path)
     check_media(opts, media)
-    if calibrated is not None:
-        first = next(iter(Media(path)), None)
-        if first is not None and (first.image.shape[1], first.image.shape[0]) != tuple(calibrated):
-            raise InputError(f"the calibration is for {calibrated[0]:g} x {calibrated[1]:g} px images, {path} is "
-                             f"{first.image.shape[1]} x {first.image.shape[0]}")
+    check_calibration(path, calibrated)
     summary = predict_locked(media, out, _worker["model"], _worker["detector"], opts)
     if summary.skipped:
         raise InputError(f"{path}: cannot be read ({summary.skipped[0][1]})")

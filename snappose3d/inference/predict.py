@@ -161,6 +161,19 @@ def check_media(opts: Options, media: Media) -> None:
         raise InputError("smoothing follows people over time: it needs a video")
 
 
+def check_calibration(source: Path, calibrated: tuple[float, float] | None) -> None:
+    """Refuse intrinsics calibrated for (w, h) px images on an input of another size (its first
+    frame, from a reader of its own: the run's keeps its own record of what it reads)."""
+    probe = next(iter(Media(source)), None) if calibrated is not None else None
+    if probe is None:
+        return
+    h, w = probe.image.shape[:2]
+    if (w, h) != tuple(calibrated):
+        raise InputError(f"the calibration is for {calibrated[0]:g} x {calibrated[1]:g} px images, {source} is "
+                         f"{w} x {h}: its intrinsics would place people wrongly (calibrate at this size, or scale "
+                         "fx, fy, cx, cy)")
+
+
 def options(*, hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS, seed: int = 0,
             aggregation: str = "median", batch_frames: int = DEFAULT_BATCH_FRAMES, pictures: bool = True,
             progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
