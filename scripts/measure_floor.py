@@ -225,8 +225,10 @@ def pose2sim(path: Path, lift: Lifter) -> dict:
     ankle_level = float(np.nanmedian(ankle_z))
     per_person_level = [float(np.nanmedian(ankle_z[:, p])) for p in range(ankle_z.shape[1])]
     frames, people = int(rows.frame.max()) + 1, int(rows.extra["person"].max()) + 1
-    views, dist = [], {"bone": [], "video_floor": [], "image_floor": [], "known_floor": [], "truth": []}
-    depth = {k: ([], []) for k in ("bone", "video_floor", "known_floor")}
+    views, views_plain = [], []
+    dist = {"bone": [], "video_floor": [], "video_floor_plain": [], "sized": [], "image_floor": [], "known_floor": [],
+            "truth": []}
+    depth = {k: ([], []) for k in ("bone", "video_floor", "video_floor_plain", "sized", "known_floor")}
     for name in sorted(set(rows.group)):
         sel = np.flatnonzero(rows.group == name)
         cam = ref["cameras"][name]
@@ -240,15 +242,23 @@ def pose2sim(path: Path, lift: Lifter) -> dict:
         tracks[frame, person] = np.where(vis[..., None], k2d, np.nan)
         speed = fl.foot_speed(tracks, FPS_POSE2SIM)[frame, person]
         placed = out["pose"] + out["root"][:, None]
-        floor = fl.floor_from_video(placed, speed)
+        floor = fl.floor_from_video(placed, speed, people=person)  # each person's size free
+        plain = fl.floor_from_video(placed, speed)  # every contact taken as independent
         views.append({"view": name, **floor_errors(floor, normal, height - ankle_level),
-                      "height_pct_to_world_floor": float((floor.height - height) / height * 100)})
+                      "height_pct_to_world_floor": float((floor.height - height) / height * 100),
+                      "size_factors": list(floor.scales.values())})
+        views_plain.append({"view": name, **floor_errors(plain, normal, height - ankle_level)})
         pl = fl.place_on_floor(floor, out["pose"], out["root"], out["root_std"], k2d, cam.f, cam.c, out["hypotheses"],
+                               vis)
+        pp = fl.place_on_floor(plain, out["pose"], out["root"], out["root_std"], k2d, cam.f, cam.c, out["hypotheses"],
                                vis)
         known = fl.place_on_floor(fl.Floor(normal, height - ankle_level, np.zeros((4, 4))), out["pose"], out["root"],
                                   out["root_std"], k2d, cam.f, cam.c, out["hypotheses"], vis)
         truth = rows.extra["root_camera"][sel].astype(np.float64)
-        for key, est in (("bone", pl.depth_bone), ("video_floor", pl.root[:, 2]), ("known_floor", known.root[:, 2])):
+        # What predict does: each person scaled about the camera by the size the floor fit gave them.
+        sized = out["root"] * np.array([floor.scales.get(q, 1.0) for q in person.tolist()])[:, None]
+        for key, est in (("bone", pl.depth_bone), ("video_floor", pl.root[:, 2]), ("video_floor_plain", pp.root[:, 2]),
+                         ("sized", sized[:, 2]), ("known_floor", known.root[:, 2])):
             depth[key][0].append(est)
             depth[key][1].append(truth[:, 2])
         for f in range(frames):
@@ -259,6 +269,8 @@ def pose2sim(path: Path, lift: Lifter) -> dict:
             dist["truth"].append(np.linalg.norm(truth[i] - truth[j]))
             dist["bone"].append(np.linalg.norm(out["root"][i] - out["root"][j]))
             dist["video_floor"].append(np.linalg.norm(pl.root[i] - pl.root[j]))
+            dist["video_floor_plain"].append(np.linalg.norm(pp.root[i] - pp.root[j]))
+            dist["sized"].append(np.linalg.norm(sized[i] - sized[j]))
             dist["known_floor"].append(np.linalg.norm(known.root[i] - known.root[j]))
             try:  # the floor of this image alone: both people's feet and up axes
                 one = fl.floor_from_image(placed[[i, j]])
@@ -272,7 +284,7 @@ def pose2sim(path: Path, lift: Lifter) -> dict:
     ref_d = np.asarray(dist.pop("truth"))
     out = {"ankle_level_m": ankle_level, "ankle_level_per_person_m": per_person_level, "pairs": int(len(ref_d)),
            "reference_distance_m_median": float(np.median(ref_d)),
-           "floor": {"views": views, **summary(views)},
+           "floor": {"views": views, **summary(views)}, "floor_plain": {"views": views_plain, **summary(views_plain)},
            "depth_pct": {k: pct_errors(np.concatenate(a), np.concatenate(b)) for k, (a, b) in depth.items()}}
     for key, d in dist.items():
         err = np.abs(np.asarray(d) - ref_d)
@@ -341,22 +353,46 @@ def random_spot(cam, rng: np.random.Generator) -> np.ndarray:
     return cam.T * [1, 1, 0] + forward * d + side * rng.uniform(-0.6, 0.6) * d
 
 
-def people_in_view(cam, world: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+def people_in_view(cam, world: np.ndarray, n: int, rng: np.random.Generator, spot: np.ndarray | None = None,
+                   sway: float = 0.0) -> np.ndarray:
     """``n`` mocap frames (root-relative world poses, feet on z = 0) turned to a random heading
     and placed on the floor at spots where a standing person fits in the image (spot_fits),
-    kept when the whole body is in the image: (n, 17, 3) camera frame."""
+    or within ``sway`` m of a given ``spot``, kept when the whole body is in the image:
+    (n, 17, 3) camera frame."""
     out = []
     while len(out) < n:
-        spot = random_spot(cam, rng)
-        if not spot_fits(cam, spot):
+        here = random_spot(cam, rng) if spot is None else spot + [*rng.uniform(-sway, sway, 2), 0.0]
+        if spot is None and not spot_fits(cam, here):
             continue
         pose = world[rng.integers(len(world))]
         a = rng.uniform(0, 2 * np.pi)
         rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-        xc = cam.world_to_camera((pose - pose[:1] * [1, 1, 0]) @ rz.T + spot)
+        xc = cam.world_to_camera((pose - pose[:1] * [1, 1, 0]) @ rz.T + here)
         if in_image(cam, xc):
             out.append(xc)
     return np.stack(out)
+
+
+# People standing in place whose size the lifter misjudges (issue #25's Pose2Sim failure):
+# SIZED_PEOPLE per camera, SIZED_FRAMES frames each within SIZED_SWAY_M of their spot, each
+# person's camera-frame placement scaled about the camera by a factor of s.d. SIZED_STD.
+SIZED_PEOPLE, SIZED_FRAMES, SIZED_SWAY_M, SIZED_STD = 3, 60, 0.15, 0.10
+
+
+def sized_people(cam, world: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """SIZED_PEOPLE people of SIZED_FRAMES mocap frames each, on the floor near a spot of
+    their own, every one placed too near or too far by their own size factor: (N, 17, 3)
+    camera frame and (N,) who each row is."""
+    rows, who = [], []
+    for k in range(SIZED_PEOPLE):
+        scale = 1.0 + rng.normal(0, SIZED_STD)
+        spot = random_spot(cam, rng)
+        while not spot_fits(cam, spot):
+            spot = random_spot(cam, rng)
+        for pose in people_in_view(cam, world, SIZED_FRAMES, rng, spot=spot, sway=SIZED_SWAY_M):
+            rows.append(pose * scale)
+            who.append(k)
+    return np.stack(rows), np.asarray(who)
 
 
 def synthetic(data: Path, seed: int = 0) -> dict:
@@ -371,11 +407,14 @@ def synthetic(data: Path, seed: int = 0) -> dict:
     mocap = H36MMocap(data, subjects=TEST_SUBJECTS)
     world = np.concatenate([s.world[::50] for s in mocap.sequences]).astype(np.float64)
     rng = np.random.default_rng(seed)
-    res = {k: [] for k in ("feet", "bone_length", "single_image", "focal")}
+    res = {k: [] for k in ("feet", "bone_length", "sized_plain", "sized_grouped", "single_image", "focal")}
     for _ in range(SYNTHETIC_CAMERAS):
         cam = synthetic_camera(rng)
         normal, height = true_floor(cam)
         people = people_in_view(cam, world, SYNTHETIC_PEOPLE, rng)
+        for key, grouped in (("sized_plain", False), ("sized_grouped", True)):
+            placed, who = sized_people(cam, world, np.random.default_rng(rng.integers(1 << 31)))
+            res[key].append(floor_errors(fl.floor_from_video(placed, people=who if grouped else None), normal, height))
         feet = people + rng.normal(0, fl.CONTACT_STD_M, people.shape)
         res["feet"].append(floor_errors(fl.floor_from_video(feet), normal, height))
         uv = people[..., :2] / people[..., 2:] * cam.f + cam.c + rng.normal(0, fl.FOOT_PIXEL_STD, people.shape[:-1] + (2,))
@@ -434,11 +473,17 @@ def table(res: dict) -> list[str]:
                        ("lifter_assumed_focal", "Human3.6M lifter, assumed field of view, focal from the floor")):
         lines.append(floor_row(label, h["floor"][key]))
     if "pose2sim" in res:
-        lines.append(floor_row("Pose2Sim lifter, calibrated intrinsics (truth: the ankle plane)", res["pose2sim"]["floor"]))
+        lines.append(floor_row("Pose2Sim lifter, calibrated intrinsics, each person's size free (truth: the ankle plane)",
+                               res["pose2sim"]["floor"]))
+        lines.append(floor_row("Pose2Sim lifter, calibrated intrinsics, contacts independent", res["pose2sim"]["floor_plain"]))
     if "synthetic" in res:
         s = res["synthetic"]
         for key, label in (("feet", f"synthetic, camera-frame feet + {fl.CONTACT_STD_M * 100:.0f} cm noise"),
                            ("bone_length", f"synthetic, bone-length solve on 2D + {fl.FOOT_PIXEL_STD:g} px noise"),
+                           ("sized_plain", f"synthetic, {SIZED_PEOPLE} people in place, sizes off by s.d. "
+                                           f"{SIZED_STD * 100:.0f} %, contacts independent"),
+                           ("sized_grouped", f"synthetic, {SIZED_PEOPLE} people in place, sizes off by s.d. "
+                                             f"{SIZED_STD * 100:.0f} %, each person's size free"),
                            ("focal", "synthetic, assumed field of view, focal from the floor")):
             lines.append(floor_row(label, s[key]))
     lines += ["", "Single image, one person (floor_from_image: the ankles on the ground and the body's up axis), "
@@ -484,7 +529,10 @@ def table(res: dict) -> list[str]:
                   f"error % (mean / median)", "", "| | distance mm median | % median | % mean | depth % |",
                   "|---|---:|---:|---:|---:|"]
         for key, label, dk in (("bone", "bone-length solve alone", "bone"),
-                               ("video_floor", "with the view's floor (video)", "video_floor"),
+                               ("video_floor", "with the view's floor (video, each person's size free)", "video_floor"),
+                               ("video_floor_plain", "with the view's floor (video, contacts independent)",
+                                "video_floor_plain"),
+                               ("sized", "each person scaled by the size the floor fit gave them (predict)", "sized"),
                                ("image_floor", "with each image's own floor (both people's feet)", None),
                                ("known_floor", "with the calibration's floor (known, not estimated)", "known_floor")):
             e = p[f"distance_{key}"]

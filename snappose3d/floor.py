@@ -103,13 +103,16 @@ class Floor:
 
     ``covariance`` (4, 4) is that of (normal, height); its normal block has rank 2 (the
     normal turns only in its tangent plane). ``contacts`` is the number of foot points the
-    fit kept, ``residual_std`` (m) their spread about the plane."""
+    fit kept, ``residual_std`` (m) their spread about the plane. ``scales`` (G,), for a fit
+    by groups (:func:`fit_floor`), each group's size factor: the distance along the rays by
+    which its points were scaled to stand on the floor (1.1: lifted 10 % too near)."""
 
     normal: np.ndarray
     height: float
     covariance: np.ndarray
     contacts: int = 0
     residual_std: float = float("nan")
+    scales: dict | None = None
 
     def __post_init__(self):
         n = np.asarray(self.normal, dtype=np.float64)
@@ -224,7 +227,8 @@ def _msac(p: np.ndarray, rng: np.random.Generator, near: np.ndarray | None = Non
 
 
 def fit_floor(points: np.ndarray, up_prior: np.ndarray | None = None, up_std_deg: float | None = BODY_UP_STD_DEG,
-              point_std: float | None = None, robust: bool = True, seed: int = 0) -> Floor:
+              point_std: float | None = None, robust: bool = True, seed: int = 0,
+              groups: np.ndarray | None = None) -> Floor:
     """The floor through foot points (M, 3) m in the camera frame.
 
     With ``robust`` (and more than three points) outliers (a foot in the air, a wrong
@@ -238,11 +242,16 @@ def fit_floor(points: np.ndarray, up_prior: np.ndarray | None = None, up_std_deg
     ankle's height is never known better: heel and toe; and noise along the rays makes a
     tight cluster of one person's contacts look flat), CONTACT_STD_M with too few points.
 
-    The covariance assumes independent points. A person whose lifted size is off by a
-    fraction e has all their feet off the true plane by e times the camera's height (each
-    foot moves along its ray): their contacts share that error, so the covariance is a lower
-    bound when few people make the floor, and two people standing in place whose sizes are
-    misjudged differently tilt it (the fit cannot tell the one from the other).
+    A person whose lifted size is off by a fraction e stands off by e along the rays, so all
+    their feet are off the true plane by about e times the camera's height: their contacts
+    share that error, and two people standing in place whose sizes are misjudged differently
+    tilt a plane through both. ``groups`` (M,), the person each point belongs to, frees each
+    person's size: the fit scales each group's points about the camera by a factor of its
+    own, about 1 with standard deviation SIZE_REL_STD (the prior that fixes the scale the
+    heights share), so the normal comes from the spread of each person's own contacts (and
+    the prior) and the height from all of them; the covariance then holds the sizes'
+    uncertainty, and :attr:`Floor.scales` the factors. Without ``groups`` the points are
+    taken as independent and the covariance is a lower bound where few people make the floor.
 
     Raises :class:`FloorError` for fewer than 3 points (1 with a prior observation),
     non-finite values, or points on one line without a prior observation.
@@ -258,6 +267,7 @@ def fit_floor(points: np.ndarray, up_prior: np.ndarray | None = None, up_std_deg
     observed = prior is not None and up_std_deg is not None
     prior_std = np.radians(up_std_deg) if observed else 1.0
     p = _finite_points("foot points", points, 1 if observed else 3)
+    g = _group_index(groups, len(p))
     spread = np.linalg.svd(p - p.mean(0), compute_uv=False) if len(p) > 1 else np.zeros(3)
     on_a_line = spread[1] <= COLLINEAR_RATIO * spread[0]
     if not observed and on_a_line:
@@ -265,28 +275,40 @@ def fit_floor(points: np.ndarray, up_prior: np.ndarray | None = None, up_std_deg
                          "turn about it; give more people or frames, or an up_prior with up_std_deg")
     obs = prior if observed else None
 
-    def plane(q: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """(normal, height, point noise) fitted to ``q`` (M', 3): with the prior's weight
-        against the points', their noise is measured after a first fit."""
+    def plane(q: np.ndarray, gq: np.ndarray | None) -> tuple[np.ndarray, float, np.ndarray, float]:
+        """(normal, height, group log-scales, point noise) fitted to ``q`` (M', 3) in groups
+        ``gq``: with the prior's weight against the points', their noise is measured after a
+        first fit."""
         start = prior if prior is not None else _plane_svd(q)[0]
         noise = CONTACT_STD_M if point_std is None else point_std
-        n, h = _gauss_newton(q, start, obs, prior_std, noise)
-        if point_std is None and len(q) > 3:  # never below CONTACT_STD_M (see there)
-            noise = max(float(np.sqrt(((q @ n + h) ** 2).sum() / (len(q) - 3))), CONTACT_STD_M)
-            if obs is not None:
-                n, h = _gauss_newton(q, n, obs, prior_std, noise)
-        return n, h, noise
+        n, h, u = _gauss_newton(q, start, obs, prior_std, noise, gq)
+        free = 3 + (0 if gq is None else gq.max() + 1)
+        if point_std is None and len(q) > free:  # never below CONTACT_STD_M (see there)
+            r = _scaled(q, u, gq) @ n + h
+            noise = max(float(np.sqrt((r ** 2).sum() / (len(q) - free))), CONTACT_STD_M)
+            if obs is not None or gq is not None:
+                n, h, u = _gauss_newton(q, n, obs, prior_std, noise, gq)
+        return n, h, u, noise
 
     keep = np.ones(len(p), bool)
     if robust and len(p) > 3 and not on_a_line:
-        keep = _inliers(p, seed, prior, lambda x: plane(x)[:2])
-    q = p[keep]
-    n, h, noise = plane(q)
-    r = q @ n + h
-    cov = _covariance(q, n, obs, prior_std, noise)
+        # The search on the points scaled by each group's first guess (its median height along
+        # the up direction against everyone's), so that a person lifted too near or too far
+        # is not taken for feet in the air.
+        start = _scaled(p, _start_scales(p, g, prior if prior is not None else _plane_svd(p)[0]), g)
+        keep = _inliers(start, seed, prior, lambda x: plane(x, None)[:2])
+    q, gq = p[keep], None if g is None else _group_index(g[keep], int(keep.sum()))
+    n, h, u, noise = plane(q, gq)
+    r = _scaled(q, u, gq) @ n + h
+    cov = _covariance(q, n, obs, prior_std, noise, gq, u)
     if h < 0:  # up is towards the camera's side
         n, h = -n, -h
-    return Floor(n, float(h), cov, len(q), float(np.sqrt((r ** 2).mean())))
+    scales = None
+    if g is not None:  # a group all of whose points were left out keeps its prior factor
+        factors = np.ones(g.max() + 1)
+        factors[np.unique(g[keep])] = np.exp(u)
+        scales = dict(zip(np.unique(np.asarray(groups)).tolist(), factors.tolist()))
+    return Floor(n, float(h), cov, len(q), float(np.sqrt((r ** 2).mean())), scales)
 
 
 def _inliers(p: np.ndarray, seed: int, near: np.ndarray | None, refit) -> np.ndarray:
@@ -308,42 +330,86 @@ def _inliers(p: np.ndarray, seed: int, near: np.ndarray | None, refit) -> np.nda
     return keep
 
 
+def _group_index(groups: np.ndarray | None, m: int) -> np.ndarray | None:
+    """(M,) group labels -> (M,) indices 0..G-1 in the labels' sorted order; None stays None."""
+    if groups is None:
+        return None
+    labels = np.asarray(groups)
+    if labels.shape != (m,):
+        raise FloorError(f"groups must be one label per foot point, ({m},), got shape {labels.shape}")
+    return np.unique(labels, return_inverse=True)[1].reshape(m)
+
+
+def _scaled(q: np.ndarray, u: np.ndarray | None, g: np.ndarray | None) -> np.ndarray:
+    """Points ``q`` (M, 3) scaled about the camera by their group's factor exp(u)."""
+    return q if g is None else q * np.exp(u)[g][:, None]
+
+
+def _start_scales(p: np.ndarray, g: np.ndarray | None, up: np.ndarray) -> np.ndarray | None:
+    """Each group's first log-scale: the log ratio of everyone's median height along ``up``
+    (negative: below the camera) to the group's."""
+    if g is None:
+        return None
+    a = p @ up
+    overall = np.median(a)
+    medians = np.array([np.median(a[g == k]) for k in range(g.max() + 1)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(overall * medians > 0, np.log(overall / medians), 0.0)
+
+
 def _rows(q: np.ndarray, n: np.ndarray, h: float, prior: np.ndarray | None, prior_std: float,
-          point_std: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Jacobian (R, 3) of the weighted residuals in (tangent a, tangent b, height), the
-    residuals (R,), and the tangents (2, 3), at the plane (``n``, ``h``)."""
+          point_std: float = 1.0, g: np.ndarray | None = None, u: np.ndarray | None = None
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Jacobian (R, 3 + G) of the weighted residuals in (tangent a, tangent b, height, the G
+    groups' log-scales), the residuals (R,), and the tangents (2, 3), at the plane (``n``,
+    ``h``) with the groups ``g`` (M,) scaled by exp(``u``) (G,)."""
     t = _tangents(n)
-    jac = np.concatenate([q @ t.T, np.ones((len(q), 1))], 1) / point_std
-    res = (q @ n + h) / point_std
+    groups = 0 if g is None else len(u)
+    x = _scaled(q, u, g)
+    jac = np.concatenate([x @ t.T, np.ones((len(q), 1))], 1) / point_std
+    res = (x @ n + h) / point_std
+    if groups:  # d(res)/d(u_g) = exp(u_g) q . n: the group's points moving along their rays
+        by_group = np.zeros((len(q), groups))
+        by_group[np.arange(len(q)), g] = x @ n / point_std
+        jac = np.concatenate([jac, by_group], 1)
     if prior is not None:
         tp = _tangents(prior)  # n's components off the prior are its angle from it (small)
-        jac = np.concatenate([jac, np.concatenate([tp @ t.T, np.zeros((2, 1))], 1) / prior_std])
+        jac = np.concatenate([jac, np.concatenate([tp @ t.T, np.zeros((2, 1 + groups))], 1) / prior_std])
         res = np.concatenate([res, tp @ n / prior_std])
+    if groups:  # each size factor about 1
+        jac = np.concatenate([jac, np.concatenate([np.zeros((groups, 3)), np.eye(groups)], 1) / SIZE_REL_STD])
+        res = np.concatenate([res, u / SIZE_REL_STD])
     return jac, res, t
 
 
 def _gauss_newton(q: np.ndarray, n: np.ndarray, prior: np.ndarray | None, prior_std: float,
-                  point_std: float) -> tuple[np.ndarray, float]:
-    """The plane (normal, height) minimising the squared point distances (over ``point_std``)
-    plus, given a ``prior``, its squared tangent angles (over ``prior_std``), from normal ``n``."""
-    h = -float((q @ n).mean())
+                  point_std: float, g: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """The plane (normal, height) and the groups' log-scales (G,) (None without ``g``)
+    minimising the squared point distances (over ``point_std``) plus, given a ``prior``, its
+    squared tangent angles (over ``prior_std``) and, given groups, their squared log-scales
+    (over SIZE_REL_STD), from normal ``n``."""
+    u = _start_scales(q, g, n)
+    h = -float((_scaled(q, u, g) @ n).mean())
     for _ in range(GAUSS_NEWTON_STEPS):
-        jac, res, t = _rows(q, n, h, prior, prior_std, point_std)
+        jac, res, t = _rows(q, n, h, prior, prior_std, point_std, g, u)
         step = np.linalg.lstsq(jac, -res, rcond=None)[0]
         n = n + step[:2] @ t
         n /= np.linalg.norm(n)
         h += step[2]
+        if g is not None:
+            u = u + step[3:]
         if np.abs(step).max() < 1e-12:
             break
-    return n, float(h)
+    return n, float(h), u
 
 
 def _covariance(q: np.ndarray, n: np.ndarray, prior: np.ndarray | None, prior_std: float,
-                point_std: float) -> np.ndarray:
-    """(4, 4) covariance of (normal, height): (J^T J)^-1 in the tangent parameters, mapped
-    (the height is the plane's offset at the camera, a parameter of its own in J)."""
-    jac, _, t = _rows(q, n, 0.0, prior, prior_std, point_std)
-    cov3 = np.linalg.pinv(jac.T @ jac)
+                point_std: float, g: np.ndarray | None = None, u: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4) covariance of (normal, height): (J^T J)^-1 in the tangent parameters (the
+    groups' log-scales marginalised out), mapped (the height is the plane's offset at the
+    camera, a parameter of its own in J)."""
+    jac, _, t = _rows(q, n, 0.0, prior, prior_std, point_std, g, u)
+    cov3 = np.linalg.pinv(jac.T @ jac)[:3, :3]
     m = np.zeros((4, 3))
     m[:3, :2] = t.T
     m[3, 2] = 1.0
@@ -414,10 +480,11 @@ def upright_up(pose: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def floor_from_video(pose_camera: np.ndarray, speed: np.ndarray | None = None, seed: int = 0,
-                     up_std_deg: float | None = VIDEO_UP_STD_DEG) -> Floor:
+                     up_std_deg: float | None = VIDEO_UP_STD_DEG, people: np.ndarray | None = None) -> Floor:
     """The floor of a static camera from lifted people (N, 17, 3) m in its frame (all frames
     and people together; NaN rows: no one), their ankles' ``speed`` (N, 2) where known
-    (:func:`foot_speed`). The contacts are the lower ankles (:func:`contacts`) along the
+    (:func:`foot_speed`), and with ``people`` (N,), who each row is (a track number), each
+    person's size freed (:func:`fit_floor`'s groups). The contacts are the lower ankles (:func:`contacts`) along the
     bodies' mean up axis; the plane is fitted to them robustly, with the mean up axis of the
     upright bodies (:func:`upright_up`) as a prior on its normal of standard deviation
     ``up_std_deg`` (None: the feet alone, the prior only steering the robust search); then
@@ -426,6 +493,8 @@ def floor_from_video(pose_camera: np.ndarray, speed: np.ndarray | None = None, s
     p = np.asarray(pose_camera, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(JOINT_NAMES), 3):
         raise FloorError(f"pose_camera must be (N, {len(JOINT_NAMES)}, 3), got shape {p.shape}")
+    if people is not None and np.shape(people) != (len(p),):
+        raise FloorError(f"people must be one label per row, ({len(p)},), got shape {np.shape(people)}")
     ups = body_up(p)
     up = np.nanmean(ups, axis=0) if np.isfinite(ups).all(1).any() else np.full(3, np.nan)
     if not np.isfinite(up).all():
@@ -436,20 +505,23 @@ def floor_from_video(pose_camera: np.ndarray, speed: np.ndarray | None = None, s
         prior, count = upright_up(p, up)
         if not count:  # nobody upright about this axis: it steers the search alone
             prior = up
-        pts, _, _ = contacts(p, up, speed)
-        floor = fit_floor(pts, up_prior=prior, up_std_deg=up_std_deg if count else None, seed=seed)
+        pts, rows, _ = contacts(p, up, speed)
+        floor = fit_floor(pts, up_prior=prior, up_std_deg=up_std_deg if count else None, seed=seed,
+                          groups=None if people is None else np.asarray(people)[rows])
         up = floor.normal
     return floor
 
 
-def floor_from_image(pose_camera: np.ndarray, up_std_deg: float = BODY_UP_STD_DEG) -> Floor:
+def floor_from_image(pose_camera: np.ndarray, up_std_deg: float = BODY_UP_STD_DEG,
+                     people: np.ndarray | None = None) -> Floor:
     """The floor of one image whose people (P, 17, 3) m in the camera frame stand upright on
     it: the ankles of each (the higher one left out where it is more than RAISED_FOOT_M above
     the other along the person's up axis: a swinging or raised foot), with the mean of their
     up axes as the prior on the normal (its standard deviation ``up_std_deg`` shrinking as one
     over the square root of the people). A person who sits or lies has no upright axis: the
-    prior is then wrong, and so is the floor. Raises :class:`FloorError` where no person has
-    finite ankles and thorax."""
+    prior is then wrong, and so is the floor. Each person's size is freed (:func:`fit_floor`'s
+    groups, labelled by ``people`` (P,), default 0 to P-1): several people's feet fix the
+    plane's tilt only as far as their sizes allow. Raises :class:`FloorError` where no person has finite ankles and thorax."""
     p = np.asarray(pose_camera, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(JOINT_NAMES), 3):
         raise FloorError(f"pose_camera must be (P, {len(JOINT_NAMES)}, 3), got shape {p.shape}")
@@ -460,7 +532,12 @@ def floor_from_image(pose_camera: np.ndarray, up_std_deg: float = BODY_UP_STD_DE
     feet = p[ok][:, list(ANKLES)]  # (P', 2, 3)
     rise = np.einsum("pkj,pj->pk", feet, ups[ok])
     low = rise <= rise.min(1, keepdims=True) + RAISED_FOOT_M
-    return fit_floor(feet[low], up_prior=ups[ok].mean(0), up_std_deg=up_std_deg / np.sqrt(ok.sum()), robust=False)
+    labels = np.arange(len(p)) if people is None else np.asarray(people)
+    if labels.shape != (len(p),):
+        raise FloorError(f"people must be one label per person, ({len(p)},), got shape {labels.shape}")
+    person = np.broadcast_to(labels[ok][:, None], low.shape)
+    return fit_floor(feet[low], up_prior=ups[ok].mean(0), up_std_deg=up_std_deg / np.sqrt(ok.sum()), robust=False,
+                     groups=person[low])
 
 
 def _rays(pixels: np.ndarray, f: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -531,19 +608,26 @@ class FloorPlacement:
 
 def place_on_floor(floor: Floor, pose: np.ndarray, root: np.ndarray, root_std: np.ndarray,
                    keypoints_2d: np.ndarray, f: np.ndarray, c: np.ndarray, hypotheses: np.ndarray | None = None,
-                   visible: np.ndarray | None = None) -> FloorPlacement:
+                   visible: np.ndarray | None = None, joint_std: np.ndarray | None = None) -> FloorPlacement:
     """Lifted people placed with the floor's help.
 
     ``pose`` (N, 17, 3) m root-relative in the camera frame, ``root`` (N, 3) and ``root_std``
     (N, 3) m where :func:`camera.root_position` put it (``LiftResult.root_camera`` and
     ``root_camera_std``), ``keypoints_2d`` (N, 17, 2) px with ``f``, ``c`` ((2,) or (N, 2)
     px, the intrinsics the root was solved with), optionally the ``hypotheses`` (N, H, 17, 3)
-    and ``visible`` (N, 17). The lower ankle (along the floor's normal), when seen, puts the
-    root at depth ``depth_from_floor + (root - ankle)_z``; its variance adds the spread of
-    that offset over the hypotheses. The bone-length depth's variance is its spread plus
+    or, where they are not kept, the ``joint_std`` (N, 17) m, and ``visible`` (N, 17). The
+    lower ankle (along the floor's normal), when seen, puts the root at depth
+    ``depth_from_floor + (root - ankle)_z``; its variance adds the spread of that offset over
+    the hypotheses (given the joint_std only: the ankle's, the root being fixed at 0 in the
+    root-relative hypotheses). The bone-length depth's variance is its spread plus
     SIZE_REL_STD of it. A foot whose bone-length placement is more than CONTACT_GATE_SIGMAS
     above the floor is in the air and gives no floor depth. The combined root is the
-    bone-length one moved along its ray to the combined depth."""
+    bone-length one moved along its ray to the combined depth.
+
+    The two depths are weighed given the floor's height: an error in it scales every
+    placement alike (the scene's scale, which the people's sizes fix: :func:`fit_floor`), so
+    it is no reason to lift a standing person off the floor; it joins the combined depth's
+    standard deviation (``depth_std``) after the weighing, while ``std_floor`` holds all of it."""
     pose = np.asarray(pose, dtype=np.float64)
     root = np.asarray(root, dtype=np.float64)
     n = len(pose)
@@ -555,14 +639,21 @@ def place_on_floor(floor: Floor, pose: np.ndarray, root: np.ndarray, root_std: n
     rows = np.arange(n)
     foot = lower_ankle(pose, floor.normal)
     f2, c2 = (np.broadcast_to(np.asarray(v, dtype=np.float64), (n, 2)) for v in (f, c))
-    point, std_point = depth_from_floor(floor, np.asarray(keypoints_2d, dtype=np.float64)[rows, foot], f2, c2)
+    pixels = np.asarray(keypoints_2d, dtype=np.float64)[rows, foot]
+    point, std_point = depth_from_floor(floor, pixels, f2, c2)
+    given = np.array(floor.covariance)
+    given[3, :] = given[:, 3] = 0.0  # the floor's height known: what is left of the floor's uncertainty
+    _, std_given = depth_from_floor(Floor(floor.normal, floor.height, given), pixels, f2, c2)
     offset = pose[rows, ROOT] - pose[rows, foot]  # the root seen from the contact ankle
     z_floor = point[:, 2] + offset[:, 2]
     var_offset = np.zeros(n)
     if hypotheses is not None:
         h = np.asarray(hypotheses, dtype=np.float64)
         var_offset = (h[rows, :, ROOT, 2] - h[rows, :, foot, 2]).var(axis=1)
+    elif joint_std is not None:
+        var_offset = np.asarray(joint_std, dtype=np.float64)[rows, foot] ** 2
     std_floor = np.sqrt(std_point ** 2 + var_offset)
+    std_floor_given = np.sqrt(std_given ** 2 + var_offset)
     z_bone = root[:, 2]
     std_bone = np.sqrt(np.asarray(root_std, dtype=np.float64)[:, 2] ** 2 + (SIZE_REL_STD * z_bone) ** 2)
     # In the air: the bone-length ankle's height above the floor against both depths' spread,
@@ -574,8 +665,10 @@ def place_on_floor(floor: Floor, pose: np.ndarray, root: np.ndarray, root_std: n
     if visible is not None:
         airborne |= ~np.asarray(visible, bool)[rows, foot]
     z_floor = np.where(airborne, np.nan, z_floor)
-    z, std = combine_depths(z_bone, std_bone, z_floor, std_floor)
-    return FloorPlacement(root * (z / z_bone)[:, None], std, z_bone, std_bone, z_floor, std_floor, foot)
+    z, std = combine_depths(z_bone, std_bone, z_floor, std_floor_given)
+    scale = np.where(np.isfinite(z_floor), z * floor.height_std / floor.height, 0.0)  # the shared scale's share
+    return FloorPlacement(root * (z / z_bone)[:, None], np.sqrt(std ** 2 + scale ** 2), z_bone, std_bone, z_floor,
+                          std_floor, foot)
 
 
 def replace_with_focal(pose: np.ndarray, keypoints_2d: np.ndarray, f_from: np.ndarray, f_to: np.ndarray,

@@ -112,10 +112,12 @@ class WorldFrame:
                            "position": np.round(self.translation, r).tolist()}}
 
 
-def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | None = None) -> Floor:
+def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | None = None,
+                   people: np.ndarray | None = None) -> Floor:
     """The floor under lifted people (N, 17, 3) m in the camera frame (NaN rows: no one):
-    a video's, all frames and people together (``speed`` (N, 2) as
-    :func:`floor.floor_from_video`; a static camera assumed), or one image's people
+    a video's, all frames and people together (``speed`` (N, 2) and ``people`` (N,), who each
+    row is, whose sizes the fit frees: :func:`floor.floor_from_video`; a static camera
+    assumed), or one image's people
     (:func:`floor.floor_from_image`, standing on it). Raises :class:`FloorError` where no
     floor can be found (too few feet, people on one line without a prior), or where the floor
     found faces away from the people (their mean up axis below it: the camera would stand
@@ -123,8 +125,10 @@ def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | Non
     p = np.asarray(pose_camera, dtype=np.float64)
     if p.ndim != 3 or not len(p) or not np.isfinite(p).all(axis=(1, 2)).any():
         raise FloorError("no lifted person to find the floor under")
-    p = p[np.isfinite(p).all(axis=(1, 2))] if not video else p
-    floor = fl.floor_from_video(p, speed) if video else fl.floor_from_image(p)
+    if not video:
+        lifted = np.isfinite(p).all(axis=(1, 2))
+        p, people = p[lifted], None if people is None else np.asarray(people)[lifted]
+    floor = fl.floor_from_video(p, speed, people=people) if video else fl.floor_from_image(p, people=people)
     ups = fl.body_up(p)
     up = np.nanmean(ups[np.isfinite(ups).all(1)], axis=0)
     if up @ floor.normal <= 0:

@@ -215,9 +215,19 @@ def test_video_floor_and_placement_of_people_on_it():
     placed = fl.place_on_floor(floor, pose, root, np.zeros((60, 3)), uv, F, C)
     np.testing.assert_allclose(placed.depth_floor, people[:, 0, 2], rtol=1e-9)
     np.testing.assert_allclose(placed.std_bone, fl.SIZE_REL_STD * root[:, 2])
-    w_bone, w_floor = 1 / placed.std_bone ** 2, 1 / placed.std_floor ** 2
+    # Weighed given the floor's height (its row and column of the covariance taken out); the
+    # height's share of the depth, z * height_std / height, joins the combined s.d. after.
+    given = floor.covariance.copy()
+    given[3], given[:, 3] = 0.0, 0.0
+    feet = uv[np.arange(60), placed.foot]
+    _, std_given = fl.depth_from_floor(fl.Floor(floor.normal, floor.height, given), feet, F, C)
+    _, std_all = fl.depth_from_floor(floor, feet, F, C)
+    np.testing.assert_allclose(placed.std_floor, std_all, rtol=1e-12)
+    w_bone, w_floor = 1 / placed.std_bone ** 2, 1 / std_given ** 2
     expect = (w_bone * root[:, 2] + w_floor * people[:, 0, 2]) / (w_bone + w_floor)
     np.testing.assert_allclose(placed.root[:, 2], expect, rtol=1e-9)
+    scale = expect * floor.height_std / floor.height
+    np.testing.assert_allclose(placed.depth_std, np.sqrt(1 / (w_bone + w_floor) + scale ** 2), rtol=1e-9)
     # Moved along its ray: it projects where it did.
     np.testing.assert_allclose(placed.root[:, :2] / placed.root[:, 2:], people[:, 0, :2] / people[:, 0, 2:])
     # A person standing on a table 1 m high is not on the floor: no floor depth. (Within the
@@ -261,6 +271,44 @@ def test_two_people_standing_in_place_still_give_the_floor():
     assert floor.height == pytest.approx(height, rel=0.05)
     assert floor.contacts == 200  # none left out
 
+
+
+def test_people_of_misjudged_size_tilt_a_plain_fit_but_not_a_grouped_one():
+    # Three people, each stepping about a spot of their own, placed 12 % too far, 9 % too
+    # near and 4 % too far (each person's points scaled about the camera). Their feet then
+    # lie on three parallel planes n . X + h k = 0: taken together they tilt the floor (or a
+    # person is left out), while with each person's size free the normal comes back (to the
+    # pull of the sizes' 4 % prior against factors 2 to 3 s.d. out: a tenth of a degree),
+    # the sizes as the geometric mean of the factors over each one's own, and the height as
+    # h times that mean (the scale the prior on the sizes fixes).
+    rng = np.random.default_rng(3)
+    axes, height = camera_axes(18, -4), 2.0
+    factors = np.array([1.12, 0.91, 1.04])
+    rows, who = [], []
+    for k, (spot, factor) in enumerate(zip(([-1.2, 4.0, 0], [0.3, 6.0, 0], [1.5, 8.0, 0]), factors)):
+        for _ in range(30):
+            a = rng.uniform(0, 2 * np.pi)
+            rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+            here = np.add(spot, [*rng.uniform(-0.8, 0.8, 2), 0])
+            rows.append(to_camera(STANDING @ rz.T + here, axes, height) * factor)
+            who.append(k)
+    placed, who = np.stack(rows), np.array(who)
+    truth = axes @ [0, 0, 1]
+    plain = fl.floor_from_video(placed)
+    grouped = fl.floor_from_video(placed, people=who * 10 + 7)  # any labels
+    assert np.degrees(np.arccos(plain.normal @ truth)) > 1.0 and plain.contacts < len(placed)  # a person left out
+    assert np.degrees(np.arccos(np.clip(grouped.normal @ truth, -1, 1))) < 0.3
+    mean = np.exp(np.log(factors).mean())
+    np.testing.assert_allclose([grouped.scales[k] for k in (7, 17, 27)], mean / factors, rtol=0.01)
+    assert grouped.height == pytest.approx(height * mean, rel=0.01)
+    # The stated height s.d. holds the sizes' freedom: at least SIZE_REL_STD / sqrt(3) of the
+    # height (the mean of three sizes), more with the tilt it trades against; without groups
+    # it is the points' alone, which holds none of it.
+    low = fl.SIZE_REL_STD / np.sqrt(3) * grouped.height
+    assert low <= grouped.height_std <= 2 * low
+    assert plain.height_std < low
+    with pytest.raises(fl.FloorError, match="one label per row"):
+        fl.floor_from_video(placed, people=who[:-1])
 
 def test_focal_length_from_the_floor_of_a_pitched_camera():
     # People lifted exactly, by a "crop" lifter given a 30 % too short focal length: their

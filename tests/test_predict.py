@@ -361,13 +361,18 @@ def test_video_with_intrinsics_smoothing_exports_and_viewer(tmp_path, short_vide
         expect = np.array([np.array(p["pose_3d_smoothed"]) + p["root_camera_smoothed"] for p in people])
         np.testing.assert_allclose(rows[:, 2:].reshape(6, 17, 3), expect, atol=1e-3)
     assert (out / "walk.html").read_text().count("data:image/jpeg") == 6
-    # The world frame of the video's floor: each person's world pose is the camera pose turned
-    # by its rotation and moved by its position, smoothed too.
+    # The world frame of the video's floor: each person's world pose is the pose scaled about
+    # the camera by the factor the floor gave (the root moved along its ray by that factor),
+    # turned by the frame's rotation and moved by its position, smoothed too.
     camera = doc["world"]["camera"]
     rot, at = np.array(camera["rotation"]), np.array(camera["position"])
     for frame in doc["frames"]:
         for p in frame["people"]:
-            np.testing.assert_allclose(p["pose_3d_world"], np.array(p["pose_3d_camera"]) @ rot.T + at, atol=3e-4)
+            root, scale = np.array(p["root_floor"]["root_camera"]), p["root_floor"]["scale"]
+            np.testing.assert_allclose(root, scale * np.array(p["root_camera"]), atol=2e-4)
+            placed = scale * np.array(p["pose_3d"]) + root
+            np.testing.assert_allclose(p["pose_3d_world"], placed @ rot.T + at, atol=3e-4)
+            np.testing.assert_allclose(p["root_world"], root @ rot.T + at, atol=3e-4)
             np.testing.assert_allclose(p["root_world_smoothed"], np.array(p["root_camera_smoothed"]) @ rot.T + at,
                                        atol=3e-4)
 

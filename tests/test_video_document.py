@@ -141,7 +141,7 @@ def test_the_end_of_a_long_video_holds_far_less_than_its_parsed_json(tmp_path, m
                                "tracks": [{"track": 0, "first_frame": 0, "frames": N},
                                           {"track": 1, "first_frame": 1, "frames": N - 1}]}
     assert {k: v for k, v in doc.items() if k not in ("frames", "world", "exported", "warnings")} == dict(HEADER, truncated=False)
-    world_keys = ("pose_3d_world", "pose_3d_world_std", "root_world", "root_world_std")
+    world_keys = ("pose_3d_world", "pose_3d_world_std", "root_world", "root_world_std", "root_floor")
     assert all(p[k] is None for f in doc["frames"] for p in f["people"] for k in world_keys)
     assert [dict(f, people=[{k: v for k, v in p.items() if not k.endswith("_smoothed") and k not in world_keys}
                             for p in f["people"]]) for f in doc["frames"]] == json.loads(json.dumps(records))

@@ -37,11 +37,13 @@ RECORD_UNITS = {"pose_3d": "m, camera frame (x right, y down, z forward), root-r
                 "root_camera": "m, the root (pelvis) in the camera frame",
                 "root_camera_std": "m, its spread over the hypotheses", "pose_3d_camera": "m, pose_3d placed at root_camera"}
 # The world-frame fields of a person record (where the floor was found: :mod:`snappose3d.world`).
-WORLD_UNITS = {"pose_3d_world": f"{WORLD_FRAME_TEXT}; pose_3d placed at root_world (not root-relative)",
+WORLD_UNITS = {"pose_3d_world": f"{WORLD_FRAME_TEXT}; pose_3d (times root_floor's scale where the person has one) "
+                                 "placed at root_world (not root-relative)",
                "pose_3d_world_std": "m, per joint and world axis: joint_std and root_camera_std (taken as "
                                     "independent) with the floor's uncertainty",
-               "root_world": "m, root_camera in the world frame",
-               "root_world_std": "m, per world axis: root_camera_std with the floor's uncertainty"}
+               "root_world": "m, the root in the world frame: root_floor's root_camera where the person has one "
+                             "(placed with the floor's help), else root_camera",
+               "root_world_std": "m, per world axis: that root's root_camera_std with the floor's uncertainty"}
 RECORD_DECIMALS = 4  # 0.1 mm: far finer than the lifter's error
 
 
@@ -64,8 +66,10 @@ def world_record(person: dict, frame: WorldFrame | None) -> dict:
     where the person was not lifted or there is no world frame (``frame`` None)."""
     if frame is None or person["pose_3d"] is None:
         return dict.fromkeys(WORLD_UNITS)
-    pose, root, joint_std, root_std = (np.array(person[k], dtype=float)[None] for k in
-                                       ("pose_3d", "root_camera", "joint_std", "root_camera_std"))
+    placed = person.get("root_floor") or person  # placed with the floor's help, where predict did
+    scale = placed.get("scale", 1.0)  # the person scaled about the camera to stand there
+    pose, joint_std = (np.array(person[k], dtype=float)[None] * scale for k in ("pose_3d", "joint_std"))
+    root, root_std = (np.array(placed[k], dtype=float)[None] for k in ("root_camera", "root_camera_std"))
     w = world_poses(frame, pose, root, joint_std, root_std)
     out = {"pose_3d_world": w.pose[0], "pose_3d_world_std": w.pose_std[0], "root_world": w.root[0],
            "root_world_std": w.root_std[0]}

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,14 @@ FORMAT = "snappose3d.predict/1"
 SCHEMA_PATH = Path(__file__).with_name("predict.schema.json")
 UNITS = {"track": "id, the same for the same person across a video's frames",
          "keypoints_2d": "px", "box": "px (x0, y0, x1, y1)", "time_s": "s", **RECORD_UNITS,
-         "pose_3d_smoothed": "m, as pose_3d, smoothed over time", "root_camera_smoothed": "m, as root_camera, smoothed over time",
+         "pose_3d_smoothed": "m, as pose_3d (scaled by root_floor's scale where the person has one), smoothed "
+                             "over time",
+         "root_camera_smoothed": "m, the root smoothed over time (root_floor's where the person has one)",
+         "root_floor": "the person placed on the floor where there is a world frame: scale, the factor the "
+                       "person (pose_3d and root alike) is scaled by about the camera to stand on it (the track's "
+                       "size fitted with the floor to its contacts; it keeps their 2D); root_camera and "
+                       "root_camera_std (m, camera frame), the root so scaled; sized_by_floor, whether the track's "
+                       "own contacts gave the factor (else 1)",
          **WORLD_UNITS, **WORLD_SMOOTHED_UNITS}
 SMOOTHING = ("offline", "online")
 Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
@@ -393,6 +401,8 @@ class _Outputs:
             found = tracks(doc)
             frames = doc["frames"]
             world, why = world_frame(found, self.video, self.fps)
+            placed = {} if world is None else place_tracks(found, world.floor)
+            found = scaled_tracks(found, placed) if placed else found
             if self.smooth == "offline":  # a video's planted feet held still on its floor
                 floor = world.floor if world is not None and self.video else None
                 with progress_bar(f"{self.stem}: smoothing", len(found), "track", progress) as bar:
@@ -411,7 +421,7 @@ class _Outputs:
             tail["warnings"] = list(tail["warnings"]) + self.notes
             steps = "smoothed, world frame" if self.smooth == "offline" else "world frame"
             with progress_bar(f"{self.stem}: JSON, {steps}", 1, "step", progress and self.video) as bar:
-                doc = self.document.replace(with_world(frames, world), tail)
+                doc = self.document.replace(with_world(frames, world, placed), tail)
                 bar.update(1)
             written = [self.document.commit()]
             for sink in self.sinks:
@@ -438,8 +448,9 @@ def world_frame(found: dict[int, Track], video: bool, fps: float) -> tuple[World
         return None, None
     pose = np.concatenate([t.pose + t.root[:, None] for t in found.values()])
     speed = np.concatenate([_track_foot_speed(t, fps) for t in found.values()]) if video else None
+    who = np.repeat(list(found), [len(t.pose) for t in found.values()])  # each track's size freed
     try:
-        return WorldFrame.from_floor(estimate_floor(pose, video, speed)), None
+        return WorldFrame.from_floor(estimate_floor(pose, video, speed, who)), None
     except FloorError as exc:
         return None, (f"no world frame: the floor could not be found ({exc}); pose_3d_world and root_world are "
                       "null and the outputs are in the camera frame")
@@ -457,11 +468,62 @@ def _track_foot_speed(track: Track, fps: float) -> np.ndarray:
     return speed
 
 
-def with_world(frames: Iterable[dict], world: WorldFrame | None) -> Iterator[dict]:
+class Placed(NamedTuple):
+    """A track placed with the floor's help (:func:`place_tracks`), NaN where it was not
+    lifted: ``root`` (F, 3) and ``root_std`` (F, 3) m in the camera frame, ``scale`` (F,) the
+    factor by which the person is scaled about the camera to stand there (pose and root
+    alike, so that they still project onto their 2D), ``sized`` whether the track's own
+    contacts gave that factor (else 1: the track has no contact on the floor)."""
+
+    root: np.ndarray
+    root_std: np.ndarray
+    scale: np.ndarray
+    sized: bool
+
+
+def place_tracks(found: dict[int, Track], floor: Floor) -> dict[int, Placed]:
+    """Each track placed on the ``floor`` that its contacts helped fit, each person's size
+    freed (:func:`floor.fit_floor`'s groups, labelled by track number): a person lifted too
+    large by some factor stands too far by it, so the whole person, pose and root, is scaled
+    about the camera by their fitted factor (:attr:`floor.Floor.scales`). One factor a track,
+    as a person's size does not change over a video: their planted feet land on the floor,
+    their 2D is unchanged; the root's spread scales alike."""
+    scales = floor.scales or {}
+    out = {}
+    for t, tr in found.items():
+        s = scales.get(t, 1.0)
+        lifted = np.isfinite(tr.root).all(1)
+        out[t] = Placed(tr.root * s, tr.root_std * s, np.where(lifted, s, np.nan), t in scales)
+    return out
+
+
+def scaled_tracks(found: dict[int, Track], placed: dict[int, Placed]) -> dict[int, Track]:
+    """The tracks as :func:`place_tracks` placed them: each frame's pose and spread scaled
+    by its factor, its root and root spread the placed ones."""
+    out = {}
+    for t, tr in found.items():
+        q = placed[t]
+        out[t] = tr._replace(pose=tr.pose * q.scale[:, None, None], std=tr.std * q.scale[:, None], root=q.root,
+                             root_std=q.root_std)
+    return out
+
+
+def with_world(frames: Iterable[dict], world: WorldFrame | None, placed: dict[int, Placed] | None = None
+               ) -> Iterator[dict]:
     """A document's ``frames``, each person given the world-frame fields of ``world``
-    (:func:`.api.world_record`: null without a world frame), one frame at a time."""
-    for frame in frames:
-        for p in frame["people"]:
+    (:func:`.api.world_record`: null without a world frame) and, with ``placed``
+    (:func:`place_tracks`), their root placed with the floor (``root_floor``), from which the
+    world fields are placed; one frame at a time."""
+    for i, frame in enumerate(frames):
+        for k, p in enumerate(frame["people"]):
+            t = person_number(p, k)
+            if placed and p["pose_3d"] is not None and t in placed:
+                q = placed[t]
+                p["root_floor"] = {"root_camera": json_values(q.root[i], RECORD_DECIMALS),
+                                   "root_camera_std": json_values(q.root_std[i], RECORD_DECIMALS),
+                                   "scale": round(float(q.scale[i]), 6), "sized_by_floor": q.sized}
+            else:
+                p["root_floor"] = None
             p.update(world_record(p, world))
         yield frame
 
