@@ -103,9 +103,9 @@ class Floor:
 
     ``covariance`` (4, 4) is that of (normal, height); its normal block has rank 2 (the
     normal turns only in its tangent plane). ``contacts`` is the number of foot points the
-    fit kept, ``residual_std`` (m) their spread about the plane. ``scales`` (G,), for a fit
-    by groups (:func:`fit_floor`), each group's size factor: the distance along the rays by
-    which its points were scaled to stand on the floor (1.1: lifted 10 % too near)."""
+    fit kept, ``residual_std`` (m) their spread about the plane. ``scales``, for a fit by
+    groups (:func:`fit_floor`), each group's size factor by its label: the distance along the
+    rays by which its points were scaled to stand on the floor (1.1: lifted 10 % too near)."""
 
     normal: np.ndarray
     height: float
@@ -608,18 +608,16 @@ class FloorPlacement:
 
 def place_on_floor(floor: Floor, pose: np.ndarray, root: np.ndarray, root_std: np.ndarray,
                    keypoints_2d: np.ndarray, f: np.ndarray, c: np.ndarray, hypotheses: np.ndarray | None = None,
-                   visible: np.ndarray | None = None, joint_std: np.ndarray | None = None) -> FloorPlacement:
+                   visible: np.ndarray | None = None) -> FloorPlacement:
     """Lifted people placed with the floor's help.
 
     ``pose`` (N, 17, 3) m root-relative in the camera frame, ``root`` (N, 3) and ``root_std``
     (N, 3) m where :func:`camera.root_position` put it (``LiftResult.root_camera`` and
     ``root_camera_std``), ``keypoints_2d`` (N, 17, 2) px with ``f``, ``c`` ((2,) or (N, 2)
     px, the intrinsics the root was solved with), optionally the ``hypotheses`` (N, H, 17, 3)
-    or, where they are not kept, the ``joint_std`` (N, 17) m, and ``visible`` (N, 17). The
-    lower ankle (along the floor's normal), when seen, puts the root at depth
-    ``depth_from_floor + (root - ankle)_z``; its variance adds the spread of that offset over
-    the hypotheses (given the joint_std only: the ankle's, the root being fixed at 0 in the
-    root-relative hypotheses). The bone-length depth's variance is its spread plus
+    and ``visible`` (N, 17). The lower ankle (along the floor's normal), when seen, puts the
+    root at depth ``depth_from_floor + (root - ankle)_z``; its variance adds the spread of
+    that offset over the hypotheses. The bone-length depth's variance is its spread plus
     SIZE_REL_STD of it. A foot whose bone-length placement is more than CONTACT_GATE_SIGMAS
     above the floor is in the air and gives no floor depth. The combined root is the
     bone-length one moved along its ray to the combined depth.
@@ -650,8 +648,6 @@ def place_on_floor(floor: Floor, pose: np.ndarray, root: np.ndarray, root_std: n
     if hypotheses is not None:
         h = np.asarray(hypotheses, dtype=np.float64)
         var_offset = (h[rows, :, ROOT, 2] - h[rows, :, foot, 2]).var(axis=1)
-    elif joint_std is not None:
-        var_offset = np.asarray(joint_std, dtype=np.float64)[rows, foot] ** 2
     std_floor = np.sqrt(std_point ** 2 + var_offset)
     std_floor_given = np.sqrt(std_given ** 2 + var_offset)
     z_bone = root[:, 2]

@@ -18,7 +18,6 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
@@ -401,8 +400,7 @@ class _Outputs:
             found = tracks(doc)
             frames = doc["frames"]
             world, why = world_frame(found, self.video, self.fps)
-            placed = {} if world is None else place_tracks(found, world.floor)
-            found = scaled_tracks(found, placed) if placed else found
+            found = found if world is None else scaled_tracks(found, world.floor)
             if self.smooth == "offline":  # a video's planted feet held still on its floor
                 floor = world.floor if world is not None and self.video else None
                 with progress_bar(f"{self.stem}: smoothing", len(found), "track", progress) as bar:
@@ -421,7 +419,7 @@ class _Outputs:
             tail["warnings"] = list(tail["warnings"]) + self.notes
             steps = "smoothed, world frame" if self.smooth == "offline" else "world frame"
             with progress_bar(f"{self.stem}: JSON, {steps}", 1, "step", progress and self.video) as bar:
-                doc = self.document.replace(with_world(frames, world, placed), tail)
+                doc = self.document.replace(with_world(frames, world), tail)
                 bar.update(1)
             written = [self.document.commit()]
             for sink in self.sinks:
@@ -468,62 +466,34 @@ def _track_foot_speed(track: Track, fps: float) -> np.ndarray:
     return speed
 
 
-class Placed(NamedTuple):
-    """A track placed with the floor's help (:func:`place_tracks`), NaN where it was not
-    lifted: ``root`` (F, 3) and ``root_std`` (F, 3) m in the camera frame, ``scale`` (F,) the
-    factor by which the person is scaled about the camera to stand there (pose and root
-    alike, so that they still project onto their 2D), ``sized`` whether the track's own
-    contacts gave that factor (else 1: the track has no contact on the floor)."""
-
-    root: np.ndarray
-    root_std: np.ndarray
-    scale: np.ndarray
-    sized: bool
-
-
-def place_tracks(found: dict[int, Track], floor: Floor) -> dict[int, Placed]:
-    """Each track placed on the ``floor`` that its contacts helped fit, each person's size
-    freed (:func:`floor.fit_floor`'s groups, labelled by track number): a person lifted too
-    large by some factor stands too far by it, so the whole person, pose and root, is scaled
-    about the camera by their fitted factor (:attr:`floor.Floor.scales`). One factor a track,
-    as a person's size does not change over a video: their planted feet land on the floor,
-    their 2D is unchanged; the root's spread scales alike."""
+def scaled_tracks(found: dict[int, Track], floor: Floor) -> dict[int, Track]:
+    """The tracks on the ``floor`` their contacts helped fit, each person's size freed
+    (:func:`floor.fit_floor`'s groups, labelled by track number): a person lifted too large
+    by some factor stands too far by it, so the whole person, pose, root and their spreads,
+    is scaled about the camera by their fitted factor (:attr:`floor.Floor.scales`; 1 for a
+    track with no contact). One factor a track, as a person's size does not change over a
+    video: their planted feet land on the floor, their 2D is unchanged."""
     scales = floor.scales or {}
-    out = {}
-    for t, tr in found.items():
-        s = scales.get(t, 1.0)
-        lifted = np.isfinite(tr.root).all(1)
-        out[t] = Placed(tr.root * s, tr.root_std * s, np.where(lifted, s, np.nan), t in scales)
-    return out
+    return {t: tr._replace(pose=tr.pose * s, std=tr.std * s, root=tr.root * s, root_std=tr.root_std * s)
+            for t, tr in found.items() for s in (scales.get(t, 1.0),)}
 
 
-def scaled_tracks(found: dict[int, Track], placed: dict[int, Placed]) -> dict[int, Track]:
-    """The tracks as :func:`place_tracks` placed them: each frame's pose and spread scaled
-    by its factor, its root and root spread the placed ones."""
-    out = {}
-    for t, tr in found.items():
-        q = placed[t]
-        out[t] = tr._replace(pose=tr.pose * q.scale[:, None, None], std=tr.std * q.scale[:, None], root=q.root,
-                             root_std=q.root_std)
-    return out
-
-
-def with_world(frames: Iterable[dict], world: WorldFrame | None, placed: dict[int, Placed] | None = None
-               ) -> Iterator[dict]:
+def with_world(frames: Iterable[dict], world: WorldFrame | None) -> Iterator[dict]:
     """A document's ``frames``, each person given the world-frame fields of ``world``
-    (:func:`.api.world_record`: null without a world frame) and, with ``placed``
-    (:func:`place_tracks`), their root placed with the floor (``root_floor``), from which the
-    world fields are placed; one frame at a time."""
-    for i, frame in enumerate(frames):
+    (:func:`.api.world_record`: null without a world frame), placed from ``root_floor``: the
+    person scaled by their track's factor where the floor was fitted by track
+    (:func:`scaled_tracks`); one frame at a time."""
+    scales = None if world is None else world.floor.scales
+    for frame in frames:
         for k, p in enumerate(frame["people"]):
-            t = person_number(p, k)
-            if placed and p["pose_3d"] is not None and t in placed:
-                q = placed[t]
-                p["root_floor"] = {"root_camera": json_values(q.root[i], RECORD_DECIMALS),
-                                   "root_camera_std": json_values(q.root_std[i], RECORD_DECIMALS),
-                                   "scale": round(float(q.scale[i]), 6), "sized_by_floor": q.sized}
-            else:
-                p["root_floor"] = None
+            p["root_floor"] = None
+            if scales is not None and p["pose_3d"] is not None:
+                t = person_number(p, k)
+                s = scales.get(t, 1.0)
+                p["root_floor"] = {"root_camera": json_values(np.multiply(p["root_camera"], s), RECORD_DECIMALS),
+                                   "root_camera_std": json_values(np.multiply(p["root_camera_std"], s),
+                                                                  RECORD_DECIMALS),
+                                   "scale": round(s, 6), "sized_by_floor": t in scales}
             p.update(world_record(p, world))
         yield frame
 
