@@ -38,13 +38,14 @@ def _pct(v) -> str:
 
 def markdown(out: Path) -> str:
     runs = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
+    runs = [r for r in runs if "scores" in r]  # this script's runs, not other JSON kept beside them
     lines = ["# The 2D front end on the labelled person set", "",
              f"Recall: people at least {MIN_HEIGHT_PX:.0f} px tall with at least {100 * MIN_IN_VIEW:.0f} % of their "
              "joints in view, found (matched one to one by their joints). False: people found who match no "
              "labelled person (bystanders the labels lack excluded). Cut hidden: joints outside the image that "
              "the front end hides (of the people found); in-view hidden: joints in view it hides.", ""]
     for r in runs:
-        lines += [f"## {r['label']}", "", f"`{r['provenance']['command']}`", "",
+        lines += [f"## {r['label']}", "", *([r["note"], ""] if r.get("note") else []), f"`{r['provenance']['command']}`", "",
                   f"settings: `{json.dumps(r['settings'])}`; {r['seconds_per_image']:.2f} s an image", "",
                   "| subset | images | eligible people | recall % | false per 100 images | cut joints hidden % "
                   "| in-view joints hidden % |", "|---|---:|---:|---:|---:|---:|---:|"]

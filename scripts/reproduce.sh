@@ -63,7 +63,7 @@ fi
   python scripts/make_3dhp_sample.py "$DATA/3dhp/real_frames/test_3dhp_test.npz" runs/3dhp_real_frames_test.npz
   snappose3d evaluate $OLD --dataset 3dhp --data runs/3dhp_real_frames_test.npz --out docs/results/3dhp_real_frames
   snappose3d demo --out docs/demo
-  snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out docs/predict
+  snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out docs/predict --no-viewer
 }
 wait
 # C: benchmarks (their output is copied into the README).

@@ -178,6 +178,29 @@ def _world(pose: np.ndarray, shift: np.ndarray) -> np.ndarray:
     return np.stack([pose[..., 0], -pose[..., 1], pose[..., 2]], axis=-1) + shift
 
 
+def _panel_poses(person: dict, smoothed: bool, rotation: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """A lifted person's pose (17, 3) and hypotheses (H, 17, 3) or None as the panel draws them,
+    in its axes (right, up, away from the camera), m: root-relative. With the world frame's
+    ``rotation`` (3, 3, camera to world) and the person's ``pose_3d_world``, upright on the
+    floor: their height above it less FLOOR_M; otherwise in the camera's orientation. With
+    ``smoothed``, the smoothed pose where the person has one, the hypotheses moved along (their
+    spread is the frame's)."""
+    raw = _points(person["pose_3d"])
+    hyps = None if person.get("hypotheses") is None else _points(person["hypotheses"]) - raw
+    smooth = smoothed and person.get("pose_3d_smoothed") is not None
+    if rotation is None or person.get("pose_3d_world") is None:
+        pose = _points(person["pose_3d_smoothed"]) if smooth else raw
+        pose = _world(pose, np.zeros(3))
+        return pose, None if hyps is None else pose + _world(hyps, np.zeros(3))
+    world = _points(person["pose_3d_world_smoothed"] if smooth else person["pose_3d_world"])
+    root = _points(person["root_world_smoothed"] if smooth else person["root_world"])
+    pose = (world - [root[0], root[1], FLOOR_M])[:, [0, 2, 1]]  # world (x, y forward, z up) -> panel
+    if hyps is not None:  # spreads of the camera frame turned into the world's, at the person's scale
+        scale = (person.get("root_floor") or {}).get("scale", 1.0)
+        hyps = pose + (scale * hyps @ np.asarray(rotation, float).T)[..., [0, 2, 1]]
+    return pose, hyps
+
+
 def _draw_2d(canvas: np.ndarray, people: list[dict], scale: float, unit: float) -> None:
     """Each person's visible joints and bones (grey for a person not lifted), and their number at their box."""
     bone, dot = max(1, round(BONE_PX * unit)), max(1, round(JOINT_PX * unit))
@@ -196,9 +219,11 @@ def _draw_2d(canvas: np.ndarray, people: list[dict], scale: float, unit: float) 
         _label(canvas, number if lifted else f"{number} {NOT_LIFTED_MARK}", box[0] * scale, box[1] * scale, unit)
 
 
-def _draw_panel(canvas: np.ndarray, people: list[dict], smoothed: bool, unit: float) -> None:
+def _draw_panel(canvas: np.ndarray, people: list[dict], smoothed: bool, unit: float,
+                rotation: np.ndarray | None) -> None:
     """The lifted people in 3D, side by side 1 m apart in their left-to-right image order,
-    each with their hypotheses as faint lines, in a whitened square at the top right."""
+    each with their hypotheses as faint lines, in a whitened square at the top right: upright
+    on the floor where there is a world frame (``rotation``), else as the camera sees them."""
     h, w = canvas.shape[:2]
     side = round(PANEL_SIDE * min(h, w))
     panel = canvas[:side, w - side:]
@@ -218,25 +243,24 @@ def _draw_panel(canvas: np.ndarray, people: list[dict], smoothed: bool, unit: fl
         return np.round(np.stack([side / 2 + fit * (v[..., 0] - centre[0]), side / 2 - fit * (v[..., 1] - centre[1])],
                                  axis=-1)).astype(np.int32)
 
-    poses = []
-    for _, p in lifted:
-        raw = _points(p["pose_3d"])
-        poses.append((raw, _points(p["pose_3d_smoothed"]) if smoothed and p.get("pose_3d_smoothed") is not None else raw))
-    # The floor under the lowest joint drawn (the camera's "down" is rarely the vertical), within the frame.
-    ground = -min(FLOOR_M, max((float(np.nanmax(pose[:, 1])) for _, pose in poses), default=FLOOR_M))
+    poses = [_panel_poses(p, smoothed, rotation) for _, p in lifted]
+    upright = rotation is not None and any(p.get("pose_3d_world") is not None for _, p in lifted)
+    # The floor: the world's where there is one; else under the lowest joint drawn (the camera's
+    # "down" is rarely the vertical), within the frame.
+    ground = -FLOOR_M if upright else max(-FLOOR_M, min((float(np.nanmin(pose[:, 1])) for pose, _ in poses),
+                                                        default=-FLOOR_M))
     floor = [np.array([[g, ground, -GRID_DEPTH_M], [g, ground, GRID_DEPTH_M]])
              for g in np.arange(-half, half + 1e-9, GRID_M)]
     floor += [np.array([[-half, ground, g], [half, ground, g]])
               for g in np.arange(-GRID_DEPTH_M, GRID_DEPTH_M + 1e-9, GRID_M)]
     cv2.polylines(panel, [screen(seg) for seg in floor], False, GRID_RGB, 1, cv2.LINE_AA)
     bones, heads = [], []
-    for i, ((number, p), (raw, pose)) in enumerate(zip(lifted, poses)):
+    for i, (number, (pose, hyps)) in enumerate(zip((n for n, _ in lifted), poses)):
         shift = np.array([i - (len(lifted) - 1) / 2, 0.0, 0.0])
-        if p.get("hypotheses") is not None:
-            # Around the pose drawn: a smoothed pose takes its hypotheses along (their spread is the frame's).
-            hyps = screen(_world(_points(p["hypotheses"]) + (pose - raw), shift))
-            cv2.polylines(panel, list(hyps[:, BONE_ENDS].reshape(-1, 2, 2)), False, HYPOTHESIS_RGB, 1, cv2.LINE_AA)
-        q = _world(pose, shift)
+        if hyps is not None:
+            cv2.polylines(panel, list(screen(hyps + shift)[:, BONE_ENDS].reshape(-1, 2, 2)), False, HYPOTHESIS_RGB, 1,
+                          cv2.LINE_AA)
+        q = pose + shift
         xy, depth = screen(q), _view(q)[..., 2]
         bones += [(depth[a] + depth[b], xy[a], xy[b], colour) for (a, b), colour in zip(BONES, BONE_RGB)]
         heads.append((str(number), xy[JOINT_NAMES.index("head")]))
@@ -248,27 +272,37 @@ def _draw_panel(canvas: np.ndarray, people: list[dict], smoothed: bool, unit: fl
     if not people:
         caption = "no person found"
     else:
-        caption = f"3D{', smoothed' if smoothed else ''}, 1 m apart; grey: hypotheses ({len(lifted)} of {len(people)} lifted)"
-    cv2.putText(panel, caption, (round(4 * unit), side - round(6 * unit)), cv2.FONT_HERSHEY_SIMPLEX,
-                0.5 * TEXT_SCALE * unit, CAPTION_RGB, max(1, round(unit)), cv2.LINE_AA)
+        view = "on the floor" if upright else "camera's view"
+        caption = (f"3D{', smoothed' if smoothed else ''}, {view}, 1 m apart; grey: hypotheses "
+                   f"({len(lifted)} of {len(people)} lifted)")
+    scale, thick, margin = 0.5 * TEXT_SCALE * unit, max(1, round(unit)), round(4 * unit)
+    # The whole caption within the panel (Hershey text narrows in steps, not in proportion).
+    while cv2.getTextSize(caption, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)[0][0] > side - 2 * margin and scale > 0.2:
+        scale *= 0.95
+    cv2.putText(panel, caption, (margin, side - round(6 * unit)), cv2.FONT_HERSHEY_SIMPLEX, scale, CAPTION_RGB,
+                thick, cv2.LINE_AA)
 
 
 def render_people(image: np.ndarray, people: list[dict], smoothed: bool = False,
-                  max_side: int = PICTURE_MAX_SIDE, image_size: tuple[int, int] | None = None) -> np.ndarray:
+                  max_side: int = PICTURE_MAX_SIDE, image_size: tuple[int, int] | None = None,
+                  world_rotation: np.ndarray | None = None) -> np.ndarray:
     """predict's picture of a frame, at the frame's aspect ratio (its longer side cut to
     ``max_side``): each person's 2D skeleton and number (their ``track``, :func:`person_number`)
     on the frame, and in its top-right corner a 3D panel of the lifted people side by side, 1 m
     apart in their left-to-right image order, each with their hypotheses as faint lines.
     ``people`` holds the per-person records of ``snappose3d predict`` (``track``, ``box``,
-    ``keypoints_2d``, ``visible``, ``pose_3d``, ``hypotheses``); a person whose ``pose_3d`` is
-    None (not lifted) is drawn grey, their number marked NOT_LIFTED_MARK. With ``smoothed``
-    the panel shows ``pose_3d_smoothed`` where a person has it. ``image_size`` (width, height):
-    the frame's size the records' pixels refer to, where ``image`` is that frame already
-    shrunk (:func:`shrink`); by default ``image``'s own. Returns an RGB uint8 image."""
+    ``keypoints_2d``, ``visible``, ``pose_3d``, ``hypotheses``; and the world fields); a person
+    whose ``pose_3d`` is None (not lifted) is drawn grey, their number marked NOT_LIFTED_MARK.
+    With ``smoothed`` the panel shows ``pose_3d_smoothed`` where a person has it. With
+    ``world_rotation`` (3, 3: the document's ``world.camera.rotation``, camera to world) the
+    people stand upright on the floor (``pose_3d_world``); without, the panel is in the
+    camera's orientation. ``image_size`` (width, height): the frame's size the records'
+    pixels refer to, where ``image`` is that frame already shrunk (:func:`shrink`); by default
+    ``image``'s own. Returns an RGB uint8 image."""
     canvas = shrink(np.ascontiguousarray(image, dtype=np.uint8), max_side)
     unit = min(canvas.shape[:2]) / UNIT_PX
     _draw_2d(canvas, people, canvas.shape[1] / (image.shape[1] if image_size is None else image_size[0]), unit)
-    _draw_panel(canvas, people, smoothed, unit)
+    _draw_panel(canvas, people, smoothed, unit, world_rotation)
     return canvas
 
 

@@ -224,6 +224,25 @@ def test_people_cut_by_the_frame_keep_their_hips_and_hide_their_legs(photo):
         assert np.linalg.norm(man.keypoints[j] - man_whole.keypoints[j]) < 0.05 * height
 
 
+
+def test_joint_scores_come_from_the_in_view_model(photo):
+    # The model is given the features of where each joint lies and its scores are the joints'
+    # scores; joints placed outside the image score 0 whatever it says.
+    seen = []
+
+    def constant(features):
+        seen.append(features)
+        return np.full(len(features), 0.7)
+
+    cut = np.ascontiguousarray(photo[:400])
+    with BlazePoseDetector(in_view=constant) as d:
+        people = d(cut, 0, "cut")
+    assert people and all(f.shape == (17, 7) for f in seen)
+    for p in people:
+        x, y = p.keypoints.T
+        inside = (x >= 0) & (x < cut.shape[1]) & (y >= 0) & (y < cut.shape[0])
+        np.testing.assert_array_equal(p.scores, np.where(inside, 0.7, 0.0))
+
 def _label(k, w=1000, h=1000):
     k = np.asarray(k, float)
     inside = (k[:, 0] >= 0) & (k[:, 0] < w) & (k[:, 1] >= 0) & (k[:, 1] < h)

@@ -30,12 +30,13 @@ from click.testing import CliRunner
 
 from conftest import TINY_MODEL_TOML
 from snappose3d.cli import main
-from snappose3d.figures import NOT_LIFTED_MARK, PANEL_SIDE, PICTURE_MAX_SIDE, render_people
+from snappose3d.figures import FLOOR_M, NOT_LIFTED_MARK, PANEL_SIDE, PICTURE_MAX_SIDE, _panel_poses, render_people
 from snappose3d.files import LOCK_NAME, AtomicFile, FolderBusy, FolderLock, write_atomic
 from snappose3d.inference.api import SnapPose3D
 from snappose3d.inference.detect import KeypointFile, Person
 from snappose3d.inference.media import Media
 from snappose3d.inference.predict import predict
+from snappose3d.inference.sinks import world_rotation
 from snappose3d.models.checkpoint import load_lifter, load_training_state
 from snappose3d.training.run_folder import LOG_FIELDS
 
@@ -552,6 +553,39 @@ def test_pictures_number_people_by_their_track(tmp_path, model, monkeypatch):
     assert any("1 of 2 lifted" in t for t in texts)
 
 
+def test_the_panel_stands_people_upright_on_the_world_floor(tmp_path, model, monkeypatch):
+    # A camera pitched down by 30 degrees: an upright person is tilted in its frame. Where the
+    # record has the world fields the panel draws the world pose: root-relative along the floor,
+    # height above it less FLOOR_M, axes (right, up, forward); the hypotheses' spread turned
+    # into the world by the rotation, at the person's floor scale.
+    a = np.radians(30)
+    rotation = np.array([[1, 0, 0], [0, -np.sin(a), np.cos(a)], [0, -np.cos(a), -np.sin(a)]])  # camera -> world
+    rng = np.random.default_rng(0)
+    upright = rng.normal(0, 0.2, (17, 3)) + [0, 0, 0.9]  # world, z up, around the pelvis height
+    root = np.array([0.5, 4.0, 0.9])
+    pose_camera = (upright - [0, 0, 0.9]) @ rotation  # root-relative, camera frame (rotation^T applied)
+    hyps = pose_camera + rng.normal(0, 0.05, (3, 17, 3))
+    person = {"pose_3d": pose_camera.tolist(), "hypotheses": hyps.tolist(),
+              "pose_3d_world": (upright + root - [0, 0, 0.9]).tolist(), "root_world": root.tolist(),
+              "root_floor": {"scale": 1.1}}
+    pose, spread = _panel_poses(person, False, rotation)
+    expected = (upright - [0, 0, FLOOR_M])[:, [0, 2, 1]]
+    np.testing.assert_allclose(pose, expected, atol=1e-12)
+    np.testing.assert_allclose(spread - pose, (1.1 * (hyps - pose_camera) @ rotation.T)[..., [0, 2, 1]], atol=1e-12)
+    # Without the world frame, the camera's orientation: (x, -y, z) of the camera pose.
+    camera_pose, _ = _panel_poses(person, False, None)
+    np.testing.assert_allclose(camera_pose, pose_camera * [1, -1, 1])
+    # A photo through predict: the PNG says which it drew.
+    image = np.full((480, 640, 3), 120, np.uint8)
+    cv2.imwrite(str(tmp_path / "one.png"), image)
+    texts = _record_texts(monkeypatch)
+    predict(Media(tmp_path / "one.png"), tmp_path / "out", model, _Fixed([_demo_person(0, 1, shift=(0, 100))]),
+            hypotheses=4, viewer=False)
+    doc = json.loads((tmp_path / "out" / "one.json").read_text())
+    caption = next(t for t in texts if t.startswith("3D"))
+    assert doc["world"] is not None and "on the floor" in caption
+
+
 @pytest.mark.parametrize("size", [(1920, 1080), (1088, 1920), (640, 480), (300, 200)])
 def test_pictures_keep_the_input_aspect_ratio(size):
     w, h = size
@@ -605,8 +639,11 @@ def test_smoothed_video_draws_the_smoothed_poses(jitter, tmp_path, model, mode):
     def panel(rgb: np.ndarray) -> np.ndarray:
         return rgb[:side, -side:].astype(float)
     moved = 0
+    # Smoothed offline the MP4 is drawn at the end, upright on the floor where one was found.
+    rotation = world_rotation(doc) if mode == "offline" else None
     for got, image, frame in zip(drawn, frames, doc["frames"]):
-        smoothed, lifted = (panel(render_people(image, frame["people"], smoothed=s)) for s in (True, False))
+        smoothed, lifted = (panel(render_people(image, frame["people"], smoothed=s, world_rotation=rotation))
+                            for s in (True, False))
         differ = np.abs(smoothed - lifted).max(axis=-1) > DIFFERENT  # where the two drawings disagree
         if differ.sum() < MIN_DIFFERENT:
             continue

@@ -1,5 +1,6 @@
 """tracking: the box, pose and motion arithmetic against values worked out by hand (issue #29,
 item 2), never produced by the code under test."""
+import dataclasses
 import math
 
 import numpy as np
@@ -102,6 +103,16 @@ def test_same_person_by_hand():
     # No joint in common: the IoU alone, exactly 0.7 = 70 / 100 (a box inside the other): the same.
     assert same_person(_p((0, 0, 10, 10)), _p((0, 0, 10, 7)))
     assert not same_person(_p((0, 0, 10, 10)), _p((0, 0, 10, 6.9)))
+
+
+def test_people_are_compared_by_the_joints_seen_not_only_in_view():
+    # 2 of 7 joints agree: not the same person (as above). The 5 others hidden behind the
+    # body in one of them (``seen`` 0, yet in view, ``scores`` 1): 2 of 2 agree, OKS 1.
+    box = (0, 0, 40, 100)
+    a, b = _figure(box, 7, 0), _figure(box, 2, 5)
+    assert not same_person(a, b)
+    occluded = dataclasses.replace(b, seen=np.where(np.arange(J) < 2, 1.0, 0.0))
+    assert same_person(a, occluded) and same_person(occluded, a)
 
 
 def test_same_person_measures_the_pose_at_the_taller_scale():

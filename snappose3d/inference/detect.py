@@ -12,7 +12,7 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -25,6 +25,7 @@ from ..checks import InputError
 from ..skeleton import LAYOUTS, convert, convert_scores
 from . import DEFAULT_MAX_PEOPLE
 from .blazepose import ROI_SCALE, SHOULDER_CENTRE, BlazePose, Roi
+from .cutoff import CutoffModel, features, square_bounds
 from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou, same_person
 from .yolox import LOW_SCORE, MIN_SCORE, PersonBoxes, tiles  # tracking imports it already
 
@@ -62,6 +63,10 @@ class Person:
     box: tuple[float, float, float, float]  # x0, y0, x1, y1 px around the keypoints scoring > 0
     track: int | None = None  # the same number for the same person across a video's frames
     score: float = 1.0  # the detector's confidence that this is a person, in [0, 1]
+    # (17,) in [0, 1]: how surely each joint is seen, not hidden behind the body or someone
+    # (BlazePose's visibility), where the source tells it apart from ``scores`` (None: the same);
+    # people are compared by the joints both show this way (.tracking).
+    seen: np.ndarray | None = None
 
 
 class Detector(Protocol):
@@ -115,8 +120,10 @@ class BlazePoseDetector:
     no one there, the square is upright on the box); when the landmark model does
     not find the person in that square, it looks once more in the square its own guess of
     their hips and size gives. People whose landmark model pose flag is not above
-    ``min_confidence`` are then dropped, as MediaPipe drops them. Joints outside the image
-    are given score 0: their position is the model's guess. Of two detections of one person
+    ``min_confidence`` are then dropped, as MediaPipe drops them. Each joint's score is the
+    probability that it is in view (``in_view`` of :func:`.cutoff.features`; default the
+    shipped :class:`.cutoff.CutoffModel`), and a joint outside the image scores 0: its
+    position is the model's guess. Of two detections of one person
     (:func:`.tracking.same_person`) the first is kept. A video is tiled every TILE_EVERY
     frames (people found in a tile are then followed by their landmarks); an image always.
     With ``proposals``, frames that are tiled also take BlazePose's own detections over the
@@ -129,13 +136,15 @@ class BlazePoseDetector:
     """
 
     def __init__(self, max_people: int = DEFAULT_MAX_PEOPLE, min_confidence: float = 0.5, threads: int = 0,
-                 tile: bool = True, proposals: bool = False):
+                 tile: bool = True, proposals: bool = False, in_view: Callable[[np.ndarray], np.ndarray] | None = None):
         if max_people < 1:
             raise InputError(f"max_people must be >= 1, got {max_people}")
         with quiet_stderr():  # LiteRT announces its CPU delegate on stderr
             self._pose = BlazePose(ALIGN_CANDIDATES, min_confidence, threads)
         self._boxes = PersonBoxes(threads, min_score=LOW_SCORE)
         self.max_people, self.min_confidence, self.tile, self.proposals = max_people, min_confidence, tile, proposals
+        # (J, F) cutoff.features -> (J,) joint scores: the probability that each joint is in view.
+        self.in_view = in_view if in_view is not None else CutoffModel.load()
         self.dropped = 0  # candidates of the last frame (boxes, people followed) beyond max_people: not looked at
         # The last frame's boxes of people (x0, y0, x1, y1 px, score) where the landmark model found
         # no one: someone dark, small or cut by the frame, or no person at all; said, not returned.
@@ -155,27 +164,28 @@ class BlazePoseDetector:
             boxes = np.empty((0, 5))
         else:
             boxes = self._boxes.tiled(image_rgb) if tiled else self._boxes(image_rgb)
-        # Candidates: (this frame's box or None, score, ROI or None, missed frames); boxes best first.
-        candidates: list[tuple[tuple[float, ...] | None, float, Roi | None, int]] = []
+        # Candidates: (this frame's box or None, score, ROI or None, missed frames, the box they
+        # were last seen in); boxes best first.
+        candidates: list[tuple[tuple[float, ...] | None, float, Roi | None, int, tuple[float, ...]]] = []
         weak: list[tuple[float, ...]] = []  # boxes too unsure to be someone new on their own
         for x0, y0, x1, y1, score in boxes:
             box = (float(x0), float(y0), float(x1), float(y1))
             overlap = [_iou(box, f.box) for f in previous]
             if overlap and max(overlap) >= TRACK_MIN_IOU:
                 f = previous.pop(int(np.argmax(overlap)))
-                candidates.append((box, max(float(score), f.score), f.roi, 0))
+                candidates.append((box, max(float(score), f.score), f.roi, 0, box))
             elif score >= MIN_SCORE:
-                candidates.append((box, float(score), None, 0))
+                candidates.append((box, float(score), None, 0, box))
             else:
                 weak.append(box)
         # Not boxed this frame: missed by the box detector, or it did not look.
-        candidates += [(None, f.score, f.roi, f.missed + boxed) for f in previous]
+        candidates += [(None, f.score, f.roi, f.missed + boxed, f.box) for f in previous]
         people: list[Person] = []
         self._last = []
         self._lost = False
         self.unfitted = []
-        for box, score, roi, missed in candidates[:self.max_people]:
-            found = self._look(image_rgb, box, score, roi, missed, people)
+        for box, score, roi, missed, seen in candidates[:self.max_people]:
+            found = self._look(image_rgb, box, score, roi, missed, people, seen)
             self._lost |= box is None and not found  # followed without a box, and not found
             if box is not None and not found:
                 self.unfitted.append((*box, score))
@@ -194,14 +204,15 @@ class BlazePoseDetector:
                 if len(people) >= self.max_people:
                     self.dropped += 1
                     continue
-                self._look(image_rgb, None, score, roi, 0, people)
+                self._look(image_rgb, None, score, roi, 0, people, square_bounds(roi))
         return self._tracks(people, index, name)
 
     def _look(self, image_rgb: np.ndarray, box: tuple[float, ...] | None, score: float, roi: Roi | None,
-              missed: int, people: list[Person]) -> bool:
+              missed: int, people: list[Person], seen: tuple[float, ...]) -> bool:
         """Look for one candidate's landmarks; a person found (not one of ``people`` already) is
-        added to ``people`` and followed into the next frame. Whether someone was found (also
-        when they are one of ``people`` already)."""
+        added to ``people`` and followed into the next frame. ``seen``: the box they are in
+        (this frame's, else the last one's), for the joints' scores. Whether someone was found
+        (also when they are one of ``people`` already)."""
         fresh = roi is None  # not followed from the last frame, nor proposed by BlazePose
         if fresh and any(_inside_share(box, q.box) >= PART_OF for q in people):
             return True  # a box on part of someone found already (a tile's view of them)
@@ -217,10 +228,11 @@ class BlazePoseDetector:
             if flag <= self.min_confidence and fresh:
                 # A square that missed the person (no alignment, or a wrong one) still has the
                 # model's guess of their hips and size: one more look there.
-                landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, next_roi)
+                roi = next_roi
+                landmarks, flag, next_roi = self._pose.landmarks_and_roi(image_rgb, roi)
             if flag <= self.min_confidence:
                 return n > 0  # after a duplicate: that someone was found
-            person = person_from(landmarks[:, :2], landmarks[:, 3], "mediapipe", (w, h))
+            person = self._person(landmarks, roi, seen, (w, h))
             if person is None:
                 return n > 0
             if not any(same_person(person, q) for q in people):
@@ -234,6 +246,17 @@ class BlazePoseDetector:
         people.append(dataclasses.replace(person, score=score))
         self._last.append(_Followed(person.box if box is None else box, score, next_roi, missed))
         return True
+
+    def _person(self, landmarks: np.ndarray, roi: Roi, box: tuple[float, ...],
+                image_size: tuple[int, int]) -> Person | None:
+        """The person of the (33, 5) landmarks found in ``roi``, each joint scored by
+        :mod:`.cutoff` (the probability that it is in view) and ``seen`` as the landmark
+        model's visibility says (0 outside the image); None as :func:`person_from`."""
+        k = convert(landmarks[:, :2], "mediapipe")
+        visibility, presence = (convert_scores(landmarks[:, c], "mediapipe") for c in (3, 4))
+        person = person_from(k, self.in_view(features(k, visibility, presence, roi, box, image_size)), "h36m",
+                             image_size)
+        return None if person is None else dataclasses.replace(person, seen=np.where(person.scores > 0, visibility, 0.0))
 
     def _proposals(self, image_rgb: np.ndarray) -> list[tuple[Roi, float, np.ndarray]]:
         """BlazePose's detections over the whole frame and each of its tiles (``yolox.tiles``),

@@ -313,10 +313,18 @@ class ImageDocument:
         pass
 
 
+def world_rotation(doc: dict) -> np.ndarray | None:
+    """(3, 3) the rotation from the camera frame to the document's world frame, or None."""
+    world = doc.get("world")
+    return None if world is None else np.array(world["camera"]["rotation"], dtype=float)
+
+
 class VideoPictures:
     """``<name>.mp4``: each frame with its people drawn, at the picture's size. Smoothed
-    offline (``smoothed_at_end``), the smoothed poses exist only at the end: the pictures are
-    spooled as JPEGs until then and drawn on once, so that the video is decoded once."""
+    offline (``smoothed_at_end``), the smoothed poses and the world frame exist only at the
+    end: the pictures are spooled as JPEGs until then and drawn on once (the 3D upright on the
+    floor), so that the video is decoded once. Otherwise each frame is drawn as it comes, beside
+    the next frames' detection, its 3D in the camera's orientation (the floor is not known yet)."""
 
     def __init__(self, path: Path, fps: float, beside: Beside, smoothed_online: bool, smoothed_at_end: bool):
         self.writer, self.beside = VideoWriter(path, fps), beside
@@ -336,7 +344,8 @@ class VideoPictures:
                               progress) as bar:
                 for jpeg, frame in zip(self.spool, doc["frames"]):  # the 2D is in the input's px: image_size
                     rgb = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-                    self.writer.write(render_people(rgb, frame["people"], smoothed=True, image_size=frame["image_size"]))
+                    self.writer.write(render_people(rgb, frame["people"], smoothed=True, image_size=frame["image_size"],
+                                                    world_rotation=world_rotation(doc)))
                     bar.update(1)
             self.spool.close()
         return [self.writer.path] if self.writer.close() else []
@@ -375,19 +384,24 @@ class Viewer:
 
 
 class Picture:
-    """``<stem>.png``: an image with its people drawn, at the picture's size."""
+    """``<stem>.png``: an image with its people drawn, at the picture's size, the 3D upright on
+    the floor where the document has a world frame (drawn at the end, from the document)."""
 
     def __init__(self, path: Path):
-        self.path, self.drawn = path, None
+        self.path, self.image = path, None
 
     def add(self, item: Item) -> None:
-        self.drawn = _png(render_people(item.frame.image, item.record["people"]))
+        self.image = item.frame.image
 
     def finish(self, doc: dict, progress: bool) -> list[Path]:
-        return [write_atomic(self.path, self.drawn)] if self.drawn is not None else []
+        if self.image is None:
+            return []
+        drawn = render_people(self.image, doc["frames"][0]["people"], world_rotation=world_rotation(doc))
+        self.image = None
+        return [write_atomic(self.path, _png(drawn))]
 
     def abandon(self) -> None:
-        self.drawn = None
+        self.image = None
 
 
 class Motion:

@@ -184,18 +184,24 @@ def similarity(a: list[Person], b: list[Person]) -> np.ndarray:
 
 def _overlap_and_pose(a: list[Person], b: list[Person]) -> tuple[np.ndarray, np.ndarray]:
     """(len(a), len(b)) IoU of the boxes, and an OKS: the mean over the joints visible in both
-    (VISIBLE_THRESHOLD) of exp(-d^2 / 2 s^2), s = POSE_SIGMA times the height of a's box;
+    (:func:`_seen`, VISIBLE_THRESHOLD) of exp(-d^2 / 2 s^2), s = POSE_SIGMA times the height of a's box;
     NaN where no joint is visible in both."""
     overlap = np.array([[iou(p.box, q.box) for q in b] for p in a])
     ka, kb = np.array([p.keypoints for p in a]), np.array([q.keypoints for q in b])
-    both = (np.array([p.scores for p in a])[:, None] >= VISIBLE_THRESHOLD) & \
-        (np.array([q.scores for q in b])[None] >= VISIBLE_THRESHOLD)  # (A, B, J)
+    both = (np.array([_seen(p) for p in a])[:, None] >= VISIBLE_THRESHOLD) & \
+        (np.array([_seen(q) for q in b])[None] >= VISIBLE_THRESHOLD)  # (A, B, J)
     both &= np.isfinite(ka).all(-1)[:, None] & np.isfinite(kb).all(-1)[None]
     d2 = np.nan_to_num(((ka[:, None] - kb[None]) ** 2).sum(-1), nan=0.0)
     scale = np.array([POSE_SIGMA * _height(p.box) for p in a])[:, None, None]
     n = both.sum(-1)
     oks = np.where(both, np.exp(-d2 / (2 * scale ** 2)), 0.0).sum(-1) / np.maximum(n, 1)
     return overlap, np.where(n > 0, oks, np.nan)
+
+
+def _seen(person: Person) -> np.ndarray:
+    """(17,) how surely each joint is seen: hidden behind the body, a joint's position is a
+    guess that two detections of one person need not share."""
+    return person.scores if person.seen is None else person.seen
 
 
 def intersection(a: tuple[float, ...], b: tuple[float, ...]) -> float:
