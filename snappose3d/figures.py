@@ -166,16 +166,16 @@ def _label(canvas: np.ndarray, text: str, x: float, y: float, unit: float) -> No
 
 
 def _view(world: np.ndarray) -> np.ndarray:
-    """World points (x right, y up, z away from the camera) -> the panel's view: (right, up, depth)."""
+    """Points in the panel's axes (right, up, away from the camera) -> its view: (right, up, depth)."""
     cy, sy, cp, sp = np.cos(PANEL_YAW), np.sin(PANEL_YAW), np.cos(PANEL_PITCH), np.sin(PANEL_PITCH)
     x, y, z = world[..., 0], world[..., 1], world[..., 2]
     x1, z1 = x * cy - z * sy, x * sy + z * cy
     return np.stack([x1, y * cp + z1 * sp, z1 * cp - y * sp], axis=-1)
 
 
-def _world(pose: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """Camera frame (y down) -> the panel's world (y up), moved by ``shift``."""
-    return np.stack([pose[..., 0], -pose[..., 1], pose[..., 2]], axis=-1) + shift
+def _camera_to_panel(points: np.ndarray) -> np.ndarray:
+    """Camera-frame points (x right, y down, z forward) -> the panel's axes (right, up, away)."""
+    return np.stack([points[..., 0], -points[..., 1], points[..., 2]], axis=-1)
 
 
 def _panel_poses(person: dict, smoothed: bool, rotation: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -189,9 +189,8 @@ def _panel_poses(person: dict, smoothed: bool, rotation: np.ndarray | None) -> t
     hyps = None if person.get("hypotheses") is None else _points(person["hypotheses"]) - raw
     smooth = smoothed and person.get("pose_3d_smoothed") is not None
     if rotation is None or person.get("pose_3d_world") is None:
-        pose = _points(person["pose_3d_smoothed"]) if smooth else raw
-        pose = _world(pose, np.zeros(3))
-        return pose, None if hyps is None else pose + _world(hyps, np.zeros(3))
+        pose = _camera_to_panel(_points(person["pose_3d_smoothed"]) if smooth else raw)
+        return pose, None if hyps is None else pose + _camera_to_panel(hyps)
     world = _points(person["pose_3d_world_smoothed"] if smooth else person["pose_3d_world"])
     root = _points(person["root_world_smoothed"] if smooth else person["root_world"])
     pose = (world - [root[0], root[1], FLOOR_M])[:, [0, 2, 1]]  # world (x, y forward, z up) -> panel
