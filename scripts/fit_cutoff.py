@@ -30,8 +30,8 @@ from snappose3d import provenance
 from snappose3d.evaluation.detection import Found, match
 from snappose3d.inference.blazepose import Roi
 from snappose3d.inference.cutoff import FEATURE_NAMES, features
-from snappose3d.inference.detect import BlazePoseDetector
-from snappose3d.skeleton import VISIBLE_THRESHOLD, convert, convert_scores
+from snappose3d.inference.detect import BlazePoseDetector, inside_image, landmark_joints
+from snappose3d.skeleton import VISIBLE_THRESHOLD
 
 L2 = 1e-3  # on the standardized features' weights
 CROPPED = ("edge", "upper")  # the subsets of people cut by the frame
@@ -50,9 +50,8 @@ class Recording(BlazePoseDetector):
         return super().__call__(image_rgb, index, name)
 
     def _person(self, landmarks, roi, box, image_size):
-        k = convert(landmarks[:, :2], "mediapipe")
-        self.scored.append({"keypoints": k, "visibility": convert_scores(landmarks[:, 3], "mediapipe"),
-                            "presence": convert_scores(landmarks[:, 4], "mediapipe"),
+        k, visibility, presence = landmark_joints(landmarks)
+        self.scored.append({"keypoints": k, "visibility": visibility, "presence": presence,
                             "roi": np.array([*roi.centre, roi.size, roi.rotation]), "box": np.array(box),
                             "image_size": np.array(image_size)})
         return super()._person(landmarks, roi, box, image_size)
@@ -88,8 +87,7 @@ def joints(people: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.nd
         keep = people["in_view"][p] | people["cut"][p]
         xs.append(f[keep])
         ys.append(people["in_view"][p][keep].astype(float))
-        with np.errstate(invalid="ignore"):
-            inside.append(((k[:, 0] >= 0) & (k[:, 0] < w) & (k[:, 1] >= 0) & (k[:, 1] < h))[keep])
+        inside.append(inside_image(k, (w, h))[keep])
         subsets += [str(people["subset"][p])] * int(keep.sum())
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(inside), np.array(subsets)
 

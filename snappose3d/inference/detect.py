@@ -80,6 +80,20 @@ class Detector(Protocol):
     # Optional: ``notes() -> list[str]``, what the run should warn about once it has seen every frame.
 
 
+def inside_image(points: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
+    """(K,) whether each of the (K, 2) pixel points lies inside an image of (w, h) px (NaN: no)."""
+    with np.errstate(invalid="ignore"):
+        return (points[:, 0] >= 0) & (points[:, 0] < image_size[0]) & (points[:, 1] >= 0) & (points[:, 1] < image_size[1])
+
+
+def landmark_joints(landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """BlazePose's (33, 5) landmarks -> the Human3.6M joints' positions (17, 2) px, visibility
+    and presence (17,) (``skeleton.LAYOUTS["mediapipe"]``: a derived joint takes its sources'
+    least)."""
+    visibility, presence = (convert_scores(landmarks[:, c], "mediapipe") for c in (3, 4))
+    return convert(landmarks[:, :2], "mediapipe"), visibility, presence
+
+
 def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
                 image_size: tuple[int, int] | None = None, keep_unseen: bool = False) -> Person | None:
     """A :class:`Person` from (K, 2) pixel points and (K,) scores in ``layout``; None when no
@@ -91,9 +105,7 @@ def person_from(points: np.ndarray, scores: np.ndarray, layout: str,
     s = np.nan_to_num(convert_scores(scores, layout), nan=0.0)
     s = np.where(np.isfinite(k).all(-1), s, 0.0)
     if image_size is not None:
-        with np.errstate(invalid="ignore"):
-            inside = (k[:, 0] >= 0) & (k[:, 0] < image_size[0]) & (k[:, 1] >= 0) & (k[:, 1] < image_size[1])
-        s = np.where(inside, s, 0.0)
+        s = np.where(inside_image(k, image_size), s, 0.0)
     placed = k[s > 0]  # a score of 0 means no position (COCO's "not labelled", outside the image)
     if len(placed) == 0 and keep_unseen:
         placed = k[np.isfinite(k).all(-1)]
@@ -252,8 +264,7 @@ class BlazePoseDetector:
         """The person of the (33, 5) landmarks found in ``roi``, each joint scored by
         :mod:`.cutoff` (the probability that it is in view) and ``seen`` as the landmark
         model's visibility says (0 outside the image); None as :func:`person_from`."""
-        k = convert(landmarks[:, :2], "mediapipe")
-        visibility, presence = (convert_scores(landmarks[:, c], "mediapipe") for c in (3, 4))
+        k, visibility, presence = landmark_joints(landmarks)
         person = person_from(k, self.in_view(features(k, visibility, presence, roi, box, image_size)), "h36m",
                              image_size)
         return None if person is None else dataclasses.replace(person, seen=np.where(person.scores > 0, visibility, 0.0))
