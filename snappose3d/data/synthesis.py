@@ -1,7 +1,8 @@
 """The training stream of ``train.data = "mixed"``: motions x bodies x cameras x detector noise.
 
 Every sample is drawn afresh: a frame from one of the motion pools (Human3.6M training
-subjects, Bandai clips), a body (:mod:`.bodies`) the frame is retargeted onto, a camera
+subjects, Bandai clips), rare poses more often and some frames changed into poses the pools
+lack (:mod:`.coverage`), a body (:mod:`.bodies`) the frame is retargeted onto, a camera
 (a virtual one, :mod:`.views`, or one of the real Human3.6M cameras with the body placed
 on their floor) and 2D noise (:mod:`.noise`). Joints outside the image are hidden; a
 sample hiding more than ``max_hidden`` joints is drawn again.
@@ -15,6 +16,8 @@ import numpy as np
 
 from ..camera import Camera
 from .bodies import BodyModel, retarget
+from .bvh import axis_rotation
+from .coverage import CoverageModel, rarity_weights
 from .noise import DetectorNoise
 from .views import NEAR_M, CameraModel, sample_views
 
@@ -25,14 +28,16 @@ REDRAWS = 8
 @dataclass(frozen=True)
 class SynthesisConfig:
     """Mixing weights of the motion pools (normalised), the share of real cameras, and the
-    body, camera and noise models (the ``[synthesis]`` table of a config file and its
-    ``[synthesis.bodies]``, ``[synthesis.cameras]`` and ``[synthesis.noise]``)."""
+    body, camera, noise and pose coverage models (the ``[synthesis]`` table of a config file
+    and its ``[synthesis.bodies]``, ``[synthesis.cameras]``, ``[synthesis.noise]`` and
+    ``[synthesis.coverage]``)."""
 
     pools: dict[str, float] = field(default_factory=lambda: {"h36m": 0.7, "bandai": 0.3})
     real_camera_fraction: float = 0.2
     bodies: BodyModel = BodyModel()
     cameras: CameraModel = CameraModel()
     noise: DetectorNoise = DetectorNoise()
+    coverage: CoverageModel = CoverageModel()
 
     def __post_init__(self) -> None:
         if any(w < 0 for w in self.pools.values()) or sum(self.pools.values()) <= 0:
@@ -43,7 +48,7 @@ class SynthesisConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "SynthesisConfig":
         d = dict(d)
-        sub = {"bodies": BodyModel, "cameras": CameraModel, "noise": DetectorNoise}
+        sub = {"bodies": BodyModel, "cameras": CameraModel, "noise": DetectorNoise, "coverage": CoverageModel}
         for key, kind in sub.items():
             if key in d and isinstance(d[key], dict):
                 d[key] = kind(**{k: tuple(map(tuple, v)) if isinstance(v, list) and v and isinstance(v[0], list)
@@ -75,6 +80,9 @@ class PoseStream:
         weights = np.array([config.pools[k] for k in self.names], dtype=np.float64)
         self.weights = weights / weights.sum()
         self.pools = {k: np.asarray(pools[k], dtype=np.float32) for k in self.names}
+        rare = config.coverage.rare
+        # Cumulative drawing weights of each pool's frames, or None: every frame alike.
+        self.cumulative = {k: np.cumsum(rarity_weights(v, rare)) if rare > 0 else None for k, v in self.pools.items()}
         self.config = config
         self.real_cameras = list(real_cameras)
         self.max_hidden = max_hidden
@@ -96,14 +104,29 @@ class PoseStream:
         fill = good[rng.integers(len(good), size=int(bad.sum()))]
         return Samples(*(_replace(a, np.flatnonzero(bad), a[fill]) for a in _fields(out)))
 
-    def _draw(self, rng: np.random.Generator, n: int) -> Samples:
+    def frames(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, 17, 3) pool frames, each pool by its weight, each frame by its rarity weight."""
         pool = rng.choice(len(self.names), size=n, p=self.weights)
         world = np.empty((n, 17, 3))
         for i, name in enumerate(self.names):
             rows = np.flatnonzero(pool == i)
-            frames = self.pools[name]
-            world[rows] = frames[rng.integers(len(frames), size=len(rows))]
-        world = retarget(world, self.config.bodies.sample(rng, n))
+            frames, cum = self.pools[name], self.cumulative[name]
+            pick = (rng.integers(len(frames), size=len(rows)) if cum is None
+                    else np.minimum(np.searchsorted(cum, rng.random(len(rows)) * cum[-1]), len(frames) - 1))
+            world[rows] = frames[pick]
+        return world
+
+    def poses(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, 17, 3) root-relative world poses before bodies and cameras: :meth:`frames`, a
+        share of them changed by the coverage model."""
+        world = self.frames(rng, n)
+        coverage = self.config.coverage
+        if coverage.recombine > 0 or coverage.limbs > 0 or coverage.tilt > 0:
+            world = coverage.apply(rng, world, self.frames(rng, n) if coverage.recombine > 0 else world)
+        return world
+
+    def _draw(self, rng: np.random.Generator, n: int) -> Samples:
+        world = retarget(self.poses(rng, n), self.config.bodies.sample(rng, n))
         real = rng.random(n) < (self.config.real_camera_fraction if self.real_cameras else 0.0)
         views = sample_views(rng, world, self.config.cameras)
         k2d, vis, p3d = views.keypoints_2d, views.visible, views.pose_3d
@@ -119,10 +142,7 @@ class PoseStream:
         """The poses on the floor in front of a random real camera's capture centre."""
         n = len(world)
         cam_idx = rng.integers(len(self.real_cameras), size=n)
-        yaw = rng.uniform(0, 2 * np.pi, n)
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        rz = np.zeros((n, 3, 3))
-        rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = cy, -sy, sy, cy, 1.0
+        rz = axis_rotation(2, np.degrees(rng.uniform(0, 2 * np.pi, n)))
         placed = np.einsum("nij,nkj->nki", rz, world)
         placed[..., 2] -= placed[..., 2].min(-1, keepdims=True)  # lowest joint on the floor
         k2d, vis, p3d = np.empty((n, 17, 2)), np.empty((n, 17), bool), np.empty((n, 17, 3))
