@@ -1,7 +1,7 @@
 """Pose coverage: how far each test pose lies from its nearest training pose (issue 23, item 2).
 
 Usage: python scripts/measure_pose_coverage.py --data ../shared/data --out docs/results/coverage \
-    [--pose2sim /root/snappose3d_runs/pose2sim/reference.npz] [--no-model]
+    [--pose2sim /root/snappose3d_runs/pose2sim/reference.npz] [--no-model] [--stream general,general_coverage]
 
 Training pool, as the ``mixed`` stream of ``snappose3d train --config general`` reads it
 (``trainer.mixed_stream``): every placed Human3.6M frame of S1, S5, S6, S7, S8 except S8's
@@ -48,6 +48,13 @@ the JSON and Markdown give how often the two agree and by how much they differ. 
 canonical form turned about the vertical only, the hips facing one way, agreed less often in
 a trial while this script was written: on 60 S9/S11 poses against the pool without its
 mirror images, 68 % at 50 candidates against 95 % for the template.)
+
+With ``--stream`` (configs, comma-separated), each config's own stream is measured too: as
+many poses as the pool holds before its mirror images, drawn as that config's training draws
+them (``PoseStream.poses``: its pools' weights, rarity weights and pose coverage, before
+bodies and cameras), with their mirror images; the distance as is, per set. ``general``'s
+stream is the pool's frames drawn at random instead of every ``--pool-stride``-th, so the
+widened configs compare with it at the same size.
 
 With the shipped model (``--model``, default the ``general`` checkpoint; ``--no-model``
 skips it) the script also lifts (a), (b) and (d) at every ``--model-stride``-th frame (100:
@@ -155,6 +162,15 @@ def training_pool(data: Path, stride: int) -> tuple[Pool, np.ndarray, list, list
     pool = Pool(np.concatenate([poses, flip_joints(poses)]), np.concatenate([ids, np.char.add(ids, " (mirrored)")]),
                 np.tile(np.asarray(source), 2), np.tile(np.asarray(unit), 2), np.repeat([False, True], n), counts)
     return pool, reference, train_clips, held
+
+
+def stream_poses(config_name: str, data: Path, n: int, seed: int) -> np.ndarray:
+    """(n, 17, 3) mm: poses as ``config_name``'s training stream draws them (``PoseStream.poses``)."""
+    from snappose3d.models.config import load_config
+    from snappose3d.training.trainer import mixed_stream
+
+    stream = mixed_stream(load_config(config_name), data / "h36m", data / "bandai_motion_1")
+    return stream.poses(np.random.default_rng(seed), n) * 1000
 
 
 # ---------------------------------------------------------------- the search
@@ -472,6 +488,19 @@ def markdown(result: dict) -> str:
                          + " / ".join(f"{v:.1f}" for v in a["model_p_mpjpe_by_quartile"]) + " | "
                          + " / ".join(f"{v:.1f}" for v in a["quartile_edges_mm"]) + " |")
         lines += ["", m["note"]]
+    if result.get("streams"):
+        names = list(result["streams"])
+        lines += ["", "## The training streams", "",
+                  f"Each config's stream: {pool['with_mirrors']:,} poses (the pool's count) drawn as its training draws "
+                  "them, with rare poses weighted and changed by its `[synthesis.coverage]`, before bodies and cameras; "
+                  "the distance as is. Each cell: median mm / beyond 100 mm.", "",
+                  "| set | the pool | " + " | ".join(f"`{n}`" for n in names) + " |",
+                  "|---|---:|" + "---:|" * len(names)]
+        for key, s in sets.items():
+            cells = [f"{s['as_is']['median']:.1f} / {fmt_pct(s['as_is']['over_100'])}"]
+            cells += [f"{result['streams'][n][key]['median']:.1f} / {fmt_pct(result['streams'][n][key]['over_100'])}"
+                      for n in names]
+            lines.append(f"| {s['title']} | " + " | ".join(cells) + " |")
     c = result["approximation_check"]
     lines += ["", "## The search and how far it can be off", "",
               f"Each pose is root-centred, fitted onto a template (the Procrustes mean of the pool) by the best "
@@ -505,6 +534,8 @@ def main() -> None:
     ap.add_argument("--model", type=Path, default=Path("snappose3d/weights/snappose3d_general.safetensors"))
     ap.add_argument("--no-model", dest="use_model", action="store_false", help="skip the model's errors")
     ap.add_argument("--model-stride", type=int, default=100, help="every n-th S9/S11 frame the model lifts")
+    ap.add_argument("--stream", default="", help="configs whose training streams are measured too, comma-separated")
+    ap.add_argument("--seed", type=int, default=0, help="of the streams' draws")
     ap.add_argument("--generalization", type=Path, default=Path("docs/results/generalization/table.json"),
                     help="the published table, to compare the model's means and the sets' files with")
     args = ap.parse_args()
@@ -589,6 +620,19 @@ def main() -> None:
                          + f" against the other {len(rest.poses):,}")
         reference_sets[key] = measure(s, rest, lambda variant, joints, f=finders: f[variant])
 
+    streams = {}
+    for name in filter(None, args.stream.split(",")):
+        poses = stream_poses(name, args.data, int((~pool.mirrored).sum()), args.seed)
+        finder = Nearest(np.concatenate([poses, flip_joints(poses)]), template, ALL_JOINTS, args.candidates)
+        joint_finders = {}
+        streams[name] = {}
+        for st in sets:
+            if st.joints != ALL_JOINTS:
+                joint_finders.setdefault(st.joints, Nearest(finder.pool, template, st.joints, args.candidates))
+            dist, _ = (finder if st.joints == ALL_JOINTS else joint_finders[st.joints])(st.poses)
+            streams[name][st.key] = summary(dist)
+            print(f"stream {name}, {st.title}: median {np.median(dist):.1f} mm", flush=True)
+
     # How far the KD-tree's candidates can be off: exhaustive search on a random sample of each set.
     rng = np.random.default_rng(0)
     sample = [(s, int(i)) for s in sets if s.key != "pose2sim_plausible"  # a subset of "pose2sim"
@@ -617,7 +661,7 @@ def main() -> None:
                            "bones_mm": [float(v) for v in bones], "model_stride": args.model_stride,
                            "machine": "2 shared CPU cores, one thread (OMP_NUM_THREADS=1)"},
               "pool": pool.counts, "sets": results, "reference": reference_sets, "least_covered": least,
-              "approximation_check": check, "skipped": skipped}
+              "approximation_check": check, "skipped": skipped, "streams": streams}
     models = {}
     if model is not None:
         published = published_figures(args.generalization)
