@@ -94,8 +94,8 @@ def main(ctx: click.Context) -> None:
 
 @main.command()
 @click.option("--config", "config_name", required=True,
-              help="Shipped config name (general, general_twin, paper, cpu, cpu_twin, cpu_visibility, paper_image, "
-                   "synthetic_pose, synthetic_image, synthetic_both) or a TOML file.")
+              help="A shipped config by name, one of snappose3d/configs/*.toml (general, general_twin, paper, cpu, ...; "
+                   "an unknown name lists them all), or a TOML file.")
 @click.option("--data", type=click.Path(path_type=Path), required=True,
               help="train.data = mocap or mixed: the Human3.6M folder (mocap_expmap/, cameras.pkl, metadata.xml, "
                    "expmap_skeleton.json); images: an image dataset in the H36M-Toolbox layout (images/, annot/); "

@@ -213,9 +213,8 @@ class Config:
 
 
 def load_config(name_or_path: str | Path) -> Config:
-    """A shipped config by name (``general``, ``general_twin``, ``paper``, ``paper_image``, ``cpu``,
-    ``cpu_twin``, ``cpu_visibility``,
-    ``synthetic_pose``, ``synthetic_image``, ``synthetic_both``) or a TOML file path."""
+    """A shipped config by name (a file of :data:`CONFIG_DIR`: ``general``, ``general_twin``,
+    ``paper``, ``cpu``, ...; an unknown name's error lists them) or a TOML file path."""
     path = Path(name_or_path)
     if not path.suffix:
         path = CONFIG_DIR / f"{name_or_path}.toml"
