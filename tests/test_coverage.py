@@ -149,3 +149,18 @@ def test_the_stream_draws_rare_frames_more_often_with_rare_weights():
     assert share[0] == pytest.approx(500 / 5500, abs=0.01)
     # The 5000 copies weigh 1/5001 each, the 500 others 1/2 each.
     assert share[1] == pytest.approx(250 / (250 + 5000 / 5001), abs=0.005)
+
+
+def test_the_stream_changes_its_poses_by_its_coverage_model_before_bodies_and_cameras():
+    rng = np.random.default_rng(7)
+    pool = standing(100).astype(np.float32)
+    plain = PoseStream({"h36m": pool}, SynthesisConfig(pools={"h36m": 1.0}))
+    tilted = PoseStream({"h36m": pool}, SynthesisConfig(
+        pools={"h36m": 1.0}, coverage=CoverageModel(tilt=1.0, tilt_deg=(80.0, 90.0))))
+    for stream, lo, hi in ((plain, 0.0, 1e-6), (tilted, 80.0, 90.0)):
+        p = stream.poses(rng, 300)
+        up = p[:, 8] - p[:, 0]
+        off = np.degrees(np.arccos(np.clip(up[:, 2] / np.linalg.norm(up, axis=-1), -1, 1)))
+        assert off.min() >= lo - 1e-4 and off.max() <= hi + 1e-4
+    s = tilted.sample(rng, 200)  # lying bodies still make whole samples: 2D, visibility, 3D
+    assert np.isfinite(s.keypoints_2d[s.visible]).all() and np.isfinite(s.pose_3d).all()
