@@ -28,7 +28,7 @@ from scipy.optimize import minimize
 
 from snappose3d import provenance
 from snappose3d.evaluation.detection import Found, match
-from snappose3d.inference.blazepose import Roi
+from snappose3d.inference.blazepose import Roi, sigmoid
 from snappose3d.inference.cutoff import FEATURE_NAMES, features
 from snappose3d.inference.detect import BlazePoseDetector, inside_image, landmark_joints
 from snappose3d.skeleton import VISIBLE_THRESHOLD
@@ -42,7 +42,7 @@ class Recording(BlazePoseDetector):
     the inputs of :func:`features` of every candidate of the last frame it scored."""
 
     def __init__(self):
-        super().__init__(in_view=lambda f: 0.5 * (1 + np.tanh(0.5 * f[:, 0])))
+        super().__init__(in_view=lambda f: sigmoid(f[:, 0]))
         self.scored: list[dict] = []
 
     def __call__(self, image_rgb, index=0, name=""):
@@ -103,7 +103,7 @@ def fit(x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, f
         t = z @ w + b
         # log(1 + exp(-t)) for y = 1, log(1 + exp(t)) for y = 0, stably
         nll = weight @ np.logaddexp(0, np.where(y > 0, -t, t)) + L2 * (w @ w)
-        g = weight * (0.5 * (1 + np.tanh(0.5 * t)) - y)
+        g = weight * (sigmoid(t) - y)
         return nll, np.append(z.T @ g + 2 * L2 * w, g.sum())
 
     theta = minimize(loss, np.zeros(z.shape[1] + 1), jac=True, method="L-BFGS-B").x

@@ -13,10 +13,10 @@ from snappose3d.inference.blazepose import Roi
 
 def test_sigmoid_by_hand():
     # 1 / (1 + e^-x): x = 0 -> 1/2; x = ln 3 -> 1 / (1 + 1/3) = 3/4; x = -ln 3 -> 1/4.
-    np.testing.assert_allclose(bp._sigmoid(np.array([0.0, math.log(3), -math.log(3)])), [0.5, 0.75, 0.25],
+    np.testing.assert_allclose(bp.sigmoid(np.array([0.0, math.log(3), -math.log(3)])), [0.5, 0.75, 0.25],
                                rtol=0, atol=1e-15)
     with np.errstate(all="raise"):  # no overflow for large logits: exactly 1 and 0
-        np.testing.assert_array_equal(bp._sigmoid(np.array([1000.0, -1000.0])), [1.0, 0.0])
+        np.testing.assert_array_equal(bp.sigmoid(np.array([1000.0, -1000.0])), [1.0, 0.0])
 
 
 def test_normalize_angle_by_hand():

@@ -130,7 +130,7 @@ class BlazePose:
         logits = raw[self._det_out["Identity_1"]][0, :, 0].astype(np.float64)
         if len(boxes) != len(self._anchors):
             raise RuntimeError(f"{DETECTOR_MODEL.name}: {len(boxes)} boxes for {len(self._anchors)} anchors")
-        scores = _sigmoid(np.clip(logits, -SCORE_CLIP, SCORE_CLIP))
+        scores = sigmoid(np.clip(logits, -SCORE_CLIP, SCORE_CLIP))
         # Offsets in detector pixels from each anchor's centre (x, y first: "reverse order").
         centre = boxes[:, :2] / DETECTOR_SIZE + self._anchors
         half = boxes[:, 2:4] / DETECTOR_SIZE / 2
@@ -163,7 +163,7 @@ class BlazePose:
         out = np.empty((NUM_BODY_LANDMARKS, LANDMARK_VALUES))
         out[:, :2] = _project(xy[:NUM_BODY_LANDMARKS], roi)
         out[:, 2] = lm[:NUM_BODY_LANDMARKS, 2] / LANDMARK_SIZE * roi.size
-        out[:, 3:] = _sigmoid(lm[:NUM_BODY_LANDMARKS, 3:])
+        out[:, 3:] = sigmoid(lm[:NUM_BODY_LANDMARKS, 3:])
         hip, scale = _project(xy[[NUM_BODY_LANDMARKS + HIP_CENTRE, NUM_BODY_LANDMARKS + BODY_SCALE_POINT]], roi)
         return out, flag, _roi_from(hip, scale)
 
@@ -309,7 +309,7 @@ def _refine(xy: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     c = col[:, None, None] + offsets[None, None, :]  # (N, 1, k)
     inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
     logits = heatmap[r.clip(0, rows - 1), c.clip(0, cols - 1), np.arange(len(xy))[:, None, None]]
-    conf = np.where(inside, _sigmoid(logits.astype(np.float64)), 0.0)  # (N, k, k)
+    conf = np.where(inside, sigmoid(logits.astype(np.float64)), 0.0)  # (N, k, k)
     total = conf.sum((1, 2))
     refine = ok & (conf.max((1, 2)) >= HEATMAP_MIN_CONFIDENCE) & (total > 0)
     out = xy.copy()
@@ -320,7 +320,7 @@ def _refine(xy: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     return out
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
+def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1 + np.tanh(0.5 * x))  # = 1 / (1 + exp(-x)), without overflow warnings
 
 

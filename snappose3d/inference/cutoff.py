@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .blazepose import Roi
+from .blazepose import Roi, sigmoid
 
 MODEL_FILE = Path(__file__).resolve().parent.parent / "assets" / "cutoff.json"
 # Logits of the landmark model's scores are clipped to this, a score of 0 or 1 being no more
@@ -88,7 +88,7 @@ class CutoffModel:
     def __call__(self, feats: np.ndarray) -> np.ndarray:
         """(J, F) features -> (J,) probabilities in [0, 1]."""
         z = self.bias + ((np.asarray(feats, float) - self.mean) / self.scale) @ self.weights
-        return 0.5 * (1 + np.tanh(0.5 * z))
+        return sigmoid(z)
 
     @classmethod
     def load(cls, path: str | Path = MODEL_FILE) -> "CutoffModel":
