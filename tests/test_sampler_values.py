@@ -18,6 +18,7 @@ class Cfg:
     pose_scale: float = 2.0
     train_timesteps: int = T
     beta_schedule: str = "linear"
+    diffusion_loss: str = "mse"
 
     def sampler(self, steps):
         return DDIM(self.train_timesteps, self.beta_schedule, self.prediction_type, 10.0, steps)
@@ -130,6 +131,28 @@ def test_loss_is_the_mean_square_of_the_error():
     loss = diff.loss(lambda c, x, t: torch.full(x.shape, 0.5), torch.zeros(3, 1, 17, 4), torch.full((3, 17, 3), 0.5),
                      torch.Generator().manual_seed(1))
     assert float(loss) == pytest.approx(0.25, rel=1e-6)
+
+
+def test_mpjpe_loss_is_the_mean_joint_distance_in_metres():
+    # Target x0 = 0.5 m x 2 = 1 per coordinate. The denoiser predicts (1, 1, 1) + (0.3, 0.4, 0)
+    # in scaled units on joint 0 and the target elsewhere: joint 0 is 0.5 / 2 = 0.25 m off, the
+    # other 16 exact, so the mean over 17 joints is 0.25 / 17 m.
+    def model(context, x_t, t):
+        out = torch.ones(x_t.shape)
+        out[:, 0] += torch.tensor([0.3, 0.4, 0.0])
+        return out
+
+    diff = PoseDiffusion(Cfg("sample", diffusion_loss="mpjpe"))
+    loss = diff.loss(model, torch.zeros(3, 1, 17, 4), torch.full((3, 17, 3), 0.5), torch.Generator().manual_seed(1))
+    assert float(loss) == pytest.approx(0.25 / 17, rel=1e-6)
+
+
+def test_mpjpe_loss_needs_the_clean_pose_as_target():
+    from snappose3d.models.config import ModelConfig
+    with pytest.raises(ValueError, match="diffusion_loss 'mpjpe' needs prediction_type 'sample'"):
+        ModelConfig(prediction_type="epsilon", diffusion_loss="mpjpe")
+    with pytest.raises(ValueError, match="^model.diffusion_loss must be 'mse' or 'mpjpe', not 'l1'$"):
+        ModelConfig(prediction_type="sample", diffusion_loss="l1")
 
 
 def test_loss_draws_float32_noise_whatever_the_default_dtype():

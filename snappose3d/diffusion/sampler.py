@@ -25,6 +25,7 @@ class DiffusionConfig(Protocol):
     train_timesteps: int
     beta_schedule: str
     prediction_type: str
+    diffusion_loss: str
     pose_scale: float
 
     def sampler(self, steps: int) -> DDIM: ...
@@ -41,8 +42,9 @@ class PoseDiffusion:
 
     def loss(self, model: Denoiser, context: torch.Tensor, pose_3d: torch.Tensor,
              generator: torch.Generator | None = None) -> torch.Tensor:
-        """MSE on the noise (or, with prediction_type "sample", on the clean pose) at a random
-        timestep per sample. pose_3d (B, J, 3) metres."""
+        """The loss on the noise (or, with prediction_type "sample", on the clean pose) at a random
+        timestep per sample: the MSE, or with diffusion_loss "mpjpe" the mean joint distance
+        in metres. pose_3d (B, J, 3) metres."""
         x0 = pose_3d * self.cfg.pose_scale
         # Drawn where the generator is (the trainer's stay on the CPU), then moved: the same
         # seed gives the same noise and timesteps on any device.
@@ -51,7 +53,10 @@ class PoseDiffusion:
         t = torch.randint(0, self.cfg.train_timesteps, (x0.shape[0],), generator=generator, device=at).to(x0.device)
         x_t = self.train_scheduler.add_noise(x0, noise, t)
         target = noise if self.cfg.prediction_type == "epsilon" else x0
-        return torch.mean((model(context, x_t, t).float() - target) ** 2)  # in fp32 under autocast too
+        pred = model(context, x_t, t).float()  # in fp32 under autocast too
+        if self.cfg.diffusion_loss == "mpjpe":
+            return torch.linalg.norm(pred - target, dim=-1).mean() / self.cfg.pose_scale
+        return torch.mean((pred - target) ** 2)
 
     @torch.no_grad()
     def sample(self, model: Denoiser, context: torch.Tensor, hypotheses: int, steps: int,

@@ -72,8 +72,12 @@ class ModelConfig:
     train_timesteps: int = 1000
     beta_schedule: str = "squaredcos_cap_v2"
     # What the denoiser predicts: "epsilon" (the noise, as in the paper) or "sample"
-    # (the clean pose); the loss is the MSE on that target.
+    # (the clean pose).
     prediction_type: str = "epsilon"
+    # The loss on that target: "mse" (the squared error of every coordinate, in the model's
+    # scaled units) or, with prediction_type "sample", "mpjpe" (the mean joint distance in
+    # metres, the twin's loss: the point it rewards is the one MPJPE scores).
+    diffusion_loss: str = "mse"
 
     def __post_init__(self) -> None:
         for name in ("num_joints", "dim", "p2c_layers", "p2c_heads", "j2j_layers", "j2j_heads", "train_timesteps"):
@@ -85,6 +89,11 @@ class ModelConfig:
             raise ValueError(f"model.input_norm must be one of {', '.join(INPUT_NORMS)}, not {self.input_norm!r}")
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"model.prediction_type must be 'epsilon' or 'sample', not {self.prediction_type!r}")
+        if self.diffusion_loss not in ("mse", "mpjpe"):
+            raise ValueError(f"model.diffusion_loss must be 'mse' or 'mpjpe', not {self.diffusion_loss!r}")
+        if self.diffusion_loss == "mpjpe" and self.prediction_type != "sample":
+            raise ValueError("model.diffusion_loss 'mpjpe' needs prediction_type 'sample' "
+                             "(a joint distance of the noise means nothing)")
         if self.objective not in ("diffusion", "regression"):
             raise ValueError(f"model.objective must be 'diffusion' or 'regression', not {self.objective!r}")
         if (self.dim * self.num_joints) % self.p2c_heads:

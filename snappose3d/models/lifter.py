@@ -50,8 +50,8 @@ class Lifter(nn.Module):
     def loss(self, pose_2d: torch.Tensor, pose_3d: torch.Tensor, generator: torch.Generator | None = None,
              visible: torch.Tensor | None = None, images: torch.Tensor | None = None,
              crop_joints: torch.Tensor | None = None) -> torch.Tensor:
-        """Training loss: MSE on the noise or the clean pose (diffusion, by ``prediction_type``)
-        or MPJPE in metres (twin). ``visible``
+        """Training loss: the diffusion's on the noise or the clean pose (by ``prediction_type``
+        and ``diffusion_loss``) or MPJPE in metres (twin). ``visible``
         (B, J) bool hides joints of the 2D input; the 3D target keeps them all."""
         ctx = self.encode(pose_2d, visible, images, crop_joints)
         if self.diffusion is not None:
