@@ -25,20 +25,22 @@ if [ "${TRAIN:-0}" = 1 ]; then
 fi
 # G: generalization (GEN=1): MediaPipe's 2D error (the noise model's fit), the Pose2Sim
 # reference, the held-out sets, the input-normalisation comparison (short runs), the shipped
-# `general` model and its twin side by side on one thread each (about 75 and 50 min), and the
-# generalization table (docs/generalization.md).
+# `general` model (config general_coverage) and its twin side by side on one thread each (about
+# 2 h and 1.5 h beside each other), and the generalization table (docs/generalization.md).
 if [ "${GEN:-0}" = 1 ]; then
   P2S=${P2S:-../shared/samples/pose2sim_multiperson}
   python scripts/pose2sim_reference.py --videos "$P2S/videos" --calibration "$P2S/calibration/Calib.qca.txt" \
     --out runs/pose2sim/reference.npz
   python scripts/measure_detector_noise.py --out docs/results/detector_noise
   python scripts/make_generalization_sets.py --data "$DATA" --out runs/sets
-  snappose3d train --config general --data "$DATA/h36m" --out runs/general > runs/general.log 2>&1 &
-  snappose3d train --config general_twin --data "$DATA/h36m" --out runs/general_twin > runs/general_twin.log 2>&1
+  snappose3d train --config general_coverage --data "$DATA/h36m" --out runs/general_coverage \
+    > runs/general_coverage.log 2>&1 &
+  snappose3d train --config general_coverage_twin --data "$DATA/h36m" --out runs/general_coverage_twin \
+    > runs/general_coverage_twin.log 2>&1
   scripts/compare_input_norms.sh runs/compare2
   wait
-  cp runs/general/last.safetensors $W/snappose3d_general.safetensors
-  cp runs/general_twin/last.safetensors $W/snappose3d_general_twin.safetensors
+  cp runs/general_coverage/last.safetensors $W/snappose3d_general.safetensors
+  cp runs/general_coverage_twin/last.safetensors $W/snappose3d_general_twin.safetensors
   snappose3d export --onnx $W/snappose3d_general.onnx --checkpoint $W/snappose3d_general.safetensors
   python scripts/generalization_table.py --out docs/results/generalization \
     --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors \
@@ -54,7 +56,7 @@ fi
   snappose3d evaluate $OLD --dataset h36ma --data "$DATA/h36m" --out docs/results/h36ma --stride 4
 } &
 # B: hidden joints (K = 2, the inference default), the sweeps over H and K, 3DHP's real frames,
-# the demo and the predict picture.
+# the demo, the predict picture and the viewer's (Playwright and Debian's chromium).
 {
   snappose3d evaluate $OLD --dataset h36m --data "$DATA/h36m" --out docs/results/h36m_hidden --stride 100 -K 2 \
     --hidden-joints 1,2,3,6 --hidden-baseline $W/snappose3d_cpu.safetensors
@@ -64,6 +66,8 @@ fi
   snappose3d evaluate $OLD --dataset 3dhp --data runs/3dhp_real_frames_test.npz --out docs/results/3dhp_real_frames
   snappose3d demo --out docs/demo
   snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out docs/predict --no-viewer
+  snappose3d predict snappose3d/assets/pose2sim_cam03_frame0.jpg --out runs/viewer_page
+  python scripts/viewer_screenshot.py runs/viewer_page/pose2sim_cam03_frame0.html docs/viewer/pose2sim_cam03_frame0.png
 }
 wait
 # C: benchmarks (their output is copied into the README).
