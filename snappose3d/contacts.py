@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .checks import InputError
-from .floor import ANKLES, SPEED_WINDOW_S, UP_TO, Floor, foot_speed
+from .floor import ANKLES, UP_TO, Floor, foot_speed, windowed_step
 from .skeleton import NUM_JOINTS, ROOT
 from .smoothing import MIN_SPREAD, root_spread, smooth
 
@@ -101,19 +101,15 @@ def _fps(fps: float) -> float:
 
 def contact_speed(pose_camera: ArrayLike, floor: Floor, fps: float) -> np.ndarray:
     """Each ankle's speed along the floor, (F, 2) body heights per second, from camera-frame
-    poses (F, 17, 3) m: its displacement over SPEED_WINDOW_S either side (as
+    poses (F, 17, 3) m: its displacement over floor.SPEED_WINDOW_S either side (as
     :func:`floor.foot_speed` does in the image) with the part along the floor's normal taken
     out, over the person's size (the thorax to the ankles' midpoint, 3D). Frames near the
     ends use the frames they have; NaN where a pose is. Pass smoothed poses: a lifted
     root's depth jumps from frame to frame by tens of centimetres."""
     fps = _fps(fps)
     p = _track("pose_camera", pose_camera, (_frames(pose_camera), NUM_JOINTS, 3))
-    frames = len(p)
-    w = max(1, int(round(SPEED_WINDOW_S * fps)))
-    before, after = np.maximum(np.arange(frames) - w, 0), np.minimum(np.arange(frames) + w, frames - 1)
-    dt = np.maximum(after - before, 1) / fps
     ankles = p[:, list(ANKLES)]
-    move = ankles[after] - ankles[before]
+    move, dt = windowed_step(ankles, fps)
     move = move - (move @ floor.normal)[..., None] * floor.normal
     size = np.linalg.norm(p[:, UP_TO] - ankles.mean(1), axis=-1)
     return np.linalg.norm(move, axis=-1) / dt[:, None] / size[:, None]

@@ -435,14 +435,20 @@ def foot_speed(keypoints_2d: np.ndarray, fps: float) -> np.ndarray:
     SPEED_WINDOW_S either side, over the 2D height of the person (the thorax to the ankles).
     Frames near the ends use the frames they have; NaN where the 2D is."""
     k = np.asarray(keypoints_2d, dtype=np.float64)
-    frames = len(k)
+    ankles = k[..., list(ANKLES), :]
+    move, dt = windowed_step(ankles, fps)
+    size = np.linalg.norm(k[..., UP_TO, :] - ankles.mean(-2), axis=-1)
+    return np.linalg.norm(move, axis=-1) / dt.reshape((-1,) + (1,) * (move.ndim - 2)) / size[..., None]
+
+
+def windowed_step(points: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """The displacement of a track's ``points`` (F, ...) over SPEED_WINDOW_S either side of
+    each frame, (F, ...), and its duration (F,) s: frames near the ends use the frames they
+    have (a one-frame track: no displacement over one frame's time)."""
+    frames = len(points)
     w = max(1, int(round(SPEED_WINDOW_S * fps)))
     before, after = np.maximum(np.arange(frames) - w, 0), np.minimum(np.arange(frames) + w, frames - 1)
-    dt = np.maximum(after - before, 1) / fps
-    ankles = k[..., list(ANKLES), :]
-    move = np.linalg.norm(ankles[after] - ankles[before], axis=-1)
-    size = np.linalg.norm(k[..., UP_TO, :] - ankles.mean(-2), axis=-1)
-    return move / dt.reshape((-1,) + (1,) * (move.ndim - 1)) / size[..., None]
+    return points[after] - points[before], np.maximum(after - before, 1) / fps
 
 
 def contacts(pose_camera: np.ndarray, up: np.ndarray, speed: np.ndarray | None = None,

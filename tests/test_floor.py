@@ -456,3 +456,13 @@ def test_pose2sim_cameras_angles_and_floor():
         assert floor.roll_deg == pytest.approx(truth.roll_deg, abs=0.5)
         assert floor.height == pytest.approx(truth.height, rel=0.02)
     assert max(abs(r) for r in rolls) > 20  # one camera is rolled well over: the roll is tested
+
+
+def test_windowed_step_uses_the_frames_it_has_at_the_ends():
+    # x = t^2 at 10 fps, SPEED_WINDOW_S = 0.1 s: one frame either side, one-sided at the ends.
+    x = np.array([0.0, 1.0, 4.0, 9.0, 16.0])[:, None]
+    move, dt = fl.windowed_step(x, 10.0)
+    np.testing.assert_allclose(move[:, 0], [1.0, 4.0, 8.0, 12.0, 7.0])
+    np.testing.assert_allclose(dt, [0.1, 0.2, 0.2, 0.2, 0.1])
+    one, one_dt = fl.windowed_step(x[:1], 10.0)
+    assert one[0, 0] == 0.0 and one_dt[0] == pytest.approx(0.1)
