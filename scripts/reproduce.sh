@@ -25,7 +25,7 @@ if [ "${TRAIN:-0}" = 1 ]; then
 fi
 # G: generalization (GEN=1): MediaPipe's 2D error (the noise model's fit), the Pose2Sim
 # reference, the held-out sets, the input-normalisation comparison (short runs), the shipped
-# `general` model (config general_coverage) and its twin side by side on one thread each (about
+# `general` model (config general_coverage_mpjpe) and its twin side by side on one thread each (about
 # 2 h and 1.5 h beside each other), and the generalization table (docs/generalization.md).
 if [ "${GEN:-0}" = 1 ]; then
   P2S=${P2S:-../shared/samples/pose2sim_multiperson}
@@ -33,13 +33,13 @@ if [ "${GEN:-0}" = 1 ]; then
     --out runs/pose2sim/reference.npz
   python scripts/measure_detector_noise.py --out docs/results/detector_noise
   python scripts/make_generalization_sets.py --data "$DATA" --out runs/sets
-  snappose3d train --config general_coverage --data "$DATA/h36m" --out runs/general_coverage \
-    > runs/general_coverage.log 2>&1 &
+  snappose3d train --config general_coverage_mpjpe --data "$DATA/h36m" --out runs/general_coverage_mpjpe \
+    > runs/general_coverage_mpjpe.log 2>&1 &
   snappose3d train --config general_coverage_twin --data "$DATA/h36m" --out runs/general_coverage_twin \
     > runs/general_coverage_twin.log 2>&1
   scripts/compare_input_norms.sh runs/compare2
   wait
-  cp runs/general_coverage/last.safetensors $W/snappose3d_general.safetensors
+  cp runs/general_coverage_mpjpe/last.safetensors $W/snappose3d_general.safetensors
   cp runs/general_coverage_twin/last.safetensors $W/snappose3d_general_twin.safetensors
   snappose3d export --onnx $W/snappose3d_general.onnx --checkpoint $W/snappose3d_general.safetensors
   python scripts/generalization_table.py --out docs/results/generalization \
