@@ -28,7 +28,7 @@ def main() -> None:
     torch.set_num_threads(opts.threads)
     from snappose3d.aggregation import median
     from snappose3d.camera import rotate_rows
-    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap, rows_inputs
+    from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap, rows_inputs
     from snappose3d.inference.api import DEFAULT_WEIGHTS
     from snappose3d.inference.onnx import OnnxLifter
     from snappose3d.models.export import export_onnx

@@ -56,9 +56,9 @@ DEFAULTS_TARGETS = {"1 person": 10, "2 people": 6}  # frames/s of predict at the
 PREVIOUS_PREDICT = """
 import sys, torch
 from snappose3d.inference.api import SnapPose3D
-from snappose3d.inference.detect import person_from
+from snappose3d.inference.detection.detect import person_from
 from snappose3d.inference.media import Media
-from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+from snappose3d.inference.detection.mediapipe_reference import MediaPipeLandmarks
 from snappose3d.inference.predict import predict
 det = MediaPipeLandmarks()
 def detector(image, index, name):
@@ -219,7 +219,7 @@ try:  # the outputs' own module, where the code measured has one
 except ImportError:
     sinks = None
 from snappose3d.inference.api import SnapPose3D
-from snappose3d.inference.detect import BlazePoseDetector
+from snappose3d.inference.detection.detect import BlazePoseDetector
 seconds, active = defaultdict(float), [False]
 def timed(phase, fn):  # only the outermost phase counts
     def run(*args, **kwargs):
@@ -389,8 +389,8 @@ def runtimes(opts: argparse.Namespace, tmp: Path) -> None:
 
     torch.set_num_threads(opts.threads)
     from snappose3d.inference.api import DEFAULT_WEIGHTS, SnapPose3D
-    from snappose3d.inference.detect import BlazePoseDetector, person_from
-    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+    from snappose3d.inference.detection.detect import BlazePoseDetector, person_from
+    from snappose3d.inference.detection.mediapipe_reference import MediaPipeLandmarks
     from snappose3d.models.checkpoint import load_lifter
     from snappose3d.models.export import export_onnx
 

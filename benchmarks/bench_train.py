@@ -23,7 +23,7 @@ from pathlib import Path
 
 import torch
 
-from snappose3d.data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap
+from snappose3d.data.readers.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap
 from snappose3d.models.config import load_config
 from snappose3d.models.device import resolve_device, uses_bf16
 from snappose3d.models.lifter import Lifter

@@ -26,9 +26,9 @@ import numpy as np
 
 from snappose3d import provenance
 from snappose3d.evaluation.detection import Found, eligible, match
-from snappose3d.inference.detect import BlazePoseDetector, levels
-from snappose3d.inference.yolox import MIN_SCORE, PersonBoxes
-from snappose3d.inference.tracking import iou
+from snappose3d.inference.detection.detect import BlazePoseDetector, levels
+from snappose3d.inference.detection.yolox import MIN_SCORE, PersonBoxes
+from snappose3d.inference.detection.tracking import iou
 
 RAW_SCORE = 0.02  # YOLOX boxes this unsure still say whether the box stage saw someone
 ON_PERSON_IOU = 0.4  # a box on a person: this IoU with the box of their joints in view

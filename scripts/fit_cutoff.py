@@ -1,4 +1,4 @@
-"""Fit the joint in-view model of ``snappose3d/inference/cutoff.py`` on a labelled person set
+"""Fit the joint in-view model of ``snappose3d/inference/detection/cutoff.py`` on a labelled person set
 (``scripts/make_person_set.py``) of its own, not one it is then measured on.
 
     python scripts/make_person_set.py --data ../shared/data --samples ../shared/samples \
@@ -28,9 +28,9 @@ from scipy.optimize import minimize
 
 from snappose3d import provenance
 from snappose3d.evaluation.detection import Found, match
-from snappose3d.inference.blazepose import Roi, sigmoid
-from snappose3d.inference.cutoff import FEATURE_NAMES, features
-from snappose3d.inference.detect import BlazePoseDetector, inside_image, landmark_joints
+from snappose3d.inference.detection.blazepose import Roi, sigmoid
+from snappose3d.inference.detection.cutoff import FEATURE_NAMES, features
+from snappose3d.inference.detection.detect import BlazePoseDetector, inside_image, landmark_joints
 from snappose3d.skeleton import VISIBLE_THRESHOLD
 
 L2 = 1e-3  # on the standardized features' weights

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap
+from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap
 from snappose3d.evaluation.runner import evaluate, load_rows
 from snappose3d.evaluation.sweeps import lift_rows
 from snappose3d.aggregation import median

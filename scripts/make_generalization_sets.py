@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from snappose3d.data.bandai import load_bandai, split_clips, to_h36m
+from snappose3d.data.readers.bandai import load_bandai, split_clips, to_h36m
 from snappose3d.data.bodies import BodyModel, retarget
-from snappose3d.data.h36m import TRAIN_SUBJECTS, H36MMocap, training_poses
-from snappose3d.data.views import CameraModel, sample_views
+from snappose3d.data.readers.h36m import TRAIN_SUBJECTS, H36MMocap, training_poses
+from snappose3d.data.synthesis.views import CameraModel, sample_views
 from snappose3d.models.config import load_config
 from snappose3d.training.trainer import is_validation
 from snappose3d.skeleton import convert
@@ -117,9 +117,9 @@ def real_frames(data: Path, out: Path) -> None:
 def real_frames_mediapipe(data: Path, out: Path) -> None:
     """(b') The same real frames with MediaPipe's 2D as the input (hidden below a score of 0.5)
     and MediaPipe's world landmarks as a baseline; 3D scored on the 14 joints both define alike."""
-    from snappose3d.data.pose2sim import MAX_HIDDEN, MIN_SCORE, SHARED_JOINTS
-    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
-    from snappose3d.data.images import read_image
+    from snappose3d.data.readers.pose2sim import MAX_HIDDEN, MIN_SCORE, SHARED_JOINTS
+    from snappose3d.inference.detection.mediapipe_reference import MediaPipeLandmarks
+    from snappose3d.data.readers.images import read_image
     from snappose3d.skeleton import convert_scores
 
     ref = dict(np.load(out / "real_frames.npz"))

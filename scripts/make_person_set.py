@@ -39,8 +39,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from snappose3d.data.pose2sim import load_reference, project_points
-from snappose3d.inference.tracking import iou
+from snappose3d.data.readers.pose2sim import load_reference, project_points
+from snappose3d.inference.detection.tracking import iou
 from snappose3d.skeleton import FLIP_PERM, JOINT_NAMES, convert
 
 SEED = 20261216

@@ -20,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 import measure_smoothing as ms  # noqa: E402
 
-from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap  # noqa: E402
+from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap  # noqa: E402
 from snappose3d.inference.api import SnapPose3D  # noqa: E402
 
 BATCHES = (1, 8, 64)

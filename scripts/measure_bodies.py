@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snappose3d.data.bandai import load_bandai, raw_h36m_joints
+from snappose3d.data.readers.bandai import load_bandai, raw_h36m_joints
 from snappose3d.data.bodies import SEGMENT_NAMES, segment_lengths
 from snappose3d.skeleton import bone_lengths, convert
 

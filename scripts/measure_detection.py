@@ -17,7 +17,7 @@ import cv2
 
 from snappose3d import provenance
 from snappose3d.evaluation.detection import MIN_HEIGHT_PX, MIN_IN_VIEW, Found, score
-from snappose3d.inference.detect import BlazePoseDetector
+from snappose3d.inference.detection.detect import BlazePoseDetector
 from snappose3d.skeleton import JOINT_NAMES
 
 SUBSETS = ("all", "pose2sim", "mosaic", "edge", "upper", "backlit", "lowcontrast")

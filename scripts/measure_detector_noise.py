@@ -37,7 +37,7 @@ def image_samples(data: Path) -> dict[str, list[tuple[np.ndarray, np.ndarray, np
     """{source: [(mp (17, 2), mp scores (17,), true (17, 2) NaN where not labelled), ...]}."""
     import cv2
 
-    from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
+    from snappose3d.inference.detection.mediapipe_reference import MediaPipeLandmarks
 
     det = MediaPipeLandmarks(max_people=2)
     out: dict[str, list] = {"h36m": [], "3dhp": []}
@@ -70,7 +70,7 @@ def image_samples(data: Path) -> dict[str, list[tuple[np.ndarray, np.ndarray, np
 
 
 def pose2sim_samples(ref_path: Path) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    from snappose3d.data.pose2sim import load_reference, project_points
+    from snappose3d.data.readers.pose2sim import load_reference, project_points
 
     ref = load_reference(ref_path)
     cams = list(ref["cameras"].values())

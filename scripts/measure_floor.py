@@ -8,7 +8,7 @@ it combined with the bone-length solve, against the truth.
 Human3.6M S9/S11 (every ``stride``-th frame of every sequence and camera; the true floor is
 world z = 0 of cameras.pkl, X_cam = R^T (X_world - T) as snappose3d.camera reads it, checked
 on the real frames by tests/test_floor.py; the mocap files hold no absolute placement, so
-snappose3d.data.h36m places each frame with its lowest joint on z = 0: real cameras and
+snappose3d.data.readers.h36m places each frame with its lowest joint on z = 0: real cameras and
 motion, a synthetic placement with the feet always on the floor): the floor from the
 mocap's own camera-frame feet, from the mocap's root-relative poses placed by the
 bone-length solve on their 2D (a perfect lifter), and from the shipped lifter's output
@@ -61,7 +61,7 @@ def h36m_rows(data: Path, stride: int, subjects: tuple[str, ...] | None = None) 
     """Per (subject, camera): the sampled frames' camera-frame mocap ``pose`` (N, 17, 3), 2D
     ``uv`` (N, 17, 2) px, ankle ``speed`` (N, 2), the ``camera``; frames SPEED_WINDOW_S from
     the ends so that the speed has both sides."""
-    from snappose3d.data.h36m import CAMERA_IDS, TEST_SUBJECTS, H36MMocap
+    from snappose3d.data.readers.h36m import CAMERA_IDS, TEST_SUBJECTS, H36MMocap
 
     subjects = subjects or TEST_SUBJECTS
     mocap = H36MMocap(data, subjects=subjects)
@@ -215,7 +215,7 @@ def pose2sim(path: Path, lift: Lifter) -> dict:
     floor of each image alone (both people's feet), and with the calibration's own floor
     (world z = 0 raised to the people's ankle plane, exactly known: what the depth from the
     floor gives where the floor is right)."""
-    from snappose3d.data.pose2sim import load_reference, reference_rows
+    from snappose3d.data.readers.pose2sim import load_reference, reference_rows
 
     ref = load_reference(path)
     rows = reference_rows(path)
@@ -402,7 +402,7 @@ def synthetic(data: Path, seed: int = 0) -> dict:
     (floor_from_image); and the focal length of :func:`floor.focal_from_floor` for people
     lifted exactly by a crop lifter given the assumed field of view."""
     from snappose3d.camera import rotate_rows, view_rotation
-    from snappose3d.data.h36m import TEST_SUBJECTS, H36MMocap
+    from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap
 
     mocap = H36MMocap(data, subjects=TEST_SUBJECTS)
     world = np.concatenate([s.world[::50] for s in mocap.sequences]).astype(np.float64)

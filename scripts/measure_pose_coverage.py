@@ -77,9 +77,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from snappose3d import provenance
-from snappose3d.data.bandai import load_bandai, split_clips, to_h36m
+from snappose3d.data.readers.bandai import load_bandai, split_clips, to_h36m
 from snappose3d.data.bodies import retarget, torso_frames
-from snappose3d.data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap, training_poses
+from snappose3d.data.readers.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap, training_poses
 from snappose3d.files import write_atomic
 from snappose3d.metrics import p_mpjpe, procrustes_align
 from snappose3d.skeleton import BONES, JOINT_NAMES, NUM_JOINTS, bone_lengths, convert, flip_joints
@@ -282,7 +282,7 @@ def pose2sim_sets(path: Path) -> list[PoseSet]:
     """(c), every person-frame of the triangulated reference with all 17 converted joints; and
     the same without the person-frames where a limb is off its person's median length by more
     than ``LIMB_RATIO`` (a broken triangulation rather than a pose)."""
-    from snappose3d.data.pose2sim import SHARED_JOINTS, load_reference
+    from snappose3d.data.readers.pose2sim import SHARED_JOINTS, load_reference
 
     if not path.is_file():
         print(f"(c) Pose2Sim: {path} not found (scripts/pose2sim_reference.py writes it): skipped")

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d import provenance
-from snappose3d.data.pose2sim import load_reference
+from snappose3d.data.readers.pose2sim import load_reference
 from snappose3d.skeleton import ROOT, convert
 
 MATCH_FRACTION = 0.2  # a predicted person is the reference person whose 2D lies this close (of their height)

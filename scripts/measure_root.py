@@ -27,7 +27,7 @@ import numpy as np
 
 from snappose3d import SnapPose3D, provenance
 from snappose3d.inference.api import DEFAULT_ONNX
-from snappose3d.data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
+from snappose3d.data.readers.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
 from snappose3d.skeleton import JOINT_NAMES
 
 J = {n: i for i, n in enumerate(JOINT_NAMES)}
@@ -72,7 +72,7 @@ def fixed_height(k2d: np.ndarray, f: np.ndarray, c: np.ndarray, height: float) -
 
 
 def pose2sim(model: SnapPose3D, path: Path, height: float) -> dict:
-    from snappose3d.data.pose2sim import reference_rows
+    from snappose3d.data.readers.pose2sim import reference_rows
 
     rows = reference_rows(path)
     est = np.full((len(rows), 3), np.nan)

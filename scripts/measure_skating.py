@@ -15,7 +15,7 @@ with ``--cache`` the lifts are kept (runs/ is git-ignored) and the rest takes ha
 
 The truth: the mocap's camera-frame joints; its floor is world z = 0. True contacts: an
 ankle within TRUE_HEIGHT_M of the floor and moving along it at most TRUE_SPEED. (The mocap's
-placement in the room is integrated from per-frame increments, snappose3d.data.h36m: its own
+placement in the room is integrated from per-frame increments, snappose3d.data.readers.h36m: its own
 feet slide, by 1.5 mm a frame even on these strict contacts and more while walking.)
 
 Skating: the mean horizontal (world x-y) step, mm per frame, of an ankle over the frame pairs
@@ -48,8 +48,8 @@ import numpy as np
 from snappose3d import contacts as ct
 from snappose3d import floor as fl
 from snappose3d import provenance
-from snappose3d.data.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
-from snappose3d.data.noise import DetectorNoise
+from snappose3d.data.readers.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
+from snappose3d.data.synthesis.noise import DetectorNoise
 from snappose3d.floor import ANKLES
 from snappose3d.metrics import mpjpe
 
@@ -429,7 +429,7 @@ def report(r: dict) -> str:
               f"variant's contacts that are not true ones, {100 * fp['false_contacts_on_the_floor']:.0f} % have the "
               f"true ankle under {r['true_contacts']['height_m'] * 100:g} cm above the floor, sliding at "
               f"{fp['false_contacts_true_speed']:.2f} m/s on average (the mocap's feet slide: its placement in the "
-              "room is integrated, snappose3d.data.h36m). The ankles' speed relative to the root on the true "
+              "room is integrated, snappose3d.data.readers.h36m). The ankles' speed relative to the root on the true "
               "contacts, true and lifted (smoothed), m/s: " +
               "; ".join(f"{s} {g} {x['true']:.2f} and {x['lifted']:.2f}" for s, gs in legs.items()
                         for g, x in gs.items()) + ".", "",

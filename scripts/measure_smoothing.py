@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d import provenance, smoothing
-from snappose3d.data.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
-from snappose3d.data.noise import DetectorNoise, body_frame
+from snappose3d.data.readers.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_SUBJECTS, H36MMocap
+from snappose3d.data.synthesis.noise import DetectorNoise, body_frame
 from snappose3d.inference.api import DEFAULT_ONNX, SnapPose3D
 from snappose3d.metrics import mpjpe
 

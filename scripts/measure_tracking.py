@@ -27,7 +27,7 @@ frame they were found); person-frames found, of those counted (MIN_JOINTS_INSIDE
 MIN_SHOWN).
 
 Another revision's tracker is measured by running this script with PYTHONPATH at a checkout
-of it (the script needs only ``BlazePoseDetector``, ``snappose3d.data.pose2sim``,
+of it (the script needs only ``BlazePoseDetector``, ``snappose3d.data.readers.pose2sim``,
 ``snappose3d.skeleton`` and ``snappose3d.provenance``)::
 
     git worktree add --detach /tmp/old_rev HEAD
@@ -48,8 +48,8 @@ import numpy as np
 
 import snappose3d
 from snappose3d import provenance
-from snappose3d.data.pose2sim import load_reference, project_points
-from snappose3d.inference.detect import BlazePoseDetector
+from snappose3d.data.readers.pose2sim import load_reference, project_points
+from snappose3d.inference.detection.detect import BlazePoseDetector
 from snappose3d.skeleton import VISIBLE_THRESHOLD, convert
 
 # A video: its name, its frames (RGB), its people's 2D (F, P, 17, 2) px, whether each counts (F, P).

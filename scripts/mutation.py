@@ -58,9 +58,9 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "motion": ("snappose3d/motion.py", ["tests/test_motion.py", "tests/test_motion_values.py"]),
     "ddim": ("snappose3d/diffusion/ddim.py", ["tests/test_ddim.py", "tests/test_ddim_values.py"]),
     "sampler": ("snappose3d/diffusion/sampler.py", ["tests/test_lifter.py", "tests/test_sampler_values.py"]),
-    "yolox": ("snappose3d/inference/yolox.py", ["tests/test_yolox_values.py"]),
-    "blazepose": ("snappose3d/inference/blazepose.py", ["tests/test_blazepose_values.py"]),
-    "tracking": ("snappose3d/inference/tracking.py", ["tests/test_tracking.py", "tests/test_tracking_values.py"]),
+    "yolox": ("snappose3d/inference/detection/yolox.py", ["tests/test_yolox_values.py"]),
+    "blazepose": ("snappose3d/inference/detection/blazepose.py", ["tests/test_blazepose_values.py"]),
+    "tracking": ("snappose3d/inference/detection/tracking.py", ["tests/test_tracking.py", "tests/test_tracking_values.py"]),
 }
 # Functions of a module left out of its mutation: the parts that need a model file (ONNX or
 # LiteRT) to run at all, which the issue leaves out ("pre- and post-processing ... that need

@@ -10,7 +10,7 @@ Steps: MediaPipe (33 landmarks, several people) on every frame of every view, ca
 associated across views per frame by triangulation consistency; a per-view principal-point offset fitted from leave-one-view-out
 reprojection residuals; visibility-weighted DLT with per-landmark outlier views dropped;
 people kept in a stable order by nearest pelvis in the previous frame. Writes the npz
-(see ``snappose3d.data.pose2sim.load_reference``) and ``<out stem>_summary.txt``.
+(see ``snappose3d.data.readers.pose2sim.load_reference``) and ``<out stem>_summary.txt``.
 """
 from __future__ import annotations
 
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d.camera import Camera
-from snappose3d.inference.mediapipe_reference import MediaPipeLandmarks
-from snappose3d.data.pose2sim import (load_qca_calibration, project_points,
+from snappose3d.inference.detection.mediapipe_reference import MediaPipeLandmarks
+from snappose3d.data.readers.pose2sim import (load_qca_calibration, project_points,
                                       reprojection_errors, shifted, triangulate, triangulate_robust)
 
 MAX_DET = 4  # detections kept per view and frame

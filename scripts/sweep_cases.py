@@ -108,7 +108,7 @@ class Inputs:
         self._checkpoints()
 
     def _keypoints(self) -> None:
-        from snappose3d.inference.detect import BlazePoseDetector
+        from snappose3d.inference.detection.detect import BlazePoseDetector
         from snappose3d.inference.media import Media
 
         with BlazePoseDetector() as det:
@@ -339,7 +339,7 @@ def api_cases(inp: Inputs, model: SnapPose3D) -> list[Case]:
 def run_cases(inp: Inputs, model: SnapPose3D) -> list[Case]:
     """Whole runs through the API: the same seed twice, and a video interrupted by Ctrl-C
     in a folder holding an earlier run of it."""
-    from snappose3d.inference.detect import KeypointFile
+    from snappose3d.inference.detection.detect import KeypointFile
     from snappose3d.inference.media import Media
     from snappose3d.inference.predict import predict
 

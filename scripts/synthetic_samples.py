@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from snappose3d.data.crops import crop_person
-from snappose3d.data.images import load_records, read_image
+from snappose3d.data.readers.images import load_records, read_image
 from snappose3d.models.config import load_config
 from snappose3d.skeleton import BONES
 

@@ -8,7 +8,7 @@ world metres}}), ``DIR/data_2d_h36m_gt.npz`` (``positions_2d``: {subject: {actio
 (F, 17, 2) float32 px]}} in the camera order of ``CAMERA_IDS``, the 17 joints projected
 through the real cameras with their distortion, and ``metadata``) and, with
 ``--detector-noise``, ``DIR/data_2d_h36m_noisy.npz``: the gt 2D through the project's
-detector-noise model (``snappose3d.data.noise.DetectorNoise``, seeded per sequence and
+detector-noise model (``snappose3d.data.synthesis.noise.DetectorNoise``, seeded per sequence and
 camera) with a score as a third channel, (F, 17, 3).
 
 The world positions are those of ``H36MMocap``, which places each sequence in the room
@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d.camera import Camera
-from snappose3d.data.h36m import (CAMERA_IDS, ExpmapSkeleton, H36MMocap, Sequence3D, canonical_action, integrate_root,
+from snappose3d.data.readers.h36m import (CAMERA_IDS, ExpmapSkeleton, H36MMocap, Sequence3D, canonical_action, integrate_root,
                                   read_expmap)
-from snappose3d.data.noise import DetectorNoise
-from snappose3d.data.videopose3d import H36M17_FROM_32
+from snappose3d.data.synthesis.noise import DetectorNoise
+from snappose3d.data.readers.videopose3d import H36M17_FROM_32
 from snappose3d.files import AtomicFile, make_folder
 from snappose3d.skeleton import LEFT, NUM_JOINTS, RIGHT
 

@@ -231,8 +231,8 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
 def render_synthetic(data: Path, out: Path, split: str, subjects: str, stride: int, scale: float, seed: int,
                      cache_dir: Path | None) -> None:
     """Render Human3.6M mocap through the real cameras as shaded body parts, with annotations."""
-    from .data.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS
-    from .data.render import render_dataset
+    from .data.readers.h36m import TEST_SUBJECTS, TRAIN_SUBJECTS
+    from .data.synthesis.render import render_dataset
 
     names = [v.strip() for v in subjects.split(",") if v.strip()]
     unknown = sorted(set(names) - set(TRAIN_SUBJECTS) - set(TEST_SUBJECTS))
@@ -390,7 +390,7 @@ def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str |
     (several SOURCEs, a folder of videos, a glob pattern, a .txt list of paths) on every core."""
     from .files import FolderLock
     from .inference.api import SnapPose3D
-    from .inference.detect import BlazePoseDetector, KeypointFile
+    from .inference.detection.detect import BlazePoseDetector, KeypointFile
     from .inference.media import Media
     from .checks import InputError
     from .inference.predict import check_calibration, predict as run

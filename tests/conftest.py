@@ -71,6 +71,6 @@ def cache_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def test_mocap(h36m_dir, cache_dir):
-    from snappose3d.data.h36m import H36MMocap
+    from snappose3d.data.readers.h36m import H36MMocap
 
     return H36MMocap(h36m_dir, subjects=["S9", "S11"], cache_dir=cache_dir)

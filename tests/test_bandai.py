@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import SHARED, need
-from snappose3d.data.bvh import forward_kinematics, parse_bvh, read_bvh
+from snappose3d.data.readers.bvh import forward_kinematics, parse_bvh, read_bvh
 
 BANDAI = SHARED / "bandai_motion_1"
 
@@ -124,7 +124,7 @@ def test_unreadable_file_raises(tmp_path):
 @pytest.fixture(scope="module")
 def clips():
     need(BANDAI / "data", "Bandai Namco motion dataset 1")
-    from snappose3d.data.bandai import load_bandai
+    from snappose3d.data.readers.bandai import load_bandai
 
     return load_bandai(BANDAI)
 
@@ -141,7 +141,7 @@ def test_every_clip_loads(clips):
 
 
 def test_held_out_split(clips):
-    from snappose3d.data.bandai import HELD_OUT_CONTENTS, load_bandai, split_clips
+    from snappose3d.data.readers.bandai import HELD_OUT_CONTENTS, load_bandai, split_clips
 
     train, held = split_clips(clips)
     expected = sorted(p.name.removesuffix(".bvh.gz") for p in (BANDAI / "data").glob("*.bvh.gz")
@@ -162,7 +162,7 @@ def test_rigid_skeleton(clips):
 
 
 def test_z_up_and_left_on_left(clips):
-    from snappose3d.data.bandai import head_rotation, raw_h36m_joints
+    from snappose3d.data.readers.bandai import head_rotation, raw_h36m_joints
 
     by_name = {c.name: c for c in clips}
     walk = by_name["dataset-1_walk_normal_001"]
@@ -203,9 +203,9 @@ def test_retargeted_frames_have_human36m_joint_definitions(clips, h36m_dir, cach
     """The definition bones of the mapped clips point, on average in the torso frame, where
     Human3.6M's do (hips on the pelvis line, shoulders, nose, head top), within 1 degree; the
     limbs keep Bandai's rigid lengths."""
-    from snappose3d.data.bandai import DEFINITION_BONES, raw_h36m_joints, to_h36m
+    from snappose3d.data.readers.bandai import DEFINITION_BONES, raw_h36m_joints, to_h36m
     from snappose3d.data.bodies import mean_directions
-    from snappose3d.data.h36m import H36MMocap, training_poses
+    from snappose3d.data.readers.h36m import H36MMocap, training_poses
     from snappose3d.skeleton import bone_lengths
 
     mocap = H36MMocap(h36m_dir, subjects=["S1"], cache_dir=cache_dir)

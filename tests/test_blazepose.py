@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from snappose3d.inference import blazepose
-from snappose3d.inference.blazepose import BlazePose, Roi
+from snappose3d.inference.detection import blazepose
+from snappose3d.inference.detection.blazepose import BlazePose, Roi
 
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import SHARED, need  # noqa: E402
@@ -120,7 +120,7 @@ def test_blazepose_detector_misses_the_smaller_person_which_yolox_finds(model):
     # Why people are found by YOLOX: BlazePose's detector scores the woman far below its
     # threshold beside the man (0.06), while YOLOX's one pass finds both, and BlazePose then
     # aligns each of them in the region around their box.
-    from snappose3d.inference.yolox import PersonBoxes
+    from snappose3d.inference.detection.yolox import PersonBoxes
 
     image = _rgb(SAMPLE)
     assert len(model(image)) == 1
@@ -135,7 +135,7 @@ def test_blazepose_detector_misses_the_smaller_person_which_yolox_finds(model):
 def test_a_box_over_two_people_aligns_on_both(model):
     # A box around both people of the photo holds both detections, the more prominent man's
     # first: align takes him, alignments gives the woman next.
-    from snappose3d.inference.yolox import PersonBoxes
+    from snappose3d.inference.detection.yolox import PersonBoxes
 
     image = _rgb(SAMPLE)
     man, woman = sorted(PersonBoxes()(image), key=lambda b: -(b[3] - b[1]))  # the man is the taller
@@ -212,7 +212,7 @@ def test_bad_input_raises(model):
 
 
 def test_heatmap_refinement_by_hand():
-    from snappose3d.inference.blazepose import _refine
+    from snappose3d.inference.detection.blazepose import _refine
 
     heatmap = np.full((64, 64, 3), -20.0, np.float32)  # sigmoid ~ 0 everywhere
     heatmap[9:12, 19:22, 0] = 20.0  # a confident 3 x 3 block centred on row 10, col 20

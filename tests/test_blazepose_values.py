@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from snappose3d.checks import InputError
-from snappose3d.inference import blazepose as bp
-from snappose3d.inference.blazepose import Roi
+from snappose3d.inference.detection import blazepose as bp
+from snappose3d.inference.detection.blazepose import Roi
 
 
 def test_sigmoid_by_hand():

@@ -333,7 +333,7 @@ def test_predicts_offline_smoothing_holds_planted_feet_on_a_floor():
     # speed (its visible joints), whose root differs from the plain smoother's; without a
     # floor it is the plain smoother exactly (the pose, and the root with its RMS spread).
     from snappose3d.inference.predict import smooth_offline
-    from snappose3d.inference.sinks import Track
+    from snappose3d.inference.outputs.sinks import Track
 
     w = walker()
     pose, std, root, root_std = lifted(w, seed=2, joint_sd=0.0, root_sd=(0.05, 0.05, 0.05))

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from snappose3d.data.coverage import (FLEXION_DEG, LIMBS, CoverageModel, axis_angle, canonical, heading,
+from snappose3d.data.synthesis.coverage import (FLEXION_DEG, LIMBS, CoverageModel, axis_angle, canonical, heading,
                                       rarity_weights, recombine, turn_limbs)
-from snappose3d.data.synthesis import PoseStream, SynthesisConfig
+from snappose3d.data.synthesis.stream import PoseStream, SynthesisConfig
 from snappose3d.skeleton import BONES, PARENTS
 
 

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from snappose3d.inference.blazepose import Roi
-from snappose3d.inference.cutoff import FEATURE_NAMES, FAR, NEAR_EDGE, CutoffModel, features, square_bounds
+from snappose3d.inference.detection.blazepose import Roi
+from snappose3d.inference.detection.cutoff import FEATURE_NAMES, FAR, NEAR_EDGE, CutoffModel, features, square_bounds
 
 F = {n: i for i, n in enumerate(FEATURE_NAMES)}
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from snappose3d.evaluation.detection import Found, match, score
-from snappose3d.inference import detect, yolox
-from snappose3d.inference.detect import BOX_EVERY, BlazePoseDetector, levels
+from snappose3d.inference.detection import detect, yolox
+from snappose3d.inference.detection.detect import BOX_EVERY, BlazePoseDetector, levels
 from snappose3d.skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"

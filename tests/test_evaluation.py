@@ -11,10 +11,10 @@ from click.testing import CliRunner
 
 from snappose3d.camera import project
 from snappose3d.cli import main
-from snappose3d.data.generic import load_generic_npz
+from snappose3d.data.readers.generic import load_generic_npz
 from snappose3d.data.rows import Rows
-from snappose3d.data.h36ma import FrameRef, read_framelist, resolve_subactions, select
-from snappose3d.data.mpi3dhp import load_3dhp_npz, read_annot_mat
+from snappose3d.data.readers.h36ma import FrameRef, read_framelist, resolve_subactions, select
+from snappose3d.data.readers.mpi3dhp import load_3dhp_npz, read_annot_mat
 from snappose3d.evaluation.core import confidence_curve, score
 from snappose3d.evaluation.sweeps import sweep_hypotheses
 from snappose3d.models.checkpoint import save_weights

@@ -407,7 +407,7 @@ def test_h36m_cameras_floor_and_depth_from_people_on_it(subject):
     # 0.5 degrees and the camera's height within 2 %; each root depth from its foot's ray and
     # that floor is within 3 % of the truth.
     from snappose3d.camera import load_h36m_cameras
-    from snappose3d.data.h36m import CAMERA_IDS, capture_centre
+    from snappose3d.data.readers.h36m import CAMERA_IDS, capture_centre
 
     cams = load_h36m_cameras(need(H36M / "cameras.pkl", "Human3.6M cameras"))
     views = [cams[(subject, c)] for c in CAMERA_IDS]
@@ -433,7 +433,7 @@ def test_pose2sim_cameras_angles_and_floor():
     # below the horizontal, worked from its world z alone; the roll is the horizon's slope in
     # the image (far floor points projected), and the height is T_z. Standing people on the
     # floor seen through each camera give those back.
-    from snappose3d.data.pose2sim import load_qca_calibration
+    from snappose3d.data.readers.pose2sim import load_qca_calibration
 
     cams = load_qca_calibration(need(SAMPLES / "pose2sim_multiperson" / "calibration" / "Calib.qca.txt",
                                      "Pose2Sim calibration"))

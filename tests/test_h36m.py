@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from snappose3d.camera import load_h36m_cameras
-from snappose3d.data import h36m
-from snappose3d.data.h36m import (ACTIONS, CAMERA_IDS, ExpmapSkeleton, H36MMocap, canonical_action,
+from snappose3d.data.readers import h36m
+from snappose3d.data.readers.h36m import (ACTIONS, CAMERA_IDS, ExpmapSkeleton, H36MMocap, canonical_action,
                                   capture_centre, read_expmap, read_metadata_names)
-from snappose3d.data.videopose3d import H36M17_FROM_32, load_videopose3d
+from snappose3d.data.readers.videopose3d import H36M17_FROM_32, load_videopose3d
 from snappose3d.metrics import p_mpjpe
 
 

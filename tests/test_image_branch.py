@@ -291,7 +291,7 @@ def test_config_checks():
 
 def test_h36m_real_frames_through_the_branch(tmp_path):
     _need(H36M_FRAMES / "test_h36m_body3d.npz")
-    from snappose3d.data.images import ImageFrames, load_records
+    from snappose3d.data.readers.images import ImageFrames, load_records
     from snappose3d.models.frames import sample_frames
     from snappose3d.training.trainer import lifter_arrays
 
@@ -322,7 +322,7 @@ def test_h36m_real_frames_through_the_branch(tmp_path):
 
 def test_dataset_flip_mirrors_image_2d_and_3d(tmp_path):
     _need(H36M_FRAMES / "test_h36m_body3d.npz")
-    from snappose3d.data.images import ImageFrames
+    from snappose3d.data.readers.images import ImageFrames
 
     root = write_toolbox(H36M_FRAMES, "test_h36m_body3d.npz", tmp_path / "tb")
     plain = ImageFrames(root, "test", crop_size=(256, 192))
@@ -350,7 +350,7 @@ def test_dataset_flip_mirrors_image_2d_and_3d(tmp_path):
 @pytest.mark.parametrize("npz", ["test_3dhp_train.npz", "test_3dhp_test.npz"])
 def test_3dhp_records_convert_to_h36m_order(tmp_path, npz):
     _need(DHP_FRAMES / npz)
-    from snappose3d.data.images import ImageFrames, load_records
+    from snappose3d.data.readers.images import ImageFrames, load_records
 
     root = write_toolbox(DHP_FRAMES, npz, tmp_path / "tb")
     rec = load_records(root, "test", layout="3dhp")
@@ -371,7 +371,7 @@ def test_3dhp_records_convert_to_h36m_order(tmp_path, npz):
 
 
 def test_bad_image_datasets_fail_clearly(tmp_path):
-    from snappose3d.data.images import ImageFrames, load_records
+    from snappose3d.data.readers.images import ImageFrames, load_records
 
     with pytest.raises(FileNotFoundError, match="annotation file not found"):
         load_records(tmp_path, "train")

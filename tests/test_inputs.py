@@ -17,7 +17,7 @@ from snappose3d.checks import InputError
 from snappose3d import SnapPose3D, aggregation, checks
 from snappose3d.cli import main
 from snappose3d.evaluation.runner import load_rows
-from snappose3d.inference.detect import KeypointFile
+from snappose3d.inference.detection.detect import KeypointFile
 from snappose3d.inference.media import Media, MediaError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -261,7 +261,7 @@ def test_training_image_rows_make_the_checks_lift_makes(tmp_path):
     # An H36M-Toolbox-layout dataset whose 2D was saved normalised: refused before training.
     import pickle
 
-    from snappose3d.data.images import ImageFrames
+    from snappose3d.data.readers.images import ImageFrames
 
     (tmp_path / "annot").mkdir()
     records = [{"image": f"{i}.jpg", "joints_2d": K2D[i] / 1000.0, "joints_3d_camera": P3D[i] * 1000,
@@ -334,7 +334,7 @@ def test_fuzz_load(tmp_path, data, suffix):
 
 
 def test_a_keypoint_files_own_layout_and_the_layout_given_must_agree(tmp_path):
-    from snappose3d.inference.detect import KeypointFile
+    from snappose3d.inference.detection.detect import KeypointFile
 
     path = tmp_path / "kp.npz"
     np.savez(path, keypoints=np.zeros((2, 17, 3)), layout="h36m")

@@ -60,3 +60,48 @@ def test_the_checker_sees_wrong_imports(tmp_path):
     assert sorted(_violations(root)) == ["data/h36m.py imports snappose3d.inference.api",
                                          "inference/api.py imports snappose3d.cli",
                                          "training/trainer.py imports snappose3d.evaluation.core"]
+
+
+# Seams inside a layer: a subpackage imports none of the modules named beside it.
+SEAMS = {
+    "data/readers": ("snappose3d.data.synthesis",),
+    "data/rows.py": ("snappose3d.data.readers", "snappose3d.data.synthesis"),
+    "data/crops.py": ("snappose3d.data.readers", "snappose3d.data.synthesis"),
+    "data/bodies.py": ("snappose3d.data.readers", "snappose3d.data.synthesis"),
+    # detection and outputs sit under the API and predict, beside each other: they share only
+    # the inference package's defaults, its media reading and its ONNX Runtime session.
+    "inference/detection": ("snappose3d.inference.outputs", "snappose3d.inference.api", "snappose3d.inference.predict",
+                            "snappose3d.inference.batch", "snappose3d.inference.lift_file", "snappose3d.inference.urls"),
+    "inference/outputs": ("snappose3d.inference.detection", "snappose3d.inference.api", "snappose3d.inference.predict",
+                          "snappose3d.inference.batch", "snappose3d.inference.lift_file", "snappose3d.inference.urls"),
+}
+
+
+def _seam_violations(root: Path) -> list[str]:
+    wrong = []
+    for unit, forbidden in SEAMS.items():
+        paths = [root / unit] if unit.endswith(".py") else sorted((root / unit).rglob("*.py"))
+        for path in paths:
+            for module in _imports(path, root):
+                if any(module == f or module.startswith(f + ".") for f in forbidden):
+                    wrong.append(f"{path.relative_to(root)} imports {module}")
+    return wrong
+
+
+def test_subpackages_keep_their_seams():
+    assert (PACKAGE / "data" / "readers").is_dir() and (PACKAGE / "inference" / "detection").is_dir()
+    wrong = _seam_violations(PACKAGE)
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_seam_checker_sees_wrong_imports(tmp_path):
+    root = tmp_path / "snappose3d"
+    for name, text in {"data/readers/h36m.py": "from ..synthesis.views import sample_views\n",
+                       "data/readers/bvh.py": "from ..rows import Rows\n",
+                       "data/rows.py": "", "data/crops.py": "", "data/bodies.py": "",
+                       "inference/detection/detect.py": "def f():\n    from ..outputs import sinks\n",
+                       "inference/outputs/sinks.py": "from ..media import Frame\nfrom .. import FALLBACK_FPS\n"}.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+    assert sorted(_seam_violations(root)) == ["data/readers/h36m.py imports snappose3d.data.synthesis.views",
+                                              "inference/detection/detect.py imports snappose3d.inference.outputs"]

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from snappose3d.cli import main
-from snappose3d.data.bvh import forward_kinematics, read_bvh
+from snappose3d.data.readers.bvh import forward_kinematics, read_bvh
 from snappose3d.motion import write_bvh, write_csv, write_trc
 from snappose3d.skeleton import JOINT_NAMES, PARENTS
 

@@ -33,10 +33,10 @@ from snappose3d.cli import main
 from snappose3d.figures import FLOOR_M, NOT_LIFTED_MARK, PANEL_SIDE, PICTURE_MAX_SIDE, _panel_poses, render_people
 from snappose3d.files import LOCK_NAME, AtomicFile, FolderBusy, FolderLock, write_atomic
 from snappose3d.inference.api import SnapPose3D
-from snappose3d.inference.detect import KeypointFile, Person
+from snappose3d.inference.detection.detect import KeypointFile, Person
 from snappose3d.inference.media import Media
 from snappose3d.inference.predict import predict
-from snappose3d.inference.sinks import world_rotation
+from snappose3d.inference.outputs.sinks import world_rotation
 from snappose3d.models.checkpoint import load_lifter, load_training_state
 from snappose3d.training.run_folder import LOG_FIELDS
 
@@ -703,7 +703,7 @@ def test_every_phase_shows_its_progress(jitter, tmp_path, model, capsys):
 def test_beside_runs_calls_in_order_waits_beyond_ahead_frames_and_raises_a_calls_error():
     import threading
 
-    from snappose3d.inference.sinks import Beside
+    from snappose3d.inference.outputs.sinks import Beside
 
     gate, done = threading.Event(), []
     beside = Beside(ahead=2)

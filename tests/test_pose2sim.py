@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snappose3d.data.pose2sim import (load_qca_calibration, load_reference, parse_qca, project_points,
+from snappose3d.data.readers.pose2sim import (load_qca_calibration, load_reference, parse_qca, project_points,
                                       reprojection_errors, triangulate, triangulate_robust, undistort_points)
 
 from conftest import SAMPLES, need

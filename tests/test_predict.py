@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from snappose3d.cli import main
-from snappose3d.inference.detect import BlazePoseDetector, KeypointFile
+from snappose3d.inference.detection.detect import BlazePoseDetector, KeypointFile
 from snappose3d.inference.predict import SCHEMA_PATH
 
 from conftest import SAMPLES, need
@@ -489,7 +489,7 @@ def test_only_a_refused_input_is_a_persons_note_any_other_error_stops_the_run(er
     # the other two people lifted; the second stops the run, named as it was raised.
     from snappose3d.checks import InputError
     from snappose3d.inference.api import SnapPose3D
-    from snappose3d.inference.detect import Person
+    from snappose3d.inference.detection.detect import Person
     from snappose3d.inference.predict import lift_people
 
     real = SnapPose3D.load()

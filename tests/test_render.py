@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from snappose3d.camera import load_h36m_cameras
-from snappose3d.data.h36m import CAMERA_IDS
-from snappose3d.data.render import cast_rays, draw_look, render_dataset, render_frame
+from snappose3d.data.readers.h36m import CAMERA_IDS
+from snappose3d.data.synthesis.render import cast_rays, draw_look, render_dataset, render_frame
 from snappose3d.skeleton import bone_lengths
 
 STRIDE = 2000

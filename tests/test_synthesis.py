@@ -5,8 +5,8 @@ import pytest
 from snappose3d.camera import ASSUMED_FOV_DEG, assumed_intrinsics, normalize_inputs, normalize_screen, project
 from snappose3d.data.bodies import (BONE_IS_LEFT, SEGMENT_NAMES, SEGMENT_RANGES_M, BodyModel, retarget,
                                     segment_lengths)
-from snappose3d.data.noise import DetectorNoise, body_frame
-from snappose3d.data.views import NEAR_M, CameraModel, sample_views
+from snappose3d.data.synthesis.noise import DetectorNoise, body_frame
+from snappose3d.data.synthesis.views import NEAR_M, CameraModel, sample_views
 from snappose3d.skeleton import BONES, LEFT, RIGHT, bone_lengths
 
 # A standing T-ish pose, world z up, root at the origin (metres): built by hand.
@@ -169,11 +169,11 @@ def test_input_normalisations():
 
 def test_pose_stream_mixes_pools_and_cameras_and_bounds_hidden_joints():
     from snappose3d.camera import Camera
-    from snappose3d.data.synthesis import PoseStream, SynthesisConfig
+    from snappose3d.data.synthesis.stream import PoseStream, SynthesisConfig
 
     # One real camera 4 m from the floor centre, looking along +y, slightly down (built by hand).
     forward = np.array([0.0, 1.0, -0.15]) / np.linalg.norm([0.0, 1.0, -0.15])
-    from snappose3d.data.views import look_at
+    from snappose3d.data.synthesis.views import look_at
     cam = Camera(R=look_at(forward[None])[0], T=np.array([0.0, -4.0, 1.5]), f=np.array([1100.0, 1100.0]),
                  c=np.array([500.0, 500.0]), width=1000, height=1000)
     crouch = STAND.copy()

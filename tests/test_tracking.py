@@ -5,8 +5,8 @@ tell who is who; every number below is worked out by hand.
 """
 import numpy as np
 
-from snappose3d.inference.detect import Person
-from snappose3d.inference.tracking import HIGH_SCORE, LOW_SCORE, TRACK_MEMORY, Tracker, same_person
+from snappose3d.inference.detection.detect import Person
+from snappose3d.inference.detection.tracking import HIGH_SCORE, LOW_SCORE, TRACK_MEMORY, Tracker, same_person
 
 # The 17 H36M joints as fractions (x, y) of a box: pelvis, right leg, left leg, spine,
 # thorax, neck, head, left arm, right arm.

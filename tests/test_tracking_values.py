@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from snappose3d.inference import tracking
-from snappose3d.inference.detect import Person
-from snappose3d.inference.tracking import Tracker, iou, intersection, same_person, similarity
+from snappose3d.inference.detection import tracking
+from snappose3d.inference.detection.detect import Person
+from snappose3d.inference.detection.tracking import Tracker, iou, intersection, same_person, similarity
 
 J = 17
 

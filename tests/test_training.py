@@ -224,7 +224,7 @@ def test_mixed_stream_training_resumes_to_the_same_weights(tmp_path):
     sample), joints outside the image hidden; a resumed run repeats the uninterrupted one."""
     import numpy as np
 
-    from snappose3d.data.synthesis import PoseStream, SynthesisConfig
+    from snappose3d.data.synthesis.stream import PoseStream, SynthesisConfig
 
     rows = synthetic_rows(200)
     world = np.asarray(rows.pose_3d)[:, :, [0, 2, 1]] * np.array([1.0, 1.0, -1.0])  # camera y down -> world z up

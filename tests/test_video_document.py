@@ -10,8 +10,8 @@ import pytest
 from snappose3d.figures import PICTURE_MAX_SIDE, shrink
 from snappose3d.inference.media import Frame
 from snappose3d.inference.predict import _Outputs, options
-from snappose3d.inference.sinks import Beside, VideoDocument, tracks, write_motion
-from snappose3d.inference.viewer import frame_jpeg, write_viewer
+from snappose3d.inference.outputs.sinks import Beside, VideoDocument, tracks, write_motion
+from snappose3d.inference.outputs.viewer import frame_jpeg, write_viewer
 from snappose3d.skeleton import JOINT_NAMES
 from snappose3d.smoothing import smooth
 
@@ -171,7 +171,7 @@ def test_the_end_of_a_long_video_holds_far_less_than_its_parsed_json(tmp_path, m
 def test_a_landed_documents_fields_are_read_a_line_at_a_time(tmp_path, monkeypatch, lifted_at):
     """batch.complete's reading of a landed JSON (sinks.fields): the fields but the frames, and
     whether anyone was lifted, with no parse longer than a frame's line."""
-    from snappose3d.inference import sinks
+    from snappose3d.inference.outputs import sinks
 
     frames = [{"index": i, "people": [{"track": 0, "pose_3d": [[0.5] * 3] * 17 if i == lifted_at else None}]}
               for i in range(6)]

@@ -1,5 +1,5 @@
 """VideoPose3D's npz layout: the converter from the bundled mocap (scripts/videopose3d_from_mocap.py)
-and the loader (snappose3d.data.videopose3d.load_videopose3d).
+and the loader (snappose3d.data.readers.videopose3d.load_videopose3d).
 
 The tests on the converted mocap skip without shared/data/h36m; the synthetic ones build tiny
 files here and always run. Expected values are worked out in the tests: the 17-of-32 joint
@@ -16,7 +16,7 @@ import pytest
 
 from conftest import TINY_MODEL_TOML
 from snappose3d.camera import Camera
-from snappose3d.data.videopose3d import load_videopose3d
+from snappose3d.data.readers.videopose3d import load_videopose3d
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "videopose3d_from_mocap.py"
 CAMS = ("54138969", "55011271", "58860488", "60457274")

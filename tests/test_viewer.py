@@ -1,4 +1,4 @@
-"""The HTML viewer (snappose3d.inference.viewer) on real predict outputs: the file itself,
+"""The HTML viewer (snappose3d.inference.outputs.viewer) on real predict outputs: the file itself,
 and the page in a real browser (Debian's chromium driven by Playwright; skipped without them)."""
 import base64
 import copy
@@ -15,7 +15,7 @@ from click.testing import CliRunner
 
 from snappose3d.cli import main
 from snappose3d.figures import NOT_LIFTED_MARK
-from snappose3d.inference.viewer import MAX_SIDE, frame_jpeg, write_viewer
+from snappose3d.inference.outputs.viewer import MAX_SIDE, frame_jpeg, write_viewer
 from snappose3d.skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"

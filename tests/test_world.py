@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from snappose3d import floor as fl
-from snappose3d.data.bvh import forward_kinematics, read_bvh
+from snappose3d.data.readers.bvh import forward_kinematics, read_bvh
 from snappose3d.inference.api import LiftResult
 from snappose3d.inference.media import Frame
 from snappose3d.inference.predict import SCHEMA_PATH, _Outputs, options, options_header, world_frame
-from snappose3d.inference.sinks import Beside, tracks
+from snappose3d.inference.outputs.sinks import Beside, tracks
 from snappose3d.skeleton import JOINT_NAMES
 from snappose3d.world import WorldFrame, estimate_floor, rotation_from_normal, world_poses
 

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from snappose3d.inference import onnx, yolox
+from snappose3d.inference import onnx
+from snappose3d.inference.detection import yolox
 
 # Anchors: 52 x 52 cells at stride 8, then 26 x 26 at 16, 13 x 13 at 32 (416 / stride),
 # 2704 + 676 + 169 = 3549 rows, each grid row-major (index = y * n + x).

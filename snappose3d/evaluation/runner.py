@@ -17,10 +17,10 @@ import torch
 from .. import aggregation as agg, checks
 from .. import figures
 from ..camera import rotate_rows
-from ..data.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
+from ..data.readers.h36m import ACTIONS, TEST_SUBJECTS, H36MMocap, rows_inputs
 from ..data.rows import Rows
 if TYPE_CHECKING:
-    from ..data.images import ImageFrames
+    from ..data.readers.images import ImageFrames
 from ..files import AtomicFile, make_folder, write_atomic
 from ..figures import save_panels
 from ..metrics import MEAN_OVER_FRAMES, MEAN_OVER_GROUPS
@@ -46,9 +46,9 @@ ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "be
 
 def image_rows(data: str | Path, split: str, layout: str, stride: int = 1) -> tuple[Rows, ImageFrames]:
     """An image dataset's rows (every ``stride``-th of split ``split``; ``group`` the action)
-    and the :class:`~snappose3d.data.images.ImageFrames` of the same rows, which an image
+    and the :class:`~snappose3d.data.readers.images.ImageFrames` of the same rows, which an image
     model samples from."""
-    from ..data.images import ImageFrames
+    from ..data.readers.images import ImageFrames
 
     frames = ImageFrames(data, split, layout, images=False)
     frames = frames.subset(np.arange(0, len(frames), stride))
@@ -59,7 +59,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
               layout: str = "h36m", keypoints: str | Path | None = None,
               cameras: str | Path | None = None) -> tuple[Rows, dict, ImageFrames | None]:
     """The checked :class:`Rows` of a dataset (every ``stride``-th), a report of what was
-    loaded and, for ``images``, the :class:`~snappose3d.data.images.ImageFrames` of the same
+    loaded and, for ``images``, the :class:`~snappose3d.data.readers.images.ImageFrames` of the same
     rows (None for the other datasets), which an image model samples from. ``keypoints``
     (with ``dataset`` "h36m") reads Human3.6M from VideoPose3D's files instead of the mocap
     folder: ``data`` is then ``data_3d_h36m.npz``, ``keypoints`` a
@@ -70,7 +70,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
     if keypoints is not None and dataset != "h36m":
         raise ValueError(f"VideoPose3D files (--keypoints) hold Human3.6M: use them with --dataset h36m, not {dataset}")
     if keypoints is not None:
-        from ..data.videopose3d import camera_file, load_videopose3d
+        from ..data.readers.videopose3d import camera_file, load_videopose3d
         cameras = camera_file(data, cameras)
         rows = load_videopose3d(data, keypoints, cameras, subjects=TEST_SUBJECTS)[::stride]
         report = {"stride": stride, "format": "videopose3d", "input_2d": f"{Path(keypoints).name} (every frame of "
@@ -83,7 +83,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
         if dataset == "h36m":
             rows, report = mocap.views(TEST_SUBJECTS, stride=stride), {"stride": stride}
         else:
-            from ..data.h36ma import read_framelist, select
+            from ..data.readers.h36ma import read_framelist, select
             rows, report = select(mocap, read_framelist(data / "h36ma_framelist.txt"))
             if rows is None:
                 raise ValueError(f"{data}: the mocap holds none of the H36MA frames")
@@ -91,7 +91,7 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
             report["stride"] = stride
         report["input_2d"] = "ground truth: the placed mocap through the real cameras, with distortion"
     elif dataset == "3dhp":
-        from ..data.mpi3dhp import load_3dhp_npz, load_3dhp_test
+        from ..data.readers.mpi3dhp import load_3dhp_npz, load_3dhp_test
         rows = load_3dhp_npz(data) if data.suffix == ".npz" else load_3dhp_test(data)
         valid = rows.extra["valid"]
         report = {"frames_total": len(rows), "valid_frames": int(valid.sum()),
@@ -99,13 +99,13 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
                   "target": "data_3d of the npz" if data.suffix == ".npz" else "univ_annot3"}
         rows = rows[valid][::stride]
     elif dataset == "pose2sim":
-        from ..data.pose2sim import reference_rows
+        from ..data.readers.pose2sim import reference_rows
         rows = reference_rows(data)[::stride]
         report = {"stride": stride, "input_2d": "MediaPipe Pose (full) in each of the 4 views",
                   "target": "MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), "
                             "14 joints both skeletons define alike (spine, thorax and head left out)"}
     elif dataset == "npz":
-        from ..data.generic import load_generic_npz
+        from ..data.readers.generic import load_generic_npz
         rows = load_generic_npz(data)[::stride]
         report = {"stride": stride}
     else:

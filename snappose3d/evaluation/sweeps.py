@@ -7,7 +7,7 @@ import numpy as np
 
 from .. import aggregation as agg
 from ..camera import rotate_rows
-from ..data.h36m import rows_inputs
+from ..data.readers.h36m import rows_inputs
 from ..data.rows import Rows
 from ..metrics import mpjpe, p_mpjpe
 from ..models.lifter import Lifter

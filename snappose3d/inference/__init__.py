@@ -1,4 +1,5 @@
-"""Inference: the Python API, detection, media, prediction, ONNX.
+"""Inference: the Python API and ``predict`` (here), over ``detection`` (people, their 2D
+joints, tracks) and ``outputs`` (what predict writes), which do not import each other.
 
 Defaults of every inference entry point (``SnapPose3D.lift``, ``snappose3d predict`` and
 ``demo``): H = 20 hypotheses as in the paper, but K = 2 DDIM steps, not the paper's 20.

@@ -34,7 +34,7 @@ from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from .api import RECORD_UNITS, LiftResult, SnapPose3D
 from .media import IMAGE_SUFFIXES, Media
 from .predict import Intrinsics, Options, options_header
-from .sinks import fields
+from .outputs.sinks import fields
 from .urls import Url, location, staged
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -152,7 +152,7 @@ def default_runtime(checkpoint: Path | None, max_people: int, threads: int) -> t
     """The CLI's model and detector for a worker with ``threads`` threads (picklable with
     functools.partial, as a spawned worker needs)."""
     from .api import SnapPose3D
-    from .detect import BlazePoseDetector
+    from .detection.detect import BlazePoseDetector
 
     return SnapPose3D.load(checkpoint, threads=threads), BlazePoseDetector(max_people, threads=threads)
 

@@ -33,9 +33,9 @@ from ..floor import Floor, FloorError, foot_speed
 from ..world import WorldFrame, estimate_floor
 from .api import (RECORD_DECIMALS, RECORD_UNITS, WORLD_SMOOTHED_UNITS, WORLD_UNITS, Sampling, SnapPose3D, json_values,
                   lift_each, world_record)
-from .detect import Detector, Person
+from .detection.detect import Detector, Person
 from .media import Frame, Media
-from .sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, Track, VideoDocument, VideoPictures, Viewer,
+from .outputs.sinks import (Beside, ImageDocument, Item, Motion, Picture, Sink, Track, VideoDocument, VideoPictures, Viewer,
                     export_plan, progress_bar, tracks)
 
 FORMAT = "snappose3d.predict/1"

@@ -14,7 +14,7 @@ else:  # pragma: no cover
 
 from ..camera import INPUT_NORMS
 from ..data.crops import CROP_SIZE
-from ..data.synthesis import SynthesisConfig
+from ..data.synthesis.stream import SynthesisConfig
 from ..diffusion.ddim import DDIM
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -149,8 +149,8 @@ class TrainConfig:
     threads: int = 0  # torch threads per process; 0 = torch's default
     # What --data points to: "mocap" (the Human3.6M mocap folder, placed and projected through
     # its 4 cameras), "mixed" (the same folder's training subjects and the Bandai clips
-    # (--bandai), with new bodies, cameras and 2D noise per sample: snappose3d.data.synthesis)
-    # or "images" (an image dataset in the H36M-Toolbox layout, see snappose3d.data.images),
+    # (--bandai), with new bodies, cameras and 2D noise per sample: snappose3d.data.synthesis.stream)
+    # or "images" (an image dataset in the H36M-Toolbox layout, see snappose3d.data.readers.images),
     # whose annot/h36m_<split>.pkl files give the training and validation frames.
     data: str = "mocap"
     samples_per_epoch: int = 64000  # "mixed": samples drawn per epoch

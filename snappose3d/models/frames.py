@@ -1,4 +1,4 @@
-"""Sampling an image dataset (:class:`snappose3d.data.images.ImageFrames`) in batches."""
+"""Sampling an image dataset (:class:`snappose3d.data.readers.images.ImageFrames`) in batches."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import torch
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from ..data.images import ImageFrames
+from ..data.readers.images import ImageFrames
 from .lifter import Lifter
 
 

@@ -36,9 +36,9 @@ from tqdm import tqdm
 
 from .. import checks
 from ..camera import rotate_rows
-from ..data.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
+from ..data.readers.h36m import CAMERA_IDS, TRAIN_SUBJECTS, H36MMocap, capture_centre, rows_inputs, training_poses
 from ..data.rows import Rows
-from ..data.synthesis import PoseStream
+from ..data.synthesis.stream import PoseStream
 from ..files import FolderLock
 from ..metrics import mpjpe
 from ..models.checkpoint import check_tensors
@@ -55,7 +55,7 @@ DDP_TIMEOUT = datetime.timedelta(hours=1)
 def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | None = None,
                   cameras: str | Path | None = None, cache_dir=None) -> tuple[Rows, list]:
     """The checked :class:`Rows` a run trains and validates on, and for an image model the
-    two :class:`~snappose3d.data.images.ImageFrames` (train split with flipping, validation
+    two :class:`~snappose3d.data.readers.images.ImageFrames` (train split with flipping, validation
     split without) whose crops it reads.
 
     ``train.data`` "mocap" or "mixed" reads the training subjects of the Human3.6M mocap
@@ -74,10 +74,10 @@ def training_rows(config: Config, data: str | Path, *, keypoints: str | Path | N
         if tc.data != "mocap":
             raise ValueError(f"VideoPose3D files (--keypoints) give 2D/3D rows: train.data must be 'mocap', "
                              f"not {tc.data!r}")
-        from ..data.videopose3d import load_videopose3d
+        from ..data.readers.videopose3d import load_videopose3d
         return load_videopose3d(data, keypoints, cameras, subjects=TRAIN_SUBJECTS), []
     if tc.data == "images":
-        from ..data.images import ImageFrames
+        from ..data.readers.images import ImageFrames
 
         m = config.model
         frames = [ImageFrames(data, tc.train_split, tc.layout, crop_size=m.image_size, images=m.uses_image,
@@ -120,7 +120,7 @@ def mixed_stream(config: Config, data: str | Path, bandai: str | Path | None, ca
     mocap = H36MMocap(data, subjects=TRAIN_SUBJECTS, cache_dir=cache_dir, progress=True)
     pools = {"h36m": training_poses(mocap, TRAIN_SUBJECTS, exclude=lambda seq: is_validation(seq.subject, seq.name))}
     if config.synthesis.pools.get("bandai", 0) > 0:
-        from ..data.bandai import load_bandai, split_clips, to_h36m
+        from ..data.readers.bandai import load_bandai, split_clips, to_h36m
 
         root = Path(bandai) if bandai is not None else Path(data).parent / "bandai_motion_1"
         train_clips, _ = split_clips(load_bandai(root))  # the held-out contents are never read into training
@@ -418,7 +418,7 @@ def _epoch_batches(spec: RunSpec, data: TrainingData, epoch: int, rng: np.random
         order, n_batches = order[:0], tc.samples_per_epoch // tc.batch_size
     flips = rng.random(len(order)) < 0.5 if tc.flip else np.zeros(len(order), bool)
     if tc.flip and tc.data == "images":  # the draws an image model's dataset makes, row by row
-        from ..data.images import mirrored
+        from ..data.readers.images import mirrored
         flips = mirrored(tc.seed, epoch, order)
     visible = hide_joints(rng, len(order), config.model.num_joints, tc.hide_fraction, tc.hide_max_joints)
 

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..skeleton import LEFT, NUM_JOINTS, PARENTS, RIGHT
-from .bvh import axis_rotation
+from ...skeleton import LEFT, NUM_JOINTS, PARENTS, RIGHT
+from ..readers.bvh import axis_rotation
 
 UPPER = tuple(range(7, NUM_JOINTS))  # spine and above: the joints recombination takes from the partner
 # Each limb as (ball joint, hinge joint, end joint).

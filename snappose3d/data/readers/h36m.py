@@ -33,8 +33,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from ..camera import Camera, lifter_inputs, load_h36m_cameras
-from .rows import Rows
+from ...camera import Camera, lifter_inputs, load_h36m_cameras
+from ..rows import Rows
 
 TRAIN_SUBJECTS = ("S1", "S5", "S6", "S7", "S8")
 TEST_SUBJECTS = ("S9", "S11")

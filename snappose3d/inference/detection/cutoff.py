@@ -21,7 +21,7 @@ import numpy as np
 
 from .blazepose import Roi, sigmoid
 
-MODEL_FILE = Path(__file__).resolve().parent.parent / "assets" / "cutoff.json"
+MODEL_FILE = Path(__file__).resolve().parents[2] / "assets" / "cutoff.json"
 # Logits of the landmark model's scores are clipped to this, a score of 0 or 1 being no more
 # telling than 0.9997.
 LOGIT_CLIP = 8.0

@@ -36,10 +36,10 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from ..camera import normalize_screen
-from ..skeleton import LAYOUTS, convert, flip_joints
-from .crops import CROP_SIZE, branch_inputs, read_image
-from .rows import Rows
+from ...camera import normalize_screen
+from ...skeleton import LAYOUTS, convert, flip_joints
+from ..crops import CROP_SIZE, branch_inputs, read_image
+from ..rows import Rows
 
 
 def annotation_path(root: str | Path, split: str) -> Path:

@@ -26,11 +26,11 @@ from typing import BinaryIO, NamedTuple, Protocol
 import cv2
 import numpy as np
 
-from ..figures import PICTURE_MAX_SIDE, person_number, render_people, shrink
-from ..files import AtomicFile, write_atomic
-from ..skeleton import NUM_JOINTS
-from . import FALLBACK_FPS
-from .media import Frame, VideoWriter
+from ...figures import PICTURE_MAX_SIDE, person_number, render_people, shrink
+from ...files import AtomicFile, write_atomic
+from ...skeleton import NUM_JOINTS
+from .. import FALLBACK_FPS
+from ..media import Frame, VideoWriter
 from .viewer import frame_jpeg, write_viewer
 
 # The JPEG quality of an MP4's frames spooled until the smoothed poses are drawn on them.
@@ -500,7 +500,7 @@ def write_motion(found: dict[int, Track], fps: float, out: Path, stem: str, form
     and root (:func:`tracks`) placed in ``frame`` ("camera", or "world" for tracks read with
     ``world``); ``spans`` (track -> (first, stop) frames) trims each track to those frames
     (None: all); ``step(1)`` is called after each file."""
-    from .. import motion
+    from ... import motion
 
     written = []
     for t, track in found.items():

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..figures import NOT_LIFTED_MARK, SIDE_COLOURS, shrink
-from ..files import AtomicFile
-from ..skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
-from . import FALLBACK_FPS
+from ...figures import NOT_LIFTED_MARK, SIDE_COLOURS, shrink
+from ...files import AtomicFile
+from ...skeleton import BONES, JOINT_NAMES, LEFT, RIGHT
+from .. import FALLBACK_FPS
 
 MAX_SIDE = 640  # px, the longer side of an embedded frame: ~30-60 kB a frame at JPEG quality 80
 JPEG_QUALITY = 80

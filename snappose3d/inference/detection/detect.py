@@ -20,10 +20,10 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from .. import checks
-from ..checks import InputError
-from ..skeleton import LAYOUTS, convert, convert_scores
-from . import DEFAULT_MAX_PEOPLE
+from ... import checks
+from ...checks import InputError
+from ...skeleton import LAYOUTS, convert, convert_scores
+from .. import DEFAULT_MAX_PEOPLE
 from .blazepose import ROI_SCALE, SHOULDER_CENTRE, BlazePose, Roi
 from .cutoff import CutoffModel, features, square_bounds
 from .tracking import TRACK_MIN_IOU, Tracker, intersection, iou as _iou, same_person

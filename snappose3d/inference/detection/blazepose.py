@@ -21,9 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..checks import InputError
+from ...checks import InputError
 
-WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights" / "blazepose"
+WEIGHTS_DIR = Path(__file__).resolve().parents[2] / "weights" / "blazepose"
 DETECTOR_MODEL = WEIGHTS_DIR / "pose_detection.tflite"
 LANDMARK_MODEL = WEIGHTS_DIR / "pose_landmark_full.tflite"
 

@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..skeleton import VISIBLE_THRESHOLD
-from ..smoothing import OnlineSmoother
+from ...skeleton import VISIBLE_THRESHOLD
+from ...smoothing import OnlineSmoother
 from .yolox import LOW_SCORE as LOW_BOX_SCORE, MIN_SCORE
 
 if TYPE_CHECKING:

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import checks
-from ..skeleton import LAYOUTS, convert, convert_scores
-from .rows import Rows
+from ... import checks
+from ...skeleton import LAYOUTS, convert, convert_scores
+from ..rows import Rows
 
 
 def load_generic_npz(path: str | Path) -> Rows:

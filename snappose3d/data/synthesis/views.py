@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import rotation_between
+from ...camera import rotation_between
 
 # Image sizes (width, height) px of common cameras: webcams, phones, video, Human3.6M's.
 IMAGE_SIZES: tuple[tuple[int, int], ...] = (

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..skeleton import FLIP_PERM, LEFT, NUM_JOINTS, RIGHT
+from ...skeleton import FLIP_PERM, LEFT, NUM_JOINTS, RIGHT
 
 # Fitted by scripts/measure_detector_noise.py (docs/results/detector_noise/measured.json).
 # (down, out) mean offsets per joint, fraction of s, H36M order: MediaPipe against the true

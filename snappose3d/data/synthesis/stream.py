@@ -14,9 +14,9 @@ from typing import Sequence
 
 import numpy as np
 
-from ..camera import Camera
-from .bodies import BodyModel, retarget
-from .bvh import axis_rotation
+from ...camera import Camera
+from ..bodies import BodyModel, retarget
+from ..readers.bvh import axis_rotation
 from .coverage import CoverageModel, rarity_weights
 from .noise import DetectorNoise
 from .views import NEAR_M, CameraModel, sample_views

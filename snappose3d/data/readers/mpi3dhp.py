@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..skeleton import convert
-from .rows import Rows
+from ...skeleton import convert
+from ..rows import Rows
 
 TEST_SEQUENCES = ("TS1", "TS2", "TS3", "TS4", "TS5", "TS6")
 # Image sizes (width, height) of the capture cameras: the studio test sequences TS1-4 and

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-MODEL = Path(__file__).resolve().parents[1] / "weights" / "yolox" / "yolox_nano.onnx"
+MODEL = Path(__file__).resolve().parents[2] / "weights" / "yolox" / "yolox_nano.onnx"
 INPUT_SIZE = 416
 PAD_GREY = 114  # YOLOX's letterbox fill
 STRIDES = (8, 16, 32)
@@ -39,7 +39,7 @@ class PersonBoxes:
     ``tiled(image_rgb)`` adds the boxes found in tiles of the frame."""
 
     def __init__(self, threads: int = 0, min_score: float = MIN_SCORE):
-        from .onnx import cpu_session
+        from ..onnx import cpu_session
 
         if not MODEL.is_file():
             raise FileNotFoundError(f"the person detector's model is missing: {MODEL} (reinstall snappose3d)")

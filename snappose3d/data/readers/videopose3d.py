@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import Camera, load_h36m_cameras
-from ..skeleton import LAYOUTS, convert, convert_scores
+from ...camera import Camera, load_h36m_cameras
+from ...skeleton import LAYOUTS, convert, convert_scores
 from .h36m import CAMERA_IDS, canonical_action
-from .rows import Rows
+from ..rows import Rows
 
 H36M17_FROM_32 = (0, 1, 2, 3, 6, 7, 8, 12, 13, 14, 15, 17, 18, 19, 25, 26, 27)
 # 2D layouts a lifter can take: those of skeleton.LAYOUTS that leave no joint missing.

@@ -1,7 +1,7 @@
 """Synthetic images with 3D ground truth: Human3.6M mocap rendered through the real cameras.
 
 No image dataset with 3D ground truth is at hand, so every placed mocap sequence of
-:class:`~snappose3d.data.h36m.H36MMocap` is seen by the real Human3.6M cameras as a body of
+:class:`~snappose3d.data.readers.h36m.H36MMocap` is seen by the real Human3.6M cameras as a body of
 simply shaded swept-sphere capsules (one per bone of the 17-joint skeleton; the neck-to-head
 bone is the head) over a random background: a linear colour gradient, 5-15 filled rectangles and ellipses and
 mild Gaussian noise. Rendering is a z-buffered pinhole ray cast of the spheres inside the
@@ -40,9 +40,9 @@ from typing import Iterable, Sequence
 import cv2
 import numpy as np
 
-from ..skeleton import BONES
-from .crops import BOX_PADDING
-from .h36m import CAMERA_IDS, METADATA_ACTIONS, H36MMocap
+from ...skeleton import BONES
+from ..crops import BOX_PADDING
+from ..readers.h36m import CAMERA_IDS, METADATA_ACTIONS, H36MMocap
 
 # Per bone of ``BONES``: radius (mm) at the parent end and at the child end; then its colour group.
 BONE_RADII_MM = ((80, 80), (75, 55), (55, 40), (80, 80), (75, 55), (55, 40),  # hips, thighs, shins

@@ -16,7 +16,7 @@ from pathlib import Path
 
 
 from .h36m import H36MMocap, canonical_action
-from .rows import Rows
+from ..rows import Rows
 
 
 @dataclass(frozen=True)

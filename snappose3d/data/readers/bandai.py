@@ -208,7 +208,7 @@ def to_h36m(clips: Sequence[BandaiClip], reference: np.ndarray,
     mean directions over ``fit_clips`` (default ``clips``; the training clips, for a held-out
     set, so that both share one mapping) match ``reference`` (Human3.6M poses, (M, 17, 3)).
     Bone lengths stay Bandai's: the bodies of the training stream replace them."""
-    from .bodies import match_definitions
+    from ..bodies import match_definitions
 
     source = None if fit_clips is None else mapped_joints(fit_clips)
     return match_definitions(mapped_joints(clips), reference, DEFINITION_BONES, source)

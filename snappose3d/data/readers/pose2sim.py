@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import Camera
-from .rows import Rows
+from ...camera import Camera
+from ..rows import Rows
 
 QUALISYS_SUBPIXEL = 64.0  # Qualisys stores centre and focal length in 1/64 pixel
 # Turns Qualisys' camera frame (y up, looking down -z) into OpenCV's (y down, looking down +z).
@@ -242,7 +242,7 @@ def reference_rows(path: str | Path) -> Rows:
     name; ``frame`` the frame. In ``extra``: ``baseline_3d`` (N, 17, 3) m, MediaPipe's world
     landmarks of that view (its own metric 3D, hip-centred), NaN likewise; ``seq`` the view;
     ``person``; ``root_camera`` (N, 3) m, the triangulated pelvis in that view's camera frame."""
-    from ..skeleton import convert, convert_scores
+    from ...skeleton import convert, convert_scores
 
     ref = load_reference(path)
     cams = ref["cameras"]

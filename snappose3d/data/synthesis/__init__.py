@@ -1,0 +1,1 @@
+"""The synthesis stream: motions x bodies x cameras x detector noise, and synthetic images."""
