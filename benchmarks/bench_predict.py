@@ -213,13 +213,18 @@ import json, sys, time
 from collections import defaultdict
 import snappose3d
 from snappose3d import figures
-from snappose3d.inference import media, predict, viewer
-try:  # the outputs' own module, where the code measured has one
-    from snappose3d.inference import sinks
+from snappose3d.inference import media, predict
+try:  # the outputs and detection in subpackages of their own, where the code measured has them
+    from snappose3d.inference.outputs import sinks, viewer
+    from snappose3d.inference.detection.detect import BlazePoseDetector
 except ImportError:
-    sinks = None
+    from snappose3d.inference import viewer
+    from snappose3d.inference.detect import BlazePoseDetector
+    try:  # the outputs' own module, where the code measured has one
+        from snappose3d.inference import sinks
+    except ImportError:
+        sinks = None
 from snappose3d.inference.api import SnapPose3D
-from snappose3d.inference.detection.detect import BlazePoseDetector
 seconds, active = defaultdict(float), [False]
 def timed(phase, fn):  # only the outermost phase counts
     def run(*args, **kwargs):

@@ -156,7 +156,8 @@ sys.path.insert(0, sys.argv[1])
 import cv2, matplotlib.pyplot, onnxruntime, torch  # noqa: F401  (imported once, before the forks)
 import snappose3d.cli
 import snappose3d.figures  # noqa: F401
-from snappose3d.inference import api, detect, media, predict  # noqa: F401
+from snappose3d.inference import api, media, predict  # noqa: F401
+from snappose3d.inference.detection import detect  # noqa: F401
 from snappose3d.models.config import load_config
 from snappose3d.training.trainer import train
 from synthetic import synthetic_rows
