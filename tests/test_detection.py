@@ -9,6 +9,7 @@ import pytest
 from snappose3d.evaluation.detection import Found, match, score
 from snappose3d.inference.detection import detect, yolox
 from snappose3d.inference.detection.detect import BOX_EVERY, BlazePoseDetector, levels
+from snappose3d.inference.detection.tracking import iou
 from snappose3d.skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 
 SAMPLE = Path(__file__).resolve().parents[1] / "snappose3d" / "assets" / "pose2sim_cam03_frame0.jpg"
@@ -23,6 +24,20 @@ def test_tiles_cover_a_1080p_frame_with_overlapping_squares():
     assert [t[0] for t in tiles[:4]] == [0, 427, 853, 1280]
     assert sorted({t[1] for t in tiles}) == [0, 440]
     assert all(t[2] - t[0] == 640 and t[3] - t[1] == 640 for t in tiles)
+
+
+def test_the_shipped_detector_runs_at_both_input_sizes(photo):
+    # The model's input is free, so the tiles run at 640 px: 80^2 + 40^2 + 20^2 output rows there,
+    # 52^2 + 26^2 + 13^2 at 416. The photo's two people are boxed by both passes alike.
+    boxes = yolox.PersonBoxes()
+    inputs, outputs = boxes.session.get_inputs()[0].shape, boxes.session.get_outputs()[0].shape
+    assert isinstance(inputs[2], str) and isinstance(inputs[3], str) and isinstance(outputs[1], str)
+    rows = {s: boxes.session.run(None, {"images": np.zeros((1, 3, s, s), np.float32)})[0].shape[1] for s in (416, 640)}
+    assert rows == {416: 3549, 640: 8400}
+    small, large = boxes(photo, yolox.INPUT_SIZE), boxes(photo, yolox.TILE_INPUT_SIZE)
+    assert len(small) == len(large) == 2
+    for a in small:
+        assert max(iou(tuple(a[:4]), tuple(b[:4])) for b in large) > 0.8
 
 
 def test_small_frames_get_no_tiles_and_huge_ones_few():
@@ -40,7 +55,7 @@ class _Scripted(yolox.PersonBoxes):
         self.min_score = yolox.LOW_SCORE
         self.by_size = by_size
 
-    def __call__(self, image_rgb):
+    def __call__(self, image_rgb, size=yolox.INPUT_SIZE):
         return np.array(self.by_size.get(image_rgb.shape[:2], []), float).reshape(-1, 5)
 
 

@@ -85,6 +85,21 @@ def test_decode_of_a_wide_image_scales_by_the_width(monkeypatch):
     assert (session.inputs[0][0, :, 52:] == 114).all()  # 104 * 0.5 = 52 rows of picture
 
 
+def test_decode_at_the_tiles_input_size(monkeypatch):
+    # At 640 px the grids are 80 x 80 (stride 8), 40 x 40 (16) and 20 x 20 (32): 8400 rows.
+    out = np.zeros((80 * 80 + 40 * 40 + 20 * 20, 85), np.float32)
+    # Row 6401 = stride 16 (from 6400), cell x = 1, y = 0: centre (16, 0), size 16: (8, -8, 24, 8)
+    # input px; 0.9 x 0.8 = 0.72.
+    out[6401, :6] = [0, 0, 0, 0, 0.9, 0.8]
+    # Row 8399, the last: stride 32, cell (19, 19), offsets 0.5: centre 624, size 32: (608, 608,
+    # 640, 640); 0.5 x 0.8 = 0.4.
+    out[8399, :6] = [0.5, 0.5, 0, 0, 0.5, 0.8]
+    det, session = _boxes(monkeypatch, out)
+    boxes = det(np.zeros((320, 320, 3), np.uint8), yolox.TILE_INPUT_SIZE)  # scale 640 / 320 = 2
+    np.testing.assert_allclose(boxes, [[4, -4, 12, 4, 0.72], [304, 304, 320, 320, 0.4]], atol=1e-5)
+    assert session.inputs[0].shape == (1, 3, 640, 640)
+
+
 def test_nms_by_hand(monkeypatch):
     det, _ = _boxes(monkeypatch, np.zeros((ROWS, 85), np.float32))
     a = [0, 0, 10, 10, 0.9]
@@ -120,11 +135,25 @@ class CannedBoxes(yolox.PersonBoxes):
     """Boxes by the shape of the picture asked about, instead of a model."""
 
     def __init__(self, canned):
-        self.min_score, self.canned, self.asked = yolox.MIN_SCORE, canned, []
+        self.min_score, self.canned, self.asked, self.sizes = yolox.MIN_SCORE, canned, [], []
 
-    def __call__(self, image_rgb):
+    def __call__(self, image_rgb, size=yolox.INPUT_SIZE):
         self.asked.append(image_rgb.shape[:2])
+        self.sizes.append(size)
         return np.array(self.canned.get(image_rgb.shape[:2], np.zeros((0, 5))), float).reshape(-1, 5)
+
+
+def test_a_tiles_box_needs_the_tile_score_and_the_frames_does_not():
+    # 801 x 600 frame, tiles as below. The frame's pass keeps its box at 0.35 (>= MIN_SCORE 0.3);
+    # in the tiles a small whole box at 0.35 is dropped (< TILE_MIN_SCORE 0.4), one at 0.45 kept.
+    assert yolox.MIN_SCORE < 0.35 < yolox.TILE_MIN_SCORE < 0.45
+    frame = [[300, 100, 500, 500, 0.35]]
+    tile = [[100, 100, 150, 200, 0.35], [400, 300, 450, 400, 0.45]]
+    det = CannedBoxes({(600, 801): frame, (600, 640): tile})
+    out = det.tiled(np.zeros((600, 801, 3), np.uint8))
+    # tile 0 keeps (400, 300, 450, 400); tile 1 the same box moved by 161: (561, 300, 611, 400).
+    np.testing.assert_allclose(out, [[400, 300, 450, 400, 0.45], [561, 300, 611, 400, 0.45],
+                                     [300, 100, 500, 500, 0.35]])
 
 
 def test_tiled_keeps_small_whole_people_of_the_tiles():
@@ -138,6 +167,7 @@ def test_tiled_keeps_small_whole_people_of_the_tiles():
     det = CannedBoxes({(600, 801): frame, (600, 640): tile})
     out = det.tiled(np.zeros((600, 801, 3), np.uint8))
     assert det.asked == [(600, 801), (600, 640), (600, 640)]
+    assert det.sizes == [416, 640, 640]  # the frame at the network's own size, tiles at 640
     # tile 0 keeps p, s (q touches x1 = 640 < 801: an inner edge; r too tall); tile 1 keeps p
     # moved by 161: (261, 100, 311, 200), and q at (761, 100, 797, 200) (its right edge 801 is
     # the frame's); s cut. Best first (p and its copy tie at 0.8: compared in x order).
@@ -269,7 +299,7 @@ class OrderedBoxes(yolox.PersonBoxes):
     def __init__(self, answers):
         self.min_score, self.answers, self.asked = yolox.MIN_SCORE, list(answers), []
 
-    def __call__(self, image_rgb):
+    def __call__(self, image_rgb, size=yolox.INPUT_SIZE):
         self.asked.append(image_rgb.shape[:2])
         return np.array(self.answers.pop(0), float).reshape(-1, 5)
 

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 MODEL = Path(__file__).resolve().parents[2] / "weights" / "yolox" / "yolox_nano.onnx"
-INPUT_SIZE = 416
+INPUT_SIZE = 416  # the frame's pass, the size the network was exported at
 PAD_GREY = 114  # YOLOX's letterbox fill
 STRIDES = (8, 16, 32)
 PERSON = 0  # COCO class index
@@ -23,10 +23,17 @@ LOW_SCORE = 0.1  # in a video, a box this confident may continue a person alread
 NMS_IOU = 0.45
 # Tiles: at one pass over a 1080p frame a person 150 px tall is 30 px in the 416 px input,
 # too small for the nano model; squares of TILE_SIDE px (overlapping by TILE_OVERLAP of
-# their side) bring them to 100 px. Frames no larger than TILE_SIDE x TILE_MIN_RATIO get none;
-# on larger frames a tile is at least a TILE_FRACTION of the longer side, so that a photo of
-# 8000 px takes 12 tiles, not 200.
+# their side), each run at TILE_INPUT_SIZE, bring them to 150 px. Frames no larger than
+# TILE_SIDE x TILE_MIN_RATIO get none; on larger frames a tile is at least a TILE_FRACTION of
+# the longer side, so that a photo of 8000 px takes 12 tiles, not 200. A tile run at 640 px
+# rather than shrunk to 416 boxes 90.7 % of the labelled set's people instead of 84.9 %
+# (docs/results.md, the 2D front end), at about twice the tiles' time.
 TILE_SIDE = 640
+TILE_INPUT_SIZE = 640
+# A tile's box starts a person only from this score: at 640 px the tiles box more people and
+# more things that are no one (on the labelled set, of the boxes the 416 px tiles lacked, 134
+# on someone and 65 on no one at 0.3; 118 and 34 at 0.4).
+TILE_MIN_SCORE = 0.4
 TILE_OVERLAP = 0.25
 TILE_MIN_RATIO = 1.25
 TILE_FRACTION = 1 / 3
@@ -45,25 +52,22 @@ class PersonBoxes:
             raise FileNotFoundError(f"the person detector's model is missing: {MODEL} (reinstall snappose3d)")
         self.session = cpu_session(MODEL, threads)
         self.min_score = min_score
-        grids, strides = [], []
-        for stride in STRIDES:
-            n = INPUT_SIZE // stride
-            y, x = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-            grids.append(np.stack([x.ravel(), y.ravel()], axis=1))
-            strides.append(np.full((n * n, 1), stride))
-        self._grid, self._stride = np.concatenate(grids), np.concatenate(strides)
+        self._cells = {size: _cells(size) for size in (INPUT_SIZE, TILE_INPUT_SIZE)}
 
-    def __call__(self, image_rgb: np.ndarray) -> np.ndarray:
+    def __call__(self, image_rgb: np.ndarray, size: int = INPUT_SIZE) -> np.ndarray:
+        """The boxes of ``image_rgb`` letterboxed into a ``size`` px square (INPUT_SIZE or
+        TILE_INPUT_SIZE)."""
         h, w = image_rgb.shape[:2]
-        scale = min(INPUT_SIZE / h, INPUT_SIZE / w)
-        canvas = np.full((INPUT_SIZE, INPUT_SIZE, 3), PAD_GREY, np.uint8)
+        scale = min(size / h, size / w)
+        canvas = np.full((size, size, 3), PAD_GREY, np.uint8)
         small = cv2.resize(image_rgb, (max(1, int(w * scale)), max(1, int(h * scale))), interpolation=cv2.INTER_LINEAR)
         canvas[:small.shape[0], :small.shape[1]] = small[..., ::-1]  # YOLOX was trained on BGR
         out = self.session.run(None, {"images": canvas.transpose(2, 0, 1)[None].astype(np.float32)})[0][0]
+        grid, stride = self._cells[size]
         score = out[:, 4] * out[:, 5 + PERSON]
         keep = score >= self.min_score
-        centre = (out[keep, :2] + self._grid[keep]) * self._stride[keep]
-        half = np.exp(out[keep, 2:4]) * self._stride[keep] / 2
+        centre = (out[keep, :2] + grid[keep]) * stride[keep]
+        half = np.exp(out[keep, 2:4]) * stride[keep] / 2
         boxes = np.concatenate([centre - half, centre + half], axis=1) / scale
         return self._nms(np.concatenate([boxes, score[keep, None]], axis=1))
 
@@ -73,14 +77,14 @@ class PersonBoxes:
         h, w = image_rgb.shape[:2]
         found = [self(image_rgb)]
         for x0, y0, x1, y1 in tiles(w, h):
-            b = self(image_rgb[y0:y1, x0:x1]) + np.array([x0, y0, x0, y0, 0.0])
+            b = self(image_rgb[y0:y1, x0:x1], TILE_INPUT_SIZE) + np.array([x0, y0, x0, y0, 0.0])
             # Tiles are for the people too small for the frame's pass: a larger box, or one at
             # a tile's inner edge, is a part of someone the frame's pass or a neighbour holds whole.
             edge = max(EDGE_FRACTION * (x1 - x0), 1.0)
             cut = (((b[:, 0] <= x0 + edge) & (x0 > 0)) | ((b[:, 1] <= y0 + edge) & (y0 > 0))
                    | ((b[:, 2] >= x1 - edge) & (x1 < w)) | ((b[:, 3] >= y1 - edge) & (y1 < h)))
             large = (b[:, 3] - b[:, 1]) > TILE_PERSON_MAX * (y1 - y0)
-            found.append(b[~cut & ~large])
+            found.append(b[~cut & ~large & (b[:, 4] >= TILE_MIN_SCORE)])
         return self._nms(np.concatenate(found))
 
     def _nms(self, boxes: np.ndarray) -> np.ndarray:
@@ -91,6 +95,18 @@ class PersonBoxes:
         chosen = np.asarray(cv2.dnn.NMSBoxes(xywh.tolist(), boxes[:, 4].tolist(), 0.0, NMS_IOU), int).ravel()
         chosen = chosen[np.argsort(-boxes[chosen, 4], kind="stable")]
         return boxes[chosen].reshape(-1, 5)
+
+
+def _cells(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(R, 2) cell x, y and (R, 1) stride px of the output rows at a ``size`` px input: the
+    stride 8, 16 and 32 grids in turn, each row-major."""
+    grids, strides = [], []
+    for stride in STRIDES:
+        n = size // stride
+        y, x = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        grids.append(np.stack([x.ravel(), y.ravel()], axis=1))
+        strides.append(np.full((n * n, 1), stride))
+    return np.concatenate(grids), np.concatenate(strides)
 
 
 def tiles(width: int, height: int) -> list[tuple[int, int, int, int]]:
