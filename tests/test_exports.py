@@ -88,15 +88,17 @@ def test_a_world_frame_bvh_in_blender_stands_on_its_floor(tmp_path):
 
 
 def test_a_predicted_video_bvh_in_blender_and_its_trc_in_opensim(tmp_path):
-    # Six frames of the bundled photo moved 4 px a frame, lifted, placed in the world frame of
-    # its floor (found from the two people's feet) and exported.
+    # Six frames of the bundled photo moved 2 px a frame, lifted, placed in the world frame of
+    # its floor (found from the two people's feet) and exported. At 25 fps the woman (about
+    # 215 px tall) then moves 0.23 heights/s, well under floor.MAX_CONTACT_SPEED (0.5): her feet are
+    # candidate contacts (at 4 px a frame, 0.47, a pixel of jitter decides it).
     import cv2
 
     video = tmp_path / "walk.mp4"
     img = cv2.imread(str(SAMPLE))
     out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
     for i in range(6):
-        out.write(np.roll(img, 4 * i, axis=1))
+        out.write(np.roll(img, 2 * i, axis=1))
     out.release()
     res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / "o"), "--no-pictures",
                                     "--no-viewer", "-H", "4", "--export", "bvh,trc", "--export-min-frames", "6"])

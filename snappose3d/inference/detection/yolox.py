@@ -30,7 +30,8 @@ NMS_IOU = 0.45
 # (docs/results.md, the 2D front end), at about twice the tiles' time.
 TILE_SIDE = 640
 TILE_INPUT_SIZE = 640
-# A tile's box starts a person only from this score: at 640 px the tiles box more people and
+# A tile's box is kept only from this score (the frame's from MIN_SCORE, or LOW_SCORE to go on
+# following someone in a video): at 640 px the tiles box more people and
 # more things that are no one (on the labelled set, of the boxes the 416 px tiles lacked, 134
 # on someone and 65 on no one at 0.3; 118 and 34 at 0.4).
 TILE_MIN_SCORE = 0.4
