@@ -1,4 +1,4 @@
-"""BlazePose run by LiteRT (``inference.blazepose``) against MediaPipe's own legacy Pose on the same images."""
+"""BlazePose run by LiteRT (``inference.detection.blazepose``) against MediaPipe's own legacy Pose on the same images."""
 from __future__ import annotations
 
 import sys
