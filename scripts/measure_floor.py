@@ -157,7 +157,7 @@ def human36m(data: Path, stride: int, lift: Lifter) -> dict:
     depth = {k: ([], []) for k in ("bone_true", "floor_true", "combined_true", "bone_assumed", "combined_assumed",
                                    "bone_assumed_focal", "combined_assumed_focal")}
     calib = {"bone": [], "floor": []}
-    focal = []
+    focal, focal_mocap = [], []
     for (subject, cid), v in views.items():
         cam = v["camera"]
         normal, height = true_floor(cam)
@@ -187,6 +187,10 @@ def human36m(data: Path, stride: int, lift: Lifter) -> dict:
         est = fl.focal_from_floor(la["pose"], uv, fa, cam.c, speed)
         focal.append({**tag, "focal_px": float(est.focal[0]), "true_px": float(cam.f[0]),
                       "error_pct": float((est.focal[0] / cam.f[0] - 1) * 100), "stated_std_pct": est.rel_std * 100})
+        # The same with the mocap's own bodies (exact root-relative poses): what the data, not the lifter, gives.
+        em = fl.focal_from_floor(rel, uv, fa, cam.c, speed)
+        focal_mocap.append({**tag, "focal_px": float(em.focal[0]), "true_px": float(cam.f[0]),
+                            "error_pct": float((em.focal[0] / cam.f[0] - 1) * 100), "stated_std_pct": em.rel_std * 100})
         floors["lifter_assumed_focal"].append({**tag, **floor_errors(est.floor, normal, height)})
         turned, root = fl.replace_with_focal(la["pose"], uv, fa, est.focal, cam.c)
         hyp = None  # the hypotheses were turned with the assumed rays: the spread of their offset is kept as is
@@ -202,8 +206,9 @@ def human36m(data: Path, stride: int, lift: Lifter) -> dict:
             "single_image": {k: {k2: float(np.mean([e[k2] for e in v])) for k2 in v[0]} for k, v in single.items()},
             "depth_pct": {k: pct_errors(np.concatenate(a), np.concatenate(b)) for k, (a, b) in depth.items()},
             "depth_z_rms": {k: float(np.sqrt(np.nanmean(np.concatenate(v) ** 2))) for k, v in calib.items()},
-            "focal": {"views": focal, "error_pct_mean_abs": float(np.mean([abs(f["error_pct"]) for f in focal])),
-                      "error_pct_max_abs": float(np.max([abs(f["error_pct"]) for f in focal]))}}
+            **{key: {"views": block, "error_pct_mean_abs": float(np.mean([abs(f["error_pct"]) for f in block])),
+                     "error_pct_max_abs": float(np.max([abs(f["error_pct"]) for f in block]))}
+               for key, block in (("focal", focal), ("focal_mocap", focal_mocap))}}
 
 
 MP_ANKLES = (27, 28)  # MediaPipe's ankles in the triangulated reference
@@ -503,6 +508,9 @@ def table(res: dict) -> list[str]:
     fh = h["focal"]
     lines.append(f"| Human3.6M lifter | {len(fh['views'])} | {fh['error_pct_mean_abs']:.1f} | {fh['error_pct_max_abs']:.1f} "
                  f"| {per_view(fh)} |")
+    fm = h["focal_mocap"]
+    lines.append(f"| Human3.6M mocap bodies (exact root-relative poses) | {len(fm['views'])} | {fm['error_pct_mean_abs']:.1f} | "
+                 f"{fm['error_pct_max_abs']:.1f} | {per_view(fm)} |")
     if "synthetic" in res:
         fs = res["synthetic"]["focal"]
         lines.append(f"| synthetic, exact crop lifter, mocap bodies | {len(fs['views'])} | {fs['error_pct_mean_abs']:.1f} | "
