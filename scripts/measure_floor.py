@@ -185,12 +185,9 @@ def human36m(data: Path, stride: int, lift: Lifter) -> dict:
         floors["lifter_assumed"].append({**tag, **floor_errors(fs, normal, height)})
         ps = fl.place_on_floor(fs, la["pose"], la["root"], la["root_std"], uv, fa, cam.c, la["hypotheses"])
         est = fl.focal_from_floor(la["pose"], uv, fa, cam.c, speed)
-        focal.append({**tag, "focal_px": float(est.focal[0]), "true_px": float(cam.f[0]),
-                      "error_pct": float((est.focal[0] / cam.f[0] - 1) * 100), "stated_std_pct": est.rel_std * 100})
+        focal.append({**tag, **focal_view(est, cam)})
         # The same with the mocap's own bodies (exact root-relative poses): what the data, not the lifter, gives.
-        em = fl.focal_from_floor(rel, uv, fa, cam.c, speed)
-        focal_mocap.append({**tag, "focal_px": float(em.focal[0]), "true_px": float(cam.f[0]),
-                            "error_pct": float((em.focal[0] / cam.f[0] - 1) * 100), "stated_std_pct": em.rel_std * 100})
+        focal_mocap.append({**tag, **focal_view(fl.focal_from_floor(rel, uv, fa, cam.c, speed), cam)})
         floors["lifter_assumed_focal"].append({**tag, **floor_errors(est.floor, normal, height)})
         turned, root = fl.replace_with_focal(la["pose"], uv, fa, est.focal, cam.c)
         hyp = None  # the hypotheses were turned with the assumed rays: the spread of their offset is kept as is
@@ -206,9 +203,19 @@ def human36m(data: Path, stride: int, lift: Lifter) -> dict:
             "single_image": {k: {k2: float(np.mean([e[k2] for e in v])) for k2 in v[0]} for k, v in single.items()},
             "depth_pct": {k: pct_errors(np.concatenate(a), np.concatenate(b)) for k, (a, b) in depth.items()},
             "depth_z_rms": {k: float(np.sqrt(np.nanmean(np.concatenate(v) ** 2))) for k, v in calib.items()},
-            **{key: {"views": block, "error_pct_mean_abs": float(np.mean([abs(f["error_pct"]) for f in block])),
-                     "error_pct_max_abs": float(np.max([abs(f["error_pct"]) for f in block]))}
-               for key, block in (("focal", focal), ("focal_mocap", focal_mocap))}}
+            "focal": focal_block(focal), "focal_mocap": focal_block(focal_mocap)}
+
+
+def focal_view(est: fl.FocalEstimate, cam) -> dict:
+    """One view's focal length from the floor against the camera's true one."""
+    return {"focal_px": float(est.focal[0]), "true_px": float(cam.f[0]),
+            "error_pct": float((est.focal[0] / cam.f[0] - 1) * 100), "stated_std_pct": est.rel_std * 100}
+
+
+def focal_block(views: list[dict]) -> dict:
+    """The views' focal errors with their mean and largest absolute value."""
+    return {"views": views, "error_pct_mean_abs": float(np.mean([abs(f["error_pct"]) for f in views])),
+            "error_pct_max_abs": float(np.max([abs(f["error_pct"]) for f in views]))}
 
 
 MP_ANKLES = (27, 28)  # MediaPipe's ankles in the triangulated reference
@@ -439,9 +446,7 @@ def synthetic(data: Path, seed: int = 0) -> dict:
     out = {"cameras": SYNTHETIC_CAMERAS, "people_per_camera": SYNTHETIC_PEOPLE, "pitch_deg": SYNTHETIC_PITCH_DEG,
            "roll_deg": SYNTHETIC_ROLL_DEG, "height_m": SYNTHETIC_HEIGHT_M, "fov_deg": SYNTHETIC_FOV_DEG,
            **{k: {"views": v, **summary(v)} for k, v in res.items() if k != "focal"}}
-    out["focal"] = {"views": res["focal"], "error_pct_mean_abs": float(np.mean([abs(f["error_pct"]) for f in res["focal"]])),
-                    "error_pct_max_abs": float(np.max([abs(f["error_pct"]) for f in res["focal"]])),
-                    **summary(res["focal"])}
+    out["focal"] = {**focal_block(res["focal"]), **summary(res["focal"])}
     return out
 
 
@@ -505,16 +510,12 @@ def table(res: dict) -> list[str]:
                      f"{e['height_pct']:.1f} | {e['normal_std_deg']:.1f} | {e['height_std_pct']:.1f} |")
     lines += ["", "Focal length from the floor (the assumed 60 deg field of view, focal_from_floor), error %:", "",
               "| | views | mean abs | max abs | per view |", "|---|---:|---:|---:|---|"]
-    fh = h["focal"]
-    lines.append(f"| Human3.6M lifter | {len(fh['views'])} | {fh['error_pct_mean_abs']:.1f} | {fh['error_pct_max_abs']:.1f} "
-                 f"| {per_view(fh)} |")
-    fm = h["focal_mocap"]
-    lines.append(f"| Human3.6M mocap bodies (exact root-relative poses) | {len(fm['views'])} | {fm['error_pct_mean_abs']:.1f} | "
-                 f"{fm['error_pct_max_abs']:.1f} | {per_view(fm)} |")
+    focal_rows = [("Human3.6M lifter", h["focal"]), ("Human3.6M mocap bodies (exact root-relative poses)", h["focal_mocap"])]
     if "synthetic" in res:
-        fs = res["synthetic"]["focal"]
-        lines.append(f"| synthetic, exact crop lifter, mocap bodies | {len(fs['views'])} | {fs['error_pct_mean_abs']:.1f} | "
-                     f"{fs['error_pct_max_abs']:.1f} | {per_view(fs)} |")
+        focal_rows.append(("synthetic, exact crop lifter, mocap bodies", res["synthetic"]["focal"]))
+    for label, f in focal_rows:
+        lines.append(f"| {label} | {len(f['views'])} | {f['error_pct_mean_abs']:.1f} | {f['error_pct_max_abs']:.1f} "
+                     f"| {per_view(f)} |")
     d = h["depth_pct"]
     lines += ["", f"Human3.6M S9/S11 root depth error, % of the true depth (mean / median), {h['rows']} rows "
               f"(stride {h['stride']}):", "", "| | true intrinsics | assumed 60 deg field of view |", "|---|---:|---:|",
