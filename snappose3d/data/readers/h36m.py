@@ -9,9 +9,10 @@ placed once, deterministically (see :func:`place_sequence`):
 1. Heading and path from the increments: the heading is the integral of the root
    rotation increments' component about the skeleton's up axis (+y), and the path the
    integral of the translation increments turned by that heading. The tilt part of the
-   increments is not integrated: integrated in full they drift by 40 degrees or more over
-   a walking sequence (measured on S1 walking_1), so the pelvis keeps its frame-0 tilt,
-   which on the real frames is within 5 degrees of upright.
+   increments is not integrated: composed in full they drift (the body's up axis a median
+   of 17 to 22 degrees off vertical over a walk), so the pelvis's tilt against the room is
+   lost and the bodies stand 5 to 9 degrees off the real ones on the real frames
+   (scripts/measure_mocap_tilt.py).
 2. Skeleton +y becomes world +z; a further heading (yaw) is drawn from a generator
    seeded by the sequence name, and the path's bounding-box centre is put on the
    subject's capture centre (the floor point nearest to all four optical axes).
