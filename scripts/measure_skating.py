@@ -23,7 +23,10 @@ on which it is in true contact on both frames. Variants: the lifted poses unsmoo
 plain smoother (``--smooth`` as predict runs it: pose and root apart, the root's noise the
 RMS of its three spreads); the planted smoother with contacts from the smoothed 2D speed (the
 library's way, contacts.smooth_with_contacts), with a tight constant hold, with contacts from
-the 3D track's speed (no 2D), from the raw 2D speed, and from the truth (oracle). Also: MPJPE
+the 3D track's speed (no 2D), from the raw 2D speed, and from the truth (oracle); and the
+causal path of ``--smooth online`` (contacts.OnlinePlanted on world.OnlineFloor, the floor
+fitted from the frames so far): the plain causal filters, the feet held, the true contacts
+held. Also: MPJPE
 (mm, root-relative, metrics.mpjpe), the camera-frame MPJPE (pose + root against the truth),
 the root's error and its velocity error (mm, mm/frame), the ankle's velocity error on the
 frames not in true contact (what false contacts cost), and the contacts' precision and
@@ -34,7 +37,9 @@ _REL), a line through the smoothed pose's ankle-velocity error on the true conta
 its speed (calibrate); then MAX_PLANTED_SPEED, the lowest skating among the grid's speeds that
 leave the root and non-contact ankle velocity errors no worse than the plain smoother's and
 the camera-frame MPJPE, averaged over the walking-type and the other clips, no worse by more
-than 1 mm (choose). The library's constants are checked against the choice.
+than 1 mm (choose); the causal hold's image filter and speed likewise, by the same rule
+against the plain causal filters (tune_online). The library's constants are checked against
+the choice.
 """
 from __future__ import annotations
 
@@ -52,6 +57,7 @@ from snappose3d.data.readers.h36m import CAMERA_IDS, FPS, TEST_SUBJECTS, TRAIN_S
 from snappose3d.data.synthesis.noise import DetectorNoise
 from snappose3d.floor import ANKLES
 from snappose3d.metrics import mpjpe
+from snappose3d.world import OnlineFloor
 
 SEED = 20260525
 HYPOTHESES, STEPS = 20, 2
@@ -66,6 +72,9 @@ SIGMAS_GRID = (0.0, 1.0)
 # Calibration of the planted-velocity sd: bins of the smoothed pose's ankle speed relative to
 # the root (m/s) on the training clips' true contacts.
 CALIBRATION_BINS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 2.0)
+# The causal hold's grid (contacts.OnlinePlanted), training clips only.
+ONLINE_IMAGE_Q_GRID = (0.1, 0.03, 0.01)  # body heights^2 / s^3
+ONLINE_SPEED_GRID = (0.2, 0.3, 0.4)  # body heights / s
 TIGHT_VELOCITY_STD = 0.05  # m/s, constant: the "tight hold" variant, for the trade-off
 CAMERA_MPJPE_SLACK = 1.0  # mm: the choice may cost the camera-frame MPJPE at most this
 
@@ -166,6 +175,7 @@ class Clip:
         self.contacts = true_contacts(s["world"][i])
         self.true_height, self.true_speed = true_ankles(s["world"][i])
         self.pose, self.std, self.root, self.root_std = s["pose"][i], s["spread"][i], s["root_lift"][i], s["root_std"][i]
+        self.k2d, self.visible = s["k2d"][i], s["visible"][i]
         self.pose_s, self.plain_root = ct.smooth_planted(self.pose, self.std, self.root, self.root_std, FPS, None)
         cam = self.pose_s + self.plain_root[:, None]
         self.speed = {"image": ct.image_foot_speed(s["k2d"][i], FPS, s["visible"][i]),
@@ -188,6 +198,22 @@ class Clip:
         if contacts is None:
             return self.plain_root
         return ct.smooth_root(self.root, self.root_std, FPS, self.pose_s, contacts, None, velocity_std, velocity_rel)
+
+    def online(self, hold: bool, oracle: bool = False, **options) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """The clip streamed through contacts.OnlinePlanted (``options``: its parameters) as
+        ``predict --smooth online`` runs it: with ``hold``, on the floor fitted so far
+        (world.OnlineFloor, from the raw lifts), or with ``oracle`` the true contacts held;
+        without either, no floor (the plain causal filters). Returns root, the contacts held
+        and pose (the order of :meth:`scores`)."""
+        track, floor = ct.OnlinePlanted(FPS, **options), OnlineFloor(FPS) if hold else None
+        steps = []
+        for t in range(len(self.pose)):
+            f = None if floor is None else floor.add({0: (self.pose[t] + self.root[t], self.k2d[t])})
+            scale = 1.0 if f is None else (f.scales or {}).get(0, 1.0)
+            steps.append(track.update(self.pose[t], self.std[t], self.root[t], self.root_std[t], self.k2d[t],
+                                      self.visible[t], f, scale, self.contacts[t] if oracle else None))
+        pose, root, held = (np.stack(x) for x in zip(*steps))
+        return root, held if hold or oracle else None, pose
 
     def scores(self, root: np.ndarray, detected: np.ndarray | None, pose: np.ndarray | None = None) -> dict:
         """Per clip: sums and counts of each metric (pooled over clips by :func:`pool`)."""
@@ -292,6 +318,25 @@ def tune(clips: list[Clip]) -> list[dict]:
     return rows
 
 
+def tune_online(clips: list[Clip]) -> tuple[list[dict], dict[str, float]]:
+    """The causal hold's training grid (contacts.OnlinePlanted on world.OnlineFloor): each
+    (image filter process noise, max speed), scored as :func:`tune`'s rows against the plain
+    causal filters; and the plain filters' pooled scores."""
+    plain = [c.scores(*c.online(False)) for c in clips]
+    groups = {g: [i for i, c in enumerate(clips) if (c.action in WALKING) == (g == "walking")]
+              for g in ("walking", "other")}
+    rows = []
+    for image_q in ONLINE_IMAGE_Q_GRID:
+        for max_speed in ONLINE_SPEED_GRID:
+            per = {"plain": plain, "held": [c.scores(*c.online(True, image_process_noise=image_q, max_speed=max_speed))
+                                            for c in clips]}
+            change = {g: pool([per["held"][i] for i in idx])["mpjpe_camera"] -
+                      pool([per["plain"][i] for i in idx])["mpjpe_camera"] for g, idx in groups.items()}
+            rows.append({"image_process_noise": image_q, "max_speed": max_speed, "sigmas": ct.CONTACT_SIGMAS}
+                        | pool(per["held"]) | {"mpjpe_camera_change_by_group": change})
+    return rows, pool(plain)
+
+
 def choose(rows: list[dict], plain: dict[str, float]) -> dict:
     """The lowest skating among the settings (at the library's CONTACT_SIGMAS, not tuned: the
     other value is a sensitivity check) whose root velocity error and non-contact foot
@@ -313,6 +358,10 @@ VARIANTS = {
     "planted_3d": "contacts held; speed: the smoothed 3D track's along the floor (contacts.contact_speed, no 2D)",
     "planted_image_raw": "contacts held; speed: the raw 2D's (floor.foot_speed, unsmoothed)",
     "oracle": "contacts held: the true (mocap) contacts",
+    "online": "--smooth online alone (causal: pose and root filtered apart)",
+    "online_planted": "--smooth online, contacts held (causal: the floor so far, world.OnlineFloor; "
+                      "contacts.OnlinePlanted)",
+    "online_oracle": "--smooth online, the true (mocap) contacts held (causal)",
 }
 
 
@@ -326,6 +375,9 @@ def run_variants(clips: list[Clip]) -> tuple[dict[str, dict], dict[str, list[dic
             if v == "planted":
                 per["planted_tight"].append(c.scores(c.planted_root(d, TIGHT_VELOCITY_STD, 0.0), d))
         per["oracle"].append(c.scores(c.planted_root(c.contacts), c.contacts))
+        per["online"].append(c.scores(*c.online(False)))
+        per["online_planted"].append(c.scores(*c.online(True)))
+        per["online_oracle"].append(c.scores(*c.online(False, oracle=True)))
     raw = [c.scores(c.root, None, c.pose) for c in clips]
     return {"raw (no smoothing)": pool(raw)} | {v: pool(p) for v, p in per.items()}, per
 
@@ -355,6 +407,9 @@ def main() -> None:
     chosen = choose(grid, train_plain) | {k: round(calibration[k], 2) for k in ("velocity_std", "velocity_rel")}
     defaults = {"max_speed": ct.MAX_PLANTED_SPEED, "sigmas": ct.CONTACT_SIGMAS,
                 "velocity_std": ct.PLANTED_VELOCITY_STD, "velocity_rel": ct.PLANTED_VELOCITY_REL}
+    online_grid, online_plain = tune_online(train)
+    online_chosen = choose(online_grid, online_plain)
+    online_defaults = {"image_process_noise": ct.ONLINE_IMAGE_PROCESS_NOISE, "max_speed": ct.ONLINE_MAX_PLANTED_SPEED}
     train_results, _ = run_variants(train)
     test_results, per = run_variants(test)
     groups = {}
@@ -389,6 +444,14 @@ def main() -> None:
                     "skating_reduction_met": bool(planted["skating"] <= 0.5 * plain["skating"]),
                     "mpjpe_change_mm": planted["mpjpe"] - plain["mpjpe"],
                     "mpjpe_met": bool(planted["mpjpe"] - plain["mpjpe"] <= 1.0)},
+        "online": {"library_defaults": online_defaults,
+                   "chosen_on_train": {k: online_chosen[k] for k in online_defaults},
+                   "defaults_are_the_choice": all(online_defaults[k] == online_chosen[k] for k in online_defaults),
+                   "train_plain": online_plain, "train_grid": online_grid,
+                   "test_paired_held_minus_plain_per_clip_mean_ci95": {
+                       k: paired(per, "online_planted", "online", k) for k in ("skating", "mpjpe", "mpjpe_camera")},
+                   "skating_reduction_pct": 100 * (1 - test_results["online_planted"]["skating"]
+                                                   / test_results["online"]["skating"])},
         "test_per_clip": per_clip,
         "train_grid": grid,
     }
@@ -398,11 +461,21 @@ def main() -> None:
     print(report(result))
 
 
+def grid_row(g: dict, settings: tuple[str, ...]) -> str:
+    """A training grid's table row: its ``settings``, then the scores and the camera-frame
+    MPJPE change by motion."""
+    c = g["mpjpe_camera_change_by_group"]
+    return ("| " + " | ".join(f"{g[k]:g}" for k in settings) + f" | {g['skating']:.2f} | {g['mpjpe_camera']:.1f} | "
+            f"{c['walking']:+.1f} | {c['other']:+.1f} | {g['root_vel_err']:.2f} | {g['foot_vel_err_other']:.2f} | "
+            f"{g['precision']:.2f} | {g['recall']:.2f} |")
+
+
 def report(r: dict) -> str:
     te, tr = r["test_results"], r["train_results"]
     plain = te["plain"]
     cal, d = r["train_calibration"], r["library_defaults"]
     t = r["targets"]
+    on = r["online"]
     lines = [
         "# Feet that stay put: foot skating with the planted foot held (Human3.6M S9/S11)", "",
         f"Made by `{r['provenance']['command']}` ({r['seconds']:.0f} s from the cached lifts, 2 CPU cores; "
@@ -455,6 +528,27 @@ def report(r: dict) -> str:
               f"{te['planted']['mpjpe_camera'] - plain['mpjpe_camera']:+.2f} mm over all test clips; "
               + ", ".join(f"{g} {x['planted']['mpjpe_camera'] - x['plain']['mpjpe_camera']:+.1f} mm"
                           for g, x in r["test_groups"].items()), "",
+              "Online (`--smooth online`: the causal filters, contacts.OnlinePlanted on the floor fitted from the "
+              "frames so far, world.OnlineFloor), test:",
+              f"- skating {te['online']['skating']:.2f} -> {te['online_planted']['skating']:.2f} mm/frame with the "
+              f"feet held, {on['skating_reduction_pct']:.0f} % less (target for the offline path: 50 %); MPJPE "
+              f"{te['online_planted']['mpjpe'] - te['online']['mpjpe']:+.2f} mm; camera-frame MPJPE "
+              f"{te['online_planted']['mpjpe_camera'] - te['online']['mpjpe_camera']:+.1f} mm; contacts precision / "
+              f"recall {te['online_planted']['precision']:.2f} / {te['online_planted']['recall']:.2f}",
+              f"- with the true contacts held: {te['online_oracle']['skating']:.2f} mm/frame (offline "
+              f"{te['oracle']['skating']:.2f}). A causal filter's root is noisier (root velocity error "
+              f"{te['online']['root_vel_err']:.1f} against {plain['root_vel_err']:.1f} mm/frame offline), and each "
+              "frame's root measurement still moves a held root, less as the run goes on: no later frame averages it",
+              f"- chosen on the training clips (grid: image filter process noise "
+              f"{', '.join(f'{x:g}' for x in ONLINE_IMAGE_Q_GRID)}; max speed "
+              f"{', '.join(f'{x:g}' for x in ONLINE_SPEED_GRID)}; the offline rule): "
+              + ", ".join(f"{k} {v:g}" for k, v in on["chosen_on_train"].items())
+              + f"; library defaults {'are' if on['defaults_are_the_choice'] else 'are NOT'} the choice", "",
+              "| image filter q | max speed | skating | camera MPJPE | walking | other | root vel. err. | off-contact "
+              "ankle vel. err. | precision | recall |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += [grid_row(g, ("image_process_noise", "max_speed")) for g in on["train_grid"]]
+    lines += ["", f"Training clips, the plain causal filters: skating {on['train_plain']['skating']:.2f}, camera MPJPE "
+              f"{on['train_plain']['mpjpe_camera']:.1f}, root vel. err. {on['train_plain']['root_vel_err']:.2f}.", "",
               "Chosen on the training clips (S1, S5-S8; 23 clips), never on S9/S11:",
               f"- planted-velocity sd per axis {cal['velocity_std']:.3f} + {cal['velocity_rel']:.3f} x the ankle's "
               "speed relative to the root (m/s): the smoothed pose's ankle-velocity error on the true contacts, "
@@ -469,11 +563,7 @@ def report(r: dict) -> str:
               "Training grid (contacts from the smoothed 2D speed; camera-frame MPJPE change by motion, mm):", "",
               "| max speed | sigmas | skating | camera MPJPE | walking | other | root vel. err. | off-contact ankle "
               "vel. err. | precision | recall |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for g in r["train_grid"]:
-        c = g["mpjpe_camera_change_by_group"]
-        lines.append(f"| {g['max_speed']:g} | {g['sigmas']:g} | {g['skating']:.2f} | {g['mpjpe_camera']:.1f} | "
-                     f"{c['walking']:+.1f} | {c['other']:+.1f} | {g['root_vel_err']:.2f} | "
-                     f"{g['foot_vel_err_other']:.2f} | {g['precision']:.2f} | {g['recall']:.2f} |")
+    lines += [grid_row(g, ("max_speed", "sigmas")) for g in r["train_grid"]]
     lines += ["", f"Training clips, plain smoother: skating {tr['plain']['skating']:.2f}, camera MPJPE "
               f"{tr['plain']['mpjpe_camera']:.1f}, root vel. err. {tr['plain']['root_vel_err']:.2f}, off-contact "
               f"ankle vel. err. {tr['plain']['foot_vel_err_other']:.2f}; planted: skating "

@@ -20,9 +20,10 @@ ankle, (F, 2) booleans in the order of :data:`snappose3d.floor.ANKLES` (right, l
   while the root's noisy depth measurements place the run as a whole.
 * :func:`smooth_with_contacts`: both in one: smooth, find the contacts on the smoothed
   track, smooth the root again with them held. What a video's offline smoothing calls.
+* :class:`OnlinePlanted`: the same, causal, frame by frame (``--smooth online``).
 
 The constants were chosen on Human3.6M training subjects (S1, S5-S8) only
-(``scripts/measure_skating.py``, ``docs/results/skating``).
+(``scripts/measure_skating.py``, ``docs/results/skating``), the online ones by its online grid.
 """
 from __future__ import annotations
 
@@ -66,6 +67,11 @@ IMAGE_PROCESS_NOISE = 0.1
 # subjects (scripts/measure_skating.py, rounded).
 PLANTED_VELOCITY_STD = 0.06
 PLANTED_VELOCITY_REL = 0.33
+# Causal (OnlinePlanted): the image speed is a filter's velocity, which sees no later frame and
+# is about twice as noisy as the smoothed one on true contacts, so its filter is stiffer and the
+# speed allowed higher. Chosen on the training subjects by scripts/measure_skating.py's online grid.
+ONLINE_IMAGE_PROCESS_NOISE = 0.01
+ONLINE_MAX_PLANTED_SPEED = 0.4
 
 
 def _track(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
@@ -283,3 +289,119 @@ def smooth_with_contacts(pose: ArrayLike, std: ArrayLike, root: ArrayLike, root_
     contacts = foot_contacts(pose_s + plain[:, None], std, floor, fps, speed)
     root_s = smooth_root(root, root_std, fps, pose_s, contacts, process_noise, velocity_std, velocity_rel)
     return PlantedTrack(pose_s, root_s, contacts)
+
+
+class OnlineStep(NamedTuple):
+    """One frame of :class:`OnlinePlanted`: ``pose`` (17, 3) m root-relative and ``root`` (3,)
+    m camera frame, both filtered (NaN before the person's first frame), and the
+    ``contacts`` (2,) held on that frame."""
+
+    pose: np.ndarray
+    root: np.ndarray
+    contacts: np.ndarray
+
+
+class OnlinePlanted:
+    """The causal :func:`smooth_with_contacts`: one track of a static camera, frame by frame
+    (``--smooth online``), each output using the frames so far only.
+
+    The pose and a plain root are filtered as :class:`smoothing.OnlineSmoother` does; the
+    ankles' image speed is the velocity of a causal filter of their 2D (in units of the
+    track's median 2D size so far, noise IMAGE_JITTER, process noise
+    ``image_process_noise``); an ankle is planted where :func:`foot_contacts`'s tests hold
+    on the plain track (scaled by the person's ``scale`` on the ``floor``; speed at most
+    ``max_speed``), counted once the run has lasted ``min_run_s`` (the causal form of
+    dropping shorter runs); the held root is filtered with :func:`planted_root_velocity`'s
+    pseudo-measurement from the frame before to this one. Without a floor nothing is held,
+    and the held root is the plain one. A causal hold cannot average a run's later frames:
+    each frame's root measurement still moves the root, less as the run goes on.
+    """
+
+    def __init__(self, fps: float, process_noise: float | None = None,
+                 image_process_noise: float = ONLINE_IMAGE_PROCESS_NOISE, max_speed: float = ONLINE_MAX_PLANTED_SPEED,
+                 max_height: float = CONTACT_HEIGHT_M, sigmas: float = CONTACT_SIGMAS,
+                 min_run_s: float = MIN_CONTACT_S, velocity_std: float = PLANTED_VELOCITY_STD,
+                 velocity_rel: float = PLANTED_VELOCITY_REL):
+        from .smoothing import DEFAULT_ONLINE_PROCESS_NOISE, OnlineSmoother
+
+        self.fps = _fps(fps)
+        q = DEFAULT_ONLINE_PROCESS_NOISE if process_noise is None else _number("process_noise", process_noise, False)
+        self.pose_f, self.plain_f, self.held_f = (OnlineSmoother(self.fps, q) for _ in range(3))
+        self.image_f = OnlineSmoother(self.fps, _number("image_process_noise", image_process_noise, False))
+        self.max_speed, self.max_height, self.sigmas = max_speed, max_height, sigmas
+        self.velocity_std, self.velocity_rel = velocity_std, velocity_rel
+        self.min_run = max(1, int(round(min_run_s * self.fps)))
+        self.sizes: list[float] = []
+        self.run = np.zeros(len(ANKLES), int)
+        self.previous: tuple[np.ndarray, np.ndarray] | None = None  # (pose, contacts) of the frame before
+
+    def _image_speed(self, keypoints_2d: np.ndarray, visible: np.ndarray) -> np.ndarray:
+        k = np.where(visible[:, None] & np.isfinite(keypoints_2d), keypoints_2d, np.nan)
+        size = float(np.linalg.norm(k[UP_TO] - k[list(ANKLES)].mean(0)))
+        if np.isfinite(size) and size > 0:
+            self.sizes.append(size)
+        if not self.sizes:
+            self.image_f.update(np.full((len(ANKLES), 3), np.nan), np.full(len(ANKLES), np.nan))
+            return np.full(len(ANKLES), np.nan)
+        scale = float(np.median(self.sizes))
+        ankles = np.concatenate([k[list(ANKLES)] / scale, np.zeros((len(ANKLES), 1))], -1)
+        self.image_f.update(ankles, np.where(np.isnan(ankles).any(-1), np.nan, IMAGE_JITTER))
+        return np.where(self.image_f.seen, np.linalg.norm(self.image_f.vel[:, :2], axis=-1), np.nan)
+
+    def update(self, pose: ArrayLike, std: ArrayLike, root: ArrayLike, root_std: ArrayLike,
+               keypoints_2d: ArrayLike, visible: ArrayLike, floor: Floor | None = None,
+               scale: float = 1.0, planted: ArrayLike | None = None) -> OnlineStep:
+        """Add one frame of the person: ``pose`` (17, 3) m root-relative with ``std`` (17,) m,
+        ``root`` (3,) m with ``root_std`` (3,) m, their 2D ``keypoints_2d`` (17, 2) px and
+        ``visible`` (17,) bool; ``floor`` the static camera's floor so far (None: not known
+        yet) and ``scale`` the person's size factor on it (:attr:`floor.Floor.scales`).
+        ``planted`` (2,) bool: the ankles known to be planted on this frame (a force plate's,
+        say), instead of those detected."""
+        p = _track("pose", pose, (NUM_JOINTS, 3))
+        s = _track("std", std, (NUM_JOINTS,))
+        r = _track("root", root, (3,))
+        rs = _track("root_std", root_std, (3,))
+        k = _track("keypoints_2d", keypoints_2d, (NUM_JOINTS, 2))
+        v = np.asarray(visible)
+        if v.shape != (NUM_JOINTS,) or v.dtype != bool:
+            raise InputError(f"visible must be booleans of shape ({NUM_JOINTS},), got {v.dtype} {v.shape}")
+        scale = _number("scale", scale, zero=False)
+        speed = self._image_speed(k, v)
+        pose_s = self.pose_f.update(p, s)
+        spread = root_spread(rs)
+        plain = self.plain_f.update(r[None], spread)[0]
+        if planted is not None:
+            planted = np.asarray(planted)
+            if planted.shape != (len(ANKLES),) or planted.dtype != bool:
+                raise InputError(f"planted must be booleans of shape ({len(ANKLES)},), got {planted.dtype} "
+                                 f"{planted.shape}")
+        elif floor is None:
+            planted = np.zeros(len(ANKLES), bool)
+        else:
+            height = floor.above(scale * (pose_s + plain)[list(ANKLES)])
+            with np.errstate(invalid="ignore"):
+                near = np.nan_to_num(height - self.sigmas * s[list(ANKLES)], nan=np.inf) <= self.max_height
+                slow = np.nan_to_num(speed, nan=np.inf) <= self.max_speed
+            self.run = np.where(near & slow, self.run + 1, 0)
+            planted = self.run >= self.min_run
+        vel = vel_std = None
+        if self.previous is not None and planted.any():
+            prev_pose, prev_planted = self.previous
+            v2, vs2 = planted_root_velocity(np.stack([prev_pose, pose_s]), np.stack([prev_planted, planted]), self.fps,
+                                            self.velocity_std, self.velocity_rel)
+            if np.isfinite(vs2[1]):
+                vel, vel_std = v2[1][None], vs2[1:]
+        held = self.held_f.update(r[None], spread, vel, vel_std)[0]
+        self.previous = (pose_s, planted)
+        return OnlineStep(pose_s, held, planted)
+
+    def missing(self) -> OnlineStep:
+        """A frame without the person: every filter predicts only, and no foot is held."""
+        nan17, nan1 = np.full((NUM_JOINTS, 3), np.nan), np.full((1, 3), np.nan)
+        self.image_f.update(np.full((len(ANKLES), 3), np.nan), np.full(len(ANKLES), np.nan))
+        pose_s = self.pose_f.update(nan17, np.full(NUM_JOINTS, np.nan))
+        self.plain_f.update(nan1, np.full(1, np.nan))
+        held = self.held_f.update(nan1, np.full(1, np.nan))[0]
+        self.run[:] = 0
+        self.previous = None
+        return OnlineStep(pose_s, held, np.zeros(len(ANKLES), bool))

@@ -131,17 +131,28 @@ class OnlineSmoother:
         self.p01 = np.where(ok, self.p01 * r / s, self.p01)
         self.p11 = np.where(ok, self.p11 * r / s, self.p11)
 
-    def update(self, pose: ArrayLike, spread: ArrayLike) -> np.ndarray:
-        """Add one frame (a NaN joint is missing) and return the filtered pose (J, 3)."""
+    def update(self, pose: ArrayLike, spread: ArrayLike, velocity: ArrayLike | None = None,
+               velocity_std: ArrayLike | None = None) -> np.ndarray:
+        """Add one frame (a NaN joint is missing), with velocity pseudo-measurements (J, 3)
+        m/s of sd ``velocity_std`` (J,) where given (NaN: none), and return the filtered
+        pose (J, 3)."""
         x, s = _check(np.asarray(pose, dtype=np.float64)[None], np.asarray(spread, dtype=np.float64)[None],
                       1.0 / self.dt, self.q, self.min_spread)
+        if (velocity is None) != (velocity_std is None):
+            raise ValueError("velocity and velocity_std come together")
+        if velocity is not None:
+            v, vs = _check(np.asarray(velocity, dtype=np.float64)[None],
+                           np.asarray(velocity_std, dtype=np.float64)[None], 1.0 / self.dt, self.q, self.min_spread)
+            if v.shape != x.shape or (vs == 0).any():
+                raise ValueError(f"velocity must have the pose's shape {x.shape[1:]} and velocity_std no zeros")
+            velocity, velocity_std = v[0], vs[0]
         if self.joints is None:
             self.reset(x.shape[1])
         elif x.shape[1] != self.joints:
             raise ValueError(f"pose has {x.shape[1]} joints, but this smoother tracks {self.joints}")
         else:
             self.predict()  # the first frame is the prior's own time: nothing to predict
-        self.correct(x[0], s[0])
+        self.correct(x[0], s[0], velocity, velocity_std)
         return np.where(self.seen[:, None], self.pos, np.nan)
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from . import floor as fl
 from .floor import Floor, FloorError
+from .skeleton import NUM_JOINTS
 
 # The world frame as the JSON outputs state it.
 WORLD_FRAME_TEXT = ("m, world frame: z up (the floor's normal), the floor at z = 0, x the camera's x projected "
@@ -135,6 +136,59 @@ def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | Non
         raise FloorError(f"the floor found (normal {np.round(floor.normal, 3).tolist()} in the camera frame) faces "
                          "away from the people's up axes: the camera would stand below it")
     return floor
+
+
+# A streamed video's floor (--smooth online): refitted every ONLINE_REFIT_S seconds over the
+# frames so far, until ONLINE_FIT_UNTIL_S: a static camera's floor does not move, and the
+# feet of that long pin it down (the floor of a 5 s Human3.6M clip is off by a few degrees).
+ONLINE_REFIT_S = 1.0
+ONLINE_FIT_UNTIL_S = 30.0
+
+
+class OnlineFloor:
+    """A static camera's floor while its video streams: :meth:`add` each frame's lifted people,
+    get the floor fitted so far (:func:`estimate_floor` over the frames added, each track's
+    size freed, the ankles' speed :func:`floor.foot_speed` of each track's 2D), or None
+    before one is found. Refitted every ONLINE_REFIT_S seconds up to ONLINE_FIT_UNTIL_S, then
+    kept; a refit that fails keeps the floor before it."""
+
+    def __init__(self, fps: float):
+        if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
+        self.fps = float(fps)
+        self.every = max(1, int(round(ONLINE_REFIT_S * self.fps)))
+        self.until = int(round(ONLINE_FIT_UNTIL_S * self.fps))
+        self.frames = 0
+        self.seen: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}  # track -> (frame, pose, 2D)
+        self.floor: Floor | None = None
+
+    def add(self, people: dict[int, tuple[np.ndarray, np.ndarray]]) -> Floor | None:
+        """One frame's people by track number: (pose (17, 3) m placed in the camera frame,
+        keypoints (17, 2) px). Returns the floor so far (None: none yet)."""
+        if self.frames < self.until:
+            for t, (pose, keypoints) in people.items():
+                self.seen.setdefault(t, []).append((self.frames, np.asarray(pose, float), np.asarray(keypoints, float)))
+        self.frames += 1
+        if self.frames <= self.until and self.frames % self.every == 0 and self.seen:
+            self._refit()
+        return self.floor
+
+    def _refit(self) -> None:
+        poses, speeds, who = [], [], []
+        for t, rows in self.seen.items():
+            first, last = rows[0][0], rows[-1][0]
+            pose = np.full((last - first + 1, NUM_JOINTS, 3), np.nan)
+            k2d = np.full((last - first + 1, NUM_JOINTS, 2), np.nan)
+            for f, p, k in rows:
+                pose[f - first], k2d[f - first] = p, k
+            with np.errstate(divide="ignore", invalid="ignore"):  # a 2D pose of no height: no speed
+                speeds.append(fl.foot_speed(k2d, self.fps))
+            poses.append(pose)
+            who.append(np.full(len(pose), t))
+        try:
+            self.floor = estimate_floor(np.concatenate(poses), True, np.concatenate(speeds), np.concatenate(who))
+        except FloorError:
+            pass  # too few feet so far: the floor before stays
 
 
 @dataclass(frozen=True, eq=False)

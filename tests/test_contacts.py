@@ -353,3 +353,157 @@ def test_predicts_offline_smoothing_holds_planted_feet_on_a_floor():
     rms = np.sqrt(np.mean(root_std ** 2, axis=-1, keepdims=True))
     np.testing.assert_array_equal(plain_root, smooth(root[:, None], rms, FPS)[:, 0])
     assert np.abs(held_root - plain_root).max() > 1e-3
+
+
+def stream(track: ct.OnlinePlanted, pose, std, root, root_std, keypoints, visible, floor=None, planted=None):
+    """A whole track through OnlinePlanted, frame by frame: pose, root, contacts stacked."""
+    steps = [track.update(pose[t], std[t], root[t], root_std[t], keypoints[t], visible[t], floor,
+                          planted=None if planted is None else planted[t]) for t in range(len(root))]
+    return tuple(np.stack(x) for x in zip(*steps))
+
+
+def test_online_without_a_floor_is_the_causal_filters():
+    # No floor, no hold: the pose is smooth(online=True)'s and the root the causal filter's on
+    # the RMS of its spreads (what --smooth online gave before feet were held), no contact.
+    w = walker(120)
+    pose, std, root, root_std = lifted(w, seed=3)
+    keypoints, visible = project(w["pose"]), np.ones((120, 17), bool)
+    p, r, c = stream(ct.OnlinePlanted(FPS), pose, std, root, root_std, keypoints, visible)
+    np.testing.assert_allclose(p, smooth(pose, std, FPS, online=True), atol=1e-12)
+    rms = np.sqrt(np.mean(root_std ** 2, axis=-1, keepdims=True))
+    np.testing.assert_allclose(r, smooth(root[:, None], rms, FPS, online=True)[:, 0], atol=1e-12)
+    assert not c.any()
+
+
+def test_online_hold_of_known_contacts_keeps_the_foot_still():
+    # The walker's stance frames 4 or more from a swing held, the root measured with 5 cm noise,
+    # a hold of velocity sd 0.02 m/s. The plain causal filter's foot follows the root noise by
+    # its steady gain every frame; held, each frame's root measurement moves the root by a gain
+    # that falls about as 1/m over the m frames of the run so far (the velocity known, the
+    # position is an average of the run's measurements), so over 24-frame runs its steps are
+    # several times smaller: bound a third.
+    w = walker()
+    pose, std, root, root_std = lifted(w, seed=2, joint_sd=0.0, root_sd=(0.05, 0.05, 0.05))
+    std = np.full_like(std, 0.005)
+    keypoints, visible = project(w["pose"]), np.ones((len(root), 17), bool)
+    held = frames_from_swing(w["stance"]) >= 4
+    options = {"velocity_std": 0.02, "velocity_rel": 0.0}
+    p, r, c = stream(ct.OnlinePlanted(FPS, **options), pose, std, root, root_std, keypoints, visible, planted=held)
+    p0, r0, _ = stream(ct.OnlinePlanted(FPS, **options), pose, std, root, root_std, keypoints, visible)
+    np.testing.assert_array_equal(c, held)
+    both = held[1:] & held[:-1]
+    steps = [np.linalg.norm(np.diff((q + s[:, None])[:, list(ANKLES)][..., [0, 2]], axis=0), axis=-1)[both]
+             for q, s in ((p, r), (p0, r0))]
+    assert steps[0].mean() < steps[1].mean() / 3
+
+
+def standing_video(frames: int, seed: int) -> tuple[np.ndarray, ...]:
+    """Someone standing still on FLOOR, both feet down: root-relative pose (F, 17, 3), the
+    true root (F, 3), the root measured with 5 cm noise per axis, 2D with 1 px noise."""
+    w = walker(1)
+    still = np.repeat(w["pose"][:1], frames, 0)
+    for joint, side in zip(ANKLES, (-0.1, 0.1)):  # under the hips: the body upright
+        still[:, joint] = w["root"][0] + np.array([0.0, PELVIS_HEIGHT, side])
+    true_root = np.repeat(w["root"][:1], frames, 0)
+    rng = np.random.default_rng(seed)
+    return (still - true_root[:, None], true_root, true_root + rng.normal(size=(frames, 3)) * 0.05,
+            project(still) + rng.normal(size=(frames, 17, 2)))
+
+
+def test_online_finds_the_feet_of_someone_standing_and_holds_them():
+    # Standing still on the floor, 2D with 1 px noise, the root with 5 cm: the ankles are on
+    # the floor and still, so both are planted once the run has lasted MIN_CONTACT_S (5 frames)
+    # and the speed filter has settled (by frame 10), and never before frame 4. Held, the
+    # ankles' steps are a third of the plain filter's or less (as in the test above).
+    frames = 100
+    rel, _, root, keypoints = standing_video(frames, seed=5)
+    args = (rel, np.full((frames, 17), 0.005), root, np.full((frames, 3), 0.05), keypoints, np.ones((frames, 17), bool))
+    p, r, c = stream(ct.OnlinePlanted(FPS), *args, floor=FLOOR)
+    p0, r0, c0 = stream(ct.OnlinePlanted(FPS), *args)
+    assert not c[:4].any() and c[10:].all() and not c0.any()
+    steps = [np.linalg.norm(np.diff((q + s[:, None])[10:, list(ANKLES)][..., [0, 2]], axis=0), axis=-1).mean()
+             for q, s in ((p, r), (p0, r0))]
+    assert steps[0] < steps[1] / 3
+
+
+def test_online_is_causal():
+    # A frame's output depends on the frames up to it only: change everything after frame 60
+    # and nothing up to it moves.
+    w = walker(120)
+    pose, std, root, root_std = lifted(w, seed=6)
+    keypoints, visible = project(w["pose"]), np.ones((120, 17), bool)
+    a = stream(ct.OnlinePlanted(FPS), pose, std, root, root_std, keypoints, visible, floor=FLOOR)
+    later = root.copy()
+    later[61:] += 1.0
+    k2 = keypoints.copy()
+    k2[61:] += 50.0
+    b = stream(ct.OnlinePlanted(FPS), pose, std, later, root_std, k2, visible, floor=FLOOR)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x[:61], y[:61])
+    assert not np.array_equal(a[1][61:], b[1][61:])
+
+
+def test_online_missing_frames_and_bad_inputs():
+    w = walker(40)
+    pose, std, root, root_std = lifted(w, seed=7)
+    keypoints, visible = project(w["pose"]), np.ones((40, 17), bool)
+    track = ct.OnlinePlanted(FPS)
+    gap = track.missing()  # before the first frame: nothing known
+    assert np.isnan(gap.pose).all() and np.isnan(gap.root).all() and not gap.contacts.any()
+    for t in range(20):
+        track.update(pose[t], std[t], root[t], root_std[t], keypoints[t], visible[t], FLOOR)
+    bridged = track.missing()  # a frame without the person: predicted, no foot held
+    assert np.isfinite(bridged.root).all() and not bridged.contacts.any()
+    good = (pose[20], std[20], root[20], root_std[20], keypoints[20], visible[20])
+    for k, bad in ((0, pose[20, :5]), (2, np.full(3, np.inf)), (4, keypoints[20].T), (5, visible[20].astype(int))):
+        args = list(good)
+        args[k] = bad
+        with pytest.raises(InputError):
+            track.update(*args)
+    with pytest.raises(InputError):
+        track.update(*good, FLOOR, scale=0.0)
+    with pytest.raises(InputError):
+        track.update(*good, planted=np.array([1, 0]))
+
+
+def test_the_online_floor_is_refitted_every_second_then_kept(monkeypatch):
+    # ONLINE_REFIT_S = 1 s: no floor before frame 50 at 50 fps; at frame 50 the floor
+    # estimate_floor gives on the 50 frames so far (the ankles' speed of their 2D, the track's
+    # size freed); with the fit stopped after 2 s (100 frames) nothing more is stored and the
+    # floor stays the one of those 100 frames.
+    from snappose3d import world
+
+    monkeypatch.setattr(world, "ONLINE_FIT_UNTIL_S", 2.0)
+    rel, _, root, keypoints = standing_video(150, seed=9)
+    placed = rel + root[:, None]
+    online = world.OnlineFloor(FPS)
+    floors = [online.add({3: (placed[t], keypoints[t])}) for t in range(150)]
+    assert all(f is None for f in floors[:49])
+    assert all(f is floors[99] for f in floors[99:]) and floors[98] is not floors[99]
+    assert len(online.seen[3]) == 100
+    for n in (50, 100):
+        expected = world.estimate_floor(placed[:n], True, foot_speed(keypoints[:n], FPS), np.full(n, 3))
+        got = floors[n - 1]
+        np.testing.assert_allclose(got.normal, expected.normal, atol=1e-12)
+        assert got.height == pytest.approx(expected.height, abs=1e-12) and got.scales == pytest.approx(expected.scales)
+
+def test_predicts_online_smoothing_holds_planted_feet():
+    # predict's OnlineTracks: each track through OnlinePlanted on the floor fitted so far.
+    # Before the first floor (frame 50) the root is the plain causal filter's; once feet are
+    # held, its steps are a third of that filter's or less (test above).
+    from snappose3d.inference.predict import OnlineTracks
+
+    rel, _, root, keypoints = standing_video(150, seed=10)
+    std, root_std = np.full(17, 0.005), np.full(3, 0.05)
+    online = OnlineTracks(FPS)
+    smoothed = []
+    for t in range(150):
+        person = {"track": 7, "pose_3d": rel[t].tolist(), "joint_std": std.tolist(), "root_camera": root[t].tolist(),
+                  "root_camera_std": root_std.tolist(), "keypoints_2d": keypoints[t].tolist(), "visible": [True] * 17}
+        online.add([person])
+        smoothed.append(person["root_camera_smoothed"])
+    smoothed = np.array(smoothed)
+    plain = smooth(root[:, None], np.full((150, 1), 0.05), FPS, online=True)[:, 0]
+    np.testing.assert_allclose(smoothed[:49], plain[:49], atol=0.51e-4)  # the JSON rounds to 4 decimals
+    steps = [np.linalg.norm(np.diff(x[60:], axis=0), axis=-1).mean() for x in (smoothed, plain)]
+    assert steps[0] < steps[1] / 3

@@ -191,6 +191,28 @@ def test_bad_input_raises(kwargs, match):
         smooth(**args)
 
 
+def test_online_velocity_measurements_are_the_batch_filters():
+    # OnlineSmoother.update with velocities, frame by frame, is smooth(online=True) with them;
+    # the velocities change the result (a joint measured moving at 1 m/s drifts off its
+    # positions' mean).
+    f = 40
+    rng = np.random.default_rng(8)
+    z = line(f) + rng.normal(size=(f, 17, 3)) * 0.02
+    sd = np.full((f, 17), 0.02)
+    vel = np.full((f, 17, 3), np.nan)
+    vel[10:30, 0] = [1.0, 0.0, 0.0]
+    vsd = np.where(np.isnan(vel[..., 0]), np.nan, 0.05)
+    step = OnlineSmoother(FPS)
+    frames = np.stack([step.update(z[i], sd[i], vel[i], vsd[i]) for i in range(f)])
+    np.testing.assert_allclose(frames, smooth(z, sd, FPS, online=True, velocity=vel, velocity_std=vsd), atol=1e-12)
+    assert not np.allclose(frames[29, 0], smooth(z, sd, FPS, online=True)[29, 0])
+    s = OnlineSmoother(FPS)
+    with pytest.raises(ValueError, match="together"):
+        s.update(z[0], sd[0], vel[0])
+    with pytest.raises(ValueError, match="no zeros"):
+        s.update(z[0], sd[0], np.zeros((17, 3)), np.zeros(17))
+
+
 def test_online_smoother_checks():
     with pytest.raises(ValueError, match="fps"):
         OnlineSmoother(0)

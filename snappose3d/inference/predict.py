@@ -27,7 +27,7 @@ from ..camera import ASSUMED_FOV_DEG
 from ..checks import InputError
 from ..figures import person_number
 from ..files import FolderLock
-from ..skeleton import JOINT_NAMES, NUM_JOINTS, VISIBLE_THRESHOLD
+from ..skeleton import JOINT_NAMES, VISIBLE_THRESHOLD
 from . import DEFAULT_BATCH_FRAMES, DEFAULT_EXPORT_MIN_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_STEPS, FALLBACK_FPS
 from ..floor import Floor, FloorError, foot_speed
 from ..world import WorldFrame, estimate_floor
@@ -534,25 +534,31 @@ def with_smoothed(frames: Iterable[dict], smoothed: dict[int, tuple[np.ndarray, 
 
 
 class OnlineTracks:
-    """Causal smoothing while a video streams: one filter per track, advanced every frame
-    (a frame without the person is a missing measurement)."""
+    """Causal smoothing while a video streams: one :class:`.contacts.OnlinePlanted` per track,
+    advanced every frame (a frame without the person is a missing measurement), a foot
+    planted on the floor fitted from the frames so far (:class:`.world.OnlineFloor`, a static
+    camera assumed) held still."""
 
     def __init__(self, fps: float):
-        self.fps, self.filters = fps, {}
+        from ..world import OnlineFloor
+
+        self.fps, self.tracks, self.floor = fps, {}, OnlineFloor(fps)
 
     def add(self, people: list[dict]) -> None:
-        from ..smoothing import OnlineSmoother, root_spread
+        from ..contacts import OnlinePlanted
 
         seen = {person_number(p, k): p for k, p in enumerate(people) if p["pose_3d"] is not None}
-        for t in set(seen) - set(self.filters):
-            self.filters[t] = (OnlineSmoother(self.fps), OnlineSmoother(self.fps))
-        for t, (pose_f, root_f) in self.filters.items():
+        floor = self.floor.add({t: (np.add(p["pose_3d"], p["root_camera"]), np.asarray(p["keypoints_2d"], float))
+                                for t, p in seen.items()})
+        scales = (floor.scales if floor is not None else None) or {}
+        for t in set(seen) - set(self.tracks):
+            self.tracks[t] = OnlinePlanted(self.fps)
+        for t, track in self.tracks.items():
             p = seen.get(t)
             if p is None:
-                pose_f.update(np.full((NUM_JOINTS, 3), np.nan), np.full(NUM_JOINTS, np.nan))
-                root_f.update(np.full((1, 3), np.nan), np.full(1, np.nan))
+                track.missing()
                 continue
-            pose_s = pose_f.update(np.asarray(p["pose_3d"], float), np.asarray(p["joint_std"], float))
-            root_s = root_f.update(np.asarray(p["root_camera"], float)[None], root_spread(p["root_camera_std"]))
-            p.update(pose_3d_smoothed=json_values(pose_s, RECORD_DECIMALS),
-                     root_camera_smoothed=json_values(root_s[0], RECORD_DECIMALS))
+            step = track.update(p["pose_3d"], p["joint_std"], p["root_camera"], p["root_camera_std"],
+                                p["keypoints_2d"], np.asarray(p["visible"], bool), floor, scales.get(t, 1.0))
+            p.update(pose_3d_smoothed=json_values(step.pose, RECORD_DECIMALS),
+                     root_camera_smoothed=json_values(step.root, RECORD_DECIMALS))
