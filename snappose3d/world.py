@@ -138,10 +138,12 @@ def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | Non
     return floor
 
 
-# A streamed video's floor (--smooth online): refitted every ONLINE_REFIT_S seconds over the
-# frames so far, until ONLINE_FIT_UNTIL_S: a static camera's floor does not move, and the
-# feet of that long pin it down (the floor of a 5 s Human3.6M clip is off by a few degrees).
-ONLINE_REFIT_S = 1.0
+# A streamed video's floor (--smooth online): fitted over the frames so far after
+# ONLINE_FIRST_FIT_S, refitted each time they have doubled, last at ONLINE_FIT_UNTIL_S: a
+# static camera's floor does not move, and the feet of that long pin it down (the floor of a
+# 5 s Human3.6M clip is off by a few degrees). Doubling keeps the fits' total cost about twice
+# the last one's (some 0.3 s for two people at 60 fps on two cores).
+ONLINE_FIRST_FIT_S = 1.0
 ONLINE_FIT_UNTIL_S = 30.0
 
 
@@ -149,15 +151,15 @@ class OnlineFloor:
     """A static camera's floor while its video streams: :meth:`add` each frame's lifted people,
     get the floor fitted so far (:func:`estimate_floor` over the frames added, each track's
     size freed, the ankles' speed :func:`floor.foot_speed` of each track's 2D), or None
-    before one is found. Refitted every ONLINE_REFIT_S seconds up to ONLINE_FIT_UNTIL_S, then
-    kept; a refit that fails keeps the floor before it."""
+    before one is found. Fitted after ONLINE_FIRST_FIT_S, refitted whenever the frames have
+    doubled and at ONLINE_FIT_UNTIL_S, then kept; a refit that fails keeps the floor before it."""
 
     def __init__(self, fps: float):
         if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
         self.fps = float(fps)
-        self.every = max(1, int(round(ONLINE_REFIT_S * self.fps)))
         self.until = int(round(ONLINE_FIT_UNTIL_S * self.fps))
+        self.next_fit = min(max(1, int(round(ONLINE_FIRST_FIT_S * self.fps))), self.until)
         self.frames = 0
         self.seen: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}  # track -> (frame, pose, 2D)
         self.floor: Floor | None = None
@@ -169,8 +171,10 @@ class OnlineFloor:
             for t, (pose, keypoints) in people.items():
                 self.seen.setdefault(t, []).append((self.frames, np.asarray(pose, float), np.asarray(keypoints, float)))
         self.frames += 1
-        if self.frames <= self.until and self.frames % self.every == 0 and self.seen:
-            self._refit()
+        if self.frames == self.next_fit:
+            self.next_fit = min(2 * self.next_fit, self.until) if self.next_fit < self.until else -1
+            if self.seen:
+                self._refit()
         return self.floor
 
     def _refit(self) -> None:

@@ -466,22 +466,25 @@ def test_online_missing_frames_and_bad_inputs():
         track.update(*good, planted=np.array([1, 0]))
 
 
-def test_the_online_floor_is_refitted_every_second_then_kept(monkeypatch):
-    # ONLINE_REFIT_S = 1 s: no floor before frame 50 at 50 fps; at frame 50 the floor
+def test_the_online_floor_is_refitted_as_the_frames_double_then_kept(monkeypatch):
+    # ONLINE_FIRST_FIT_S = 1 s: no floor before frame 50 at 50 fps; at frame 50 the floor
     # estimate_floor gives on the 50 frames so far (the ankles' speed of their 2D, the track's
-    # size freed); with the fit stopped after 2 s (100 frames) nothing more is stored and the
-    # floor stays the one of those 100 frames.
+    # size freed), kept until the frames have doubled (frame 100), refitted at 100, 200; with
+    # the fit stopped at 5 s (250 frames, before the next doubling) refitted there last, and
+    # nothing more is stored.
     from snappose3d import world
 
-    monkeypatch.setattr(world, "ONLINE_FIT_UNTIL_S", 2.0)
-    rel, _, root, keypoints = standing_video(150, seed=9)
+    monkeypatch.setattr(world, "ONLINE_FIT_UNTIL_S", 5.0)
+    rel, _, root, keypoints = standing_video(300, seed=9)
     placed = rel + root[:, None]
     online = world.OnlineFloor(FPS)
-    floors = [online.add({3: (placed[t], keypoints[t])}) for t in range(150)]
+    floors = [online.add({3: (placed[t], keypoints[t])}) for t in range(300)]
     assert all(f is None for f in floors[:49])
-    assert all(f is floors[99] for f in floors[99:]) and floors[98] is not floors[99]
-    assert len(online.seen[3]) == 100
-    for n in (50, 100):
+    for first, last in ((50, 99), (100, 199), (200, 249), (250, 300)):
+        assert all(f is floors[first - 1] for f in floors[first - 1:last])
+        assert floors[first - 1] is not floors[first - 2]
+    assert len(online.seen[3]) == 250
+    for n in (50, 100, 200, 250):
         expected = world.estimate_floor(placed[:n], True, foot_speed(keypoints[:n], FPS), np.full(n, 3))
         got = floors[n - 1]
         np.testing.assert_allclose(got.normal, expected.normal, atol=1e-12)
