@@ -76,10 +76,12 @@ def main() -> None:
     ap.add_argument("--sets", default="abmcd")
     ap.add_argument("--h36m-stride", type=int, default=SETS["d"][2])
     ap.add_argument("--no-noise-sweep", dest="noise_sweep", action="store_false")
+    ap.add_argument("--test-flip", action="store_true",
+                    help="half the hypotheses from the mirrored 2D (predict's default; models.flip_test)")
     opts = ap.parse_args()
     torch.set_num_threads(1)
     opts.out.mkdir(parents=True, exist_ok=True)
-    table = {"hypotheses": opts.hypotheses, "steps": opts.steps, "sets": {}}
+    table = {"hypotheses": opts.hypotheses, "steps": opts.steps, "test_flip": opts.test_flip, "sets": {}}
     pairs, files = {}, {}
     for spec in opts.model:
         name, paths = spec.split("=", 1)
@@ -94,7 +96,8 @@ def main() -> None:
         rows, report, _ = load_rows(dataset, path, stride)
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
-            res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin)
+            res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin,
+                           test_flip=opts.test_flip)
             table["sets"][key][name] = summary(res, rows)
             print(key, name, json.dumps(table["sets"][key][name])[:400], flush=True)
     if opts.noise_sweep:
@@ -143,7 +146,9 @@ def markdown(table: dict, names: list[str]) -> str:
 
     d = table["sets"].get("d", {})
     means = "; ".join(f"{k}: mean over {GROUPS[k]}" for k in keys)
-    out = [f"**P-MPJPE / MPJPE (mm)**, median of H = {table['hypotheses']} hypotheses at K = {table['steps']} "
+    flip = ", half of them from the mirrored 2D (test flip; the twin: the mean of its two poses)" \
+        if table.get("test_flip") else ""
+    out = [f"**P-MPJPE / MPJPE (mm)**, median of H = {table['hypotheses']} hypotheses at K = {table['steps']}{flip} "
            f"({means}; (d) every {d.get('stride', '-')}th frame of the 4 cameras)\n",
            head + "\n".join(lines), "",
            "**Confidence**: Spearman (confidence, MPJPE); MPJPE (mean over frames) of the 90 % most confident "

@@ -47,6 +47,8 @@ if [ "${GEN:-0}" = 1 ]; then
     --model cpu_visibility=$W/snappose3d_cpu_visibility.safetensors,$W/snappose3d_cpu_twin.safetensors \
     --noise-model person_noisy=runs/compare2/person/last.safetensors \
     --noise-model person_clean2d=runs/compare2/person_clean2d/last.safetensors
+  python scripts/generalization_table.py --out docs/results/generalization_test_flip \
+    --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors --no-noise-sweep --test-flip
   snappose3d evaluate --dataset npz --data runs/sets/bandai_heldout.npz --out docs/results/generalization/bandai_sweeps \
     -K 2 --sweeps --sweep-frames 200
 fi

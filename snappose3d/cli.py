@@ -14,12 +14,15 @@ from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
 
 
 def _sampling_options(command):
-    """-H, -K and --seed with the inference defaults, shared by demo and predict."""
+    """-H, -K, --seed and --test-flip with the inference defaults, shared by demo, lift and predict."""
     for option in reversed([
         click.option("--hypotheses", "-H", type=click.IntRange(min=1), default=DEFAULT_HYPOTHESES, show_default=True),
         click.option("--steps", "-K", type=click.IntRange(min=1), default=DEFAULT_STEPS, show_default=True,
                      help="DDIM steps (the paper uses 20; 2 is as accurate for the shipped model and 10x faster)."),
         click.option("--seed", type=int, default=0, show_default=True),
+        click.option("--test-flip/--no-test-flip", default=True, show_default=True,
+                     help="Half the hypotheses from the mirror image of the 2D, mirrored back (a little more "
+                          "accurate, and their spread a better confidence)."),
     ]):
         command = option(command)
     return command
@@ -170,10 +173,13 @@ def train(config_name: str, data: Path, data_format: str, keypoints: Path | None
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=Path), default=None)
 @click.option("--device", default="auto", show_default=True,
               help="Where the lifters sample: auto (a GPU if torch sees one, else the CPU), cpu, cuda or cuda:N.")
+@click.option("--test-flip/--no-test-flip", default=False, show_default=True,
+              help="Half the hypotheses from the mirrored 2D, mirrored back (predict's default; the paper's "
+                   "protocol has none).")
 def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, data_format: str,
              keypoints: Path | None, cameras: Path | None, split: str, layout: str, out: Path, hypotheses: int,
              steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
-             hidden_baseline: Path | None, cache_dir: Path | None, device: str) -> None:
+             hidden_baseline: Path | None, cache_dir: Path | None, device: str, test_flip: bool) -> None:
     """Score a lifter: every aggregation, per action or sequence, confidence, figures."""
     from . import provenance
     from .evaluation.runner import check_hidden, evaluate as run, load_rows, markdown, write
@@ -203,7 +209,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
                                              cameras=cameras)
             res = run(lifter, rows, dataset, hypotheses=hypotheses, steps=steps, seed=seed, twin=twin_lifter,
                       sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
-                      frames=frames)
+                      frames=frames, test_flip=test_flip)
             models = {role: (path, lf.config.to_dict()) for role, path, lf in
                       (("model", checkpoint or DEFAULT_WEIGHTS, lifter), ("twin", twin, twin_lifter),
                        ("hidden_baseline", hidden_baseline, baseline)) if path is not None}
@@ -252,7 +258,7 @@ def render_synthetic(data: Path, out: Path, split: str, subjects: str, stride: i
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Checkpoint to use (default: the shipped model).")
 @_sampling_options
-def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int) -> None:
+def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int, test_flip: bool) -> None:
     """Lift the bundled sample (2D of four Human3.6M test frames) and write a JSON and a PNG."""
     import json
 
@@ -270,7 +276,8 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
             k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
             cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
             results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses=hypotheses, steps=steps, seed=seed,
-                                  intrinsics=(cams[i, :2], cams[i, 2:])) for i in range(len(k2d))]
+                                  intrinsics=(cams[i, :2], cams[i, 2:]), test_flip=test_flip)
+                       for i in range(len(k2d))]
             pose = np.concatenate([r.pose_3d for r in results])
             hyps = np.concatenate([r.hypotheses for r in results])
             err = mpjpe(pose * 1000, sample["pose_3d"] * 1000)
@@ -278,7 +285,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
                        **results[i].record(0), "mpjpe_mm_vs_ground_truth": float(err[i])} for i in range(len(k2d))]
             units = {"keypoints_2d": "px", **RECORD_UNITS, "mpjpe_mm_vs_ground_truth": "mm, against the mocap"}
             doc = {"joint_names": list(results[0].joint_names), "units": units,
-                   "hypotheses": hypotheses, "steps": steps, "seed": seed, "frames": frames}
+                   "hypotheses": hypotheses, "steps": steps, "seed": seed, "test_flip": test_flip, "frames": frames}
             write_atomic(out / "demo.json", json.dumps(doc, indent=1))
             with AtomicFile(out / "demo.png") as tmp:
                 save_panels(tmp, k2d, sizes, pose, hyps, sample["pose_3d"], labels)
@@ -304,7 +311,7 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 @click.option("--hypotheses-out/--no-hypotheses-out", default=False, show_default=True,
               help="Also write hypotheses.npy (N, H, 17, 3): H times the size of pose_3d.")
 def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, checkpoint: Path | None, hypotheses: int,
-                 steps: int, seed: int, aggregation: str, chunk: int, hypotheses_out: bool) -> None:
+                 steps: int, seed: int, test_flip: bool, aggregation: str, chunk: int, hypotheses_out: bool) -> None:
     """Lift a large keypoint array (KEYPOINTS: .npy of (N, K, 2 or 3) px, the third value a
     score, read from disk a chunk at a time; or .npz with 'keypoints' and optional 'scores')."""
     from .inference.lift_file import lift_file
@@ -315,7 +322,7 @@ def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, check
         raise click.BadParameter(f"W,H in px, got {image_size!r}", param_hint="--image-size") from exc
     try:
         summary = lift_file(keypoints, (w, h), out, checkpoint=checkpoint, layout=layout, hypotheses=hypotheses,
-                            steps=steps, seed=seed, aggregation=aggregation, chunk_size=chunk,
+                            steps=steps, seed=seed, test_flip=test_flip, aggregation=aggregation, chunk_size=chunk,
                             write_hypotheses=hypotheses_out)
     except (OSError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
@@ -383,7 +390,8 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
               help="Videos: a person covering fewer frames is not exported (said in a warning and the JSON).")
 def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str | None, keypoints: Path | None,
             layout: str | None,
-            checkpoint: Path | None, hypotheses: int, steps: int, seed: int, aggregation: str, max_people: int,
+            checkpoint: Path | None, hypotheses: int, steps: int, seed: int, test_flip: bool, aggregation: str,
+            max_people: int,
             batch_frames: int, min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None,
             smooth: str | None, export: str, export_frame: str, export_min_frames: int) -> None:
     """3D poses of the people in SOURCE: an image, a folder of images or a video; or many inputs
@@ -403,7 +411,7 @@ def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str |
         if keypoints is not None:
             raise click.UsageError("--keypoints is one input's keypoints: give one SOURCE with it, and local paths")
         _predict_many(sources, out, workers, ray_address, checkpoint, max_people, calibrated,
-                      dict(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation,
+                      dict(hypotheses=hypotheses, steps=steps, seed=seed, test_flip=test_flip, aggregation=aggregation,
                            batch_frames=batch_frames, pictures=pictures, min_visibility=min_visibility,
                            intrinsics=camera, smooth=smooth, export=formats, viewer=viewer,
                            export_frame=export_frame, export_min_frames=export_min_frames))
@@ -420,7 +428,7 @@ def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str |
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
             try:
                 summary = run(media, out, model, detector, hypotheses=hypotheses, steps=steps, seed=seed,
-                              aggregation=aggregation, batch_frames=batch_frames, pictures=pictures,
+                              test_flip=test_flip, aggregation=aggregation, batch_frames=batch_frames, pictures=pictures,
                               min_visibility=min_visibility, intrinsics=camera, smooth=smooth, export=formats,
                               viewer=viewer, export_frame=export_frame, export_min_frames=export_min_frames)
             finally:

@@ -274,7 +274,7 @@ def test_crop_model_lifts_into_the_real_camera_frame(tmp_path, sample):
     k2d = sample["keypoints_2d"][:2].astype(np.float64) + [300.0, -150.0]  # off the image centre
     wh = (1000, 1000)
     f, c = np.array([1100.0, 1090.0]), np.array([510.0, 495.0])
-    out = model.lift(k2d, wh, hypotheses=3, steps=2, seed=4, intrinsics=(f, c))
+    out = model.lift(k2d, wh, hypotheses=3, steps=2, seed=4, intrinsics=(f, c), test_flip=False)
     x = normalize_inputs(k2d, wh, "crop", f=f, c=c).astype(np.float32)
     q = view_rotation(k2d, wh, "crop", f=f, c=c)
     assert np.degrees(np.arccos(np.clip(q[:, 2, 2], -1, 1))).min() > 10  # really turned
@@ -285,3 +285,40 @@ def test_crop_model_lifts_into_the_real_camera_frame(tmp_path, sample):
                                model.lift(k2d, wh, hypotheses=3, steps=2, seed=4, intrinsics=(fa, ca)).hypotheses)
     with pytest.raises(ValueError, match="intrinsics"):
         model.lift(k2d, wh, hypotheses=3, steps=2, intrinsics=((0.0, 1000.0), (500.0, 500.0)))
+
+
+def test_test_flip_draws_half_the_hypotheses_from_the_mirror_image(tmp_path, sample):
+    """lift(test_flip=True), in the lifter's own frame: the first H - H // 2 hypotheses are
+    those of the 2D as it is (seed s), the rest those of the mirrored input (x negated, left and
+    right swapped; seed s + 1) mirrored back; one hypothesis is the mean of the two. Off, the
+    lifter's own draw."""
+    from snappose3d.camera import normalize_inputs, rotate_rows, view_rotation
+    from snappose3d.skeleton import FLIP_PERM
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(dim=8, p2c_layers=1, j2j_layers=1, p2c_heads=1, j2j_heads=1, train_timesteps=100,
+                      input_norm="crop")
+    path = tmp_path / "crop.safetensors"
+    save_weights(Lifter(Config("crop", cfg)), path)
+    model, lifter = SnapPose3D.load(path), load_lifter(path)
+    k2d = sample["keypoints_2d"][:2].astype(np.float64) + [300.0, -150.0]
+    wh, f, c = (1000, 1000), np.array([1100.0, 1090.0]), np.array([510.0, 495.0])
+    x = normalize_inputs(k2d, wh, "crop", f=f, c=c).astype(np.float32)
+    q = view_rotation(k2d, wh, "crop", f=f, c=c)
+
+    def by_hand(points):  # x -> -x and left <-> right, written out
+        out = np.array(points)[..., list(FLIP_PERM), :]
+        out[..., 0] *= -1
+        return out
+
+    mirrored = by_hand(x).astype(np.float32)
+    for h in (5, 1):
+        direct = lifter.sample_numpy(x, h - h // 2, 2, seed=4)
+        back = by_hand(lifter.sample_numpy(mirrored, max(h // 2, 1), 2, seed=4 if h == 1 else 5))
+        expect = (direct + back) / 2 if h == 1 else np.concatenate([direct, back], axis=1)
+        got = model.lift(k2d, wh, hypotheses=h, steps=2, seed=4, intrinsics=(f, c))
+        np.testing.assert_allclose(got.hypotheses, rotate_rows(expect, q), atol=1e-5)
+    plain = model.lift(k2d, wh, hypotheses=5, steps=2, seed=4, intrinsics=(f, c), test_flip=False)
+    np.testing.assert_allclose(plain.hypotheses, rotate_rows(lifter.sample_numpy(x, 5, 2, seed=4), q), atol=1e-5)
+    with pytest.raises(ValueError, match="test_flip"):
+        model.lift(k2d, wh, test_flip="yes")

@@ -231,3 +231,36 @@ def test_hidden_joint_sweep_scores_hidden_and_visible_joints():
     assert (~vis3).sum(1).tolist() == [3] * 50
     np.testing.assert_allclose(x3, normalize_inputs(k2d, rows.image_size, "person", vis3), atol=1e-6)
     np.testing.assert_allclose(res["spread_visible_joints"], 0.0, atol=1e-9)  # identical hypotheses
+
+
+def test_evaluate_with_the_test_flip_scores_the_flipped_hypotheses():
+    # evaluate(test_flip=True) scores what models.flip_test draws (the twin: the mean of its two
+    # poses), records the choice, and refuses the sweeps it does not cover.
+    from snappose3d.aggregation import median
+    from snappose3d.data.readers.h36m import rows_inputs
+    from snappose3d.evaluation.runner import evaluate
+    from snappose3d.metrics import MEAN_OVER_FRAMES, mpjpe
+    from snappose3d.models.flip_test import sample_with_flip
+    from snappose3d.camera import rotate_rows
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(1)
+    k2d = rng.uniform(300, 700, size=(6, 17, 2))
+    p3d = rng.normal(scale=0.2, size=(6, 17, 3))
+    rows = Rows(k2d, p3d, np.tile([1000.0, 1000.0], (6, 1)), np.array(["a"] * 6), np.arange(6))
+    lifter, twin = Lifter(Config("tiny", TINY)), Lifter(Config("twin", TINY))
+    res = evaluate(lifter, rows, "npz", hypotheses=4, steps=1, seed=3, twin=twin, test_flip=True)
+    x, rot = rows_inputs(rows, TINY.input_norm)
+
+    def sampler(model, steps):
+        return lambda xs, h, s, vis, mirrored: model.sample_numpy(xs, h, steps, s, 64)
+
+    hyps = rotate_rows(sample_with_flip(sampler(lifter, 1), x, 4, 3), rot) * 1000
+    twin_pose = rotate_rows(sample_with_flip(sampler(twin, 1), x, 1, 3)[:, 0], rot) * 1000
+    assert res["test_flip"] is True
+    assert res["scores"]["mpjpe"]["median"][MEAN_OVER_FRAMES] == pytest.approx(mpjpe(median(hyps), p3d * 1000).mean())
+    assert res["scores"]["mpjpe"]["twin"][MEAN_OVER_FRAMES] == pytest.approx(mpjpe(twin_pose, p3d * 1000).mean())
+    plain = evaluate(lifter, rows, "npz", hypotheses=4, steps=1, seed=3)
+    assert plain["test_flip"] is False and plain["scores"]["mpjpe"]["median"] != res["scores"]["mpjpe"]["median"]
+    with pytest.raises(ValueError, match="test-flip"):
+        evaluate(lifter, rows, "npz", hypotheses=4, steps=1, sweeps=True, test_flip=True)

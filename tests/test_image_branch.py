@@ -430,14 +430,21 @@ def test_api_feeds_an_image_model_the_crop_around_each_person(tmp_path, monkeypa
     size = (images[0].shape[1], images[0].shape[0])
     res = model.lift(parts[:1], size, hypotheses=3, steps=2, images=images[0])
     assert res.pose_3d.shape == (1, 17, 3) and np.isfinite(res.hypotheses).all()
-    seen = {}
+    calls = []
     original = model.lifter.sample_numpy
-    monkeypatch.setattr(model.lifter, "sample_numpy", lambda *a, **k: seen.update(k) or original(*a, **k))
+    monkeypatch.setattr(model.lifter, "sample_numpy", lambda *a, **k: calls.append(k) or original(*a, **k))
     model.lift(parts[:2], size, hypotheses=2, steps=1, images=[images[0], images[1]])
+    direct, mirrored = calls  # the test flip: the 2D as it is, then its mirror image
     for i in range(2):
         crop, affine = crop_person(images[i], parts[i], (64, 64))
-        np.testing.assert_allclose(seen["images"][i], normalize_image(crop), atol=1e-6)
-        np.testing.assert_allclose(seen["crop_joints"][i], grid_coords(to_crop(parts[i], affine), (64, 64)), atol=1e-6)
+        joints = to_crop(parts[i], affine)
+        np.testing.assert_allclose(direct["images"][i], normalize_image(crop), atol=1e-6)
+        np.testing.assert_allclose(direct["crop_joints"][i], grid_coords(joints, (64, 64)), atol=1e-6)
+        # Mirrored: the crop flipped left to right, each joint at x -> 63 - x and left and right swapped.
+        swapped = joints[list(FLIP_PERM)]
+        np.testing.assert_allclose(mirrored["images"][i], normalize_image(crop[:, ::-1]), atol=1e-6)
+        np.testing.assert_allclose(mirrored["crop_joints"][i],
+                                   grid_coords(np.stack([63 - swapped[:, 0], swapped[:, 1]], 1), (64, 64)), atol=1e-6)
     with pytest.raises(ValueError, match="also needs the image"):
         model.lift(parts[:1], size)
     with pytest.raises(ValueError, match="one per row"):

@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import aggregation as agg
 from ..metrics import auc, mpjpe, p_mpjpe, pck, per_group
+from ..models.flip_test import sample_with_flip
 from ..models.lifter import Lifter
 
 METRICS = {"mpjpe": mpjpe, "p_mpjpe": p_mpjpe, "pck": pck, "auc": auc}
@@ -17,12 +18,17 @@ ORACLE_ROWS = ("best_pose", "best_joint")
 
 
 def sample_all(lifter: Lifter, x: np.ndarray, hypotheses: int, steps: int, seed: int,
-               batch_size: int = 64, desc: str = "sampling", visible: np.ndarray | None = None) -> np.ndarray:
+               batch_size: int = 64, desc: str = "sampling", visible: np.ndarray | None = None,
+               test_flip: bool = False) -> np.ndarray:
     """(N, 17, 2) normalised 2D [, (N, 17) bool visibility] -> (N, H, 17, 3) metres, batched
-    with a progress bar."""
-    if visible is not None and visible.all():
-        visible = None
-    return lifter.sample_numpy(x, hypotheses, steps, seed, batch_size, progress=desc, visible=visible)
+    with a progress bar; ``test_flip``: half of them from the mirrored 2D (models.flip_test)."""
+    def sample(xs: np.ndarray, count: int, s: int, vis: np.ndarray | None, mirrored: bool) -> np.ndarray:
+        vis = None if vis is None or vis.all() else vis
+        return lifter.sample_numpy(xs, count, steps, s, batch_size, progress=desc, visible=vis)
+
+    if test_flip:
+        return sample_with_flip(sample, x, hypotheses, seed, visible)
+    return sample(x, hypotheses, seed, visible, False)
 
 
 def score(hyps_mm: np.ndarray, gt_mm: np.ndarray, groups: np.ndarray, metrics=("mpjpe", "p_mpjpe"),

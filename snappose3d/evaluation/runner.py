@@ -132,12 +132,14 @@ def check_hidden(config, hidden: tuple[int, ...]) -> None:
 def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, steps: int = 20, seed: int = 0,
              twin: Lifter | None = None, sweeps: bool = False, sweep_frames: int = 200,
              out: Path | None = None, hidden: tuple[int, ...] = (), hidden_baseline: Lifter | None = None,
-             frames=None) -> dict:
+             frames=None, test_flip: bool = False) -> dict:
     """Score ``lifter`` (and ``twin``) on ``rows``; with ``out`` also draw the figures.
     ``hidden``: also score with that many random joints hidden (needs a visibility model),
     beside ``hidden_baseline`` fed naively imputed joints. An image model samples
     ``frames`` (the :class:`ImageFrames` of the same rows); sweeps and hidden joints are
-    for pose-only models, and the twin is pose-only."""
+    for pose-only models, and the twin is pose-only. ``test_flip``: the model's and the
+    twin's scores with half the hypotheses from the mirrored 2D (the twin: the mean of its
+    two poses; :mod:`snappose3d.models.flip_test`); pose-only models, and not the sweeps."""
     checks.poses_in_metres("the dataset's 3D poses", rows.pose_3d)
     check_hidden(lifter.config, hidden)
     visible = rows.visible
@@ -152,13 +154,16 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
                          "or hidden joints")
     if twin is not None and twin.config.model.uses_image:
         raise ValueError("the twin row takes a pose-only twin; this one has the image branch")
+    if test_flip and (image_model or sweeps or hidden):
+        raise ValueError("--test-flip scores pose-only models, without sweeps or hidden joints")
     t0 = time.perf_counter()
     if image_model:
         from ..models.frames import sample_frames
         hyps = sample_frames(lifter, frames.for_model(lifter.config.model), hypotheses, steps, seed,
                              desc="sampling") * 1000
     else:
-        hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, visible=visible), rot) * 1000
+        hyps = rotate_rows(sample_all(lifter, x, hypotheses, steps, seed, visible=visible, test_flip=test_flip),
+                           rot) * 1000
     seconds = time.perf_counter() - t0
     res = score(hyps, gt, rows.group, metrics, seed=seed, uv=rows.keypoints_2d.astype(np.float64),
                 f=rows.f, c=rows.c, visible=visible, k=rows.k, p=rows.p)
@@ -168,7 +173,8 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
             twin_rows = rows.replace(keypoints_2d=impute_from_ancestors(rows.keypoints_2d, visible), visible=None)
             twin_vis = None
         x_twin, rot_twin = rows_inputs(twin_rows, twin.config.model.input_norm)
-        pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis)[:, 0]
+        pose = sample_all(twin, x_twin, 1, 1, seed, batch_size=1024, desc="twin", visible=twin_vis,
+                          test_flip=test_flip)[:, 0]
         pose = rotate_rows(pose, rot_twin) * 1000
         twin_res = score(pose[:, None], gt, rows.group, metrics, rows=("average",))
         for m in metrics:
@@ -178,7 +184,7 @@ def evaluate(lifter: Lifter, rows: Rows, dataset: str, *, hypotheses: int = 20, 
         for m in metrics:
             res[m]["baseline_3d"] = base[m]["average"]
     results = {"dataset": dataset, "headline_mean": HEADLINE_MEAN[dataset], "hypotheses": hypotheses, "steps": steps,
-               "seed": seed, "frames": int(len(x)), "seconds_sampling": seconds,
+               "seed": seed, "test_flip": test_flip, "frames": int(len(x)), "seconds_sampling": seconds,
                "seconds_per_frame": seconds / len(x), "scores": res, "confidence": confidence_curve(hyps, gt)}
     sub = np.random.default_rng(seed).choice(len(x), size=min(sweep_frames, len(x)), replace=False)
     gt_model = rotate_rows(gt, np.swapaxes(rot, 1, 2))  # the H and K sweeps score the lifter in its own frame

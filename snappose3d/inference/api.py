@@ -14,6 +14,7 @@ from .. import aggregation as agg
 from .. import checks
 from ..checks import InputError
 from ..camera import assumed_intrinsics, lifter_inputs, root_position, rotate_rows
+from ..models.flip_test import sample_with_flip
 from ..models.config import Config
 from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
 from ..skeleton import JOINT_NAMES, LAYOUTS, NUM_JOINTS, VISIBLE_THRESHOLD, convert, convert_scores
@@ -139,6 +140,7 @@ class Sampling:
     aggregation: str
     f: np.ndarray | None = None  # (2,) px focal lengths; None without intrinsics
     c: np.ndarray | None = None  # (2,) px principal point
+    test_flip: bool = True  # half the hypotheses from the mirrored 2D (models.flip_test)
 
     @property
     def intrinsics(self) -> tuple[tuple[float, float], tuple[float, float]] | None:
@@ -226,7 +228,7 @@ class SnapPose3D:
              steps: int = DEFAULT_STEPS, aggregation: str = "median", seed: int = 0, layout: str = "h36m",
              intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
              batch_size: int = 256, visible: np.ndarray | None = None,
-             images: np.ndarray | list[np.ndarray] | None = None) -> LiftResult:
+             images: np.ndarray | list[np.ndarray] | None = None, test_flip: bool = True) -> LiftResult:
         """Lift (N, K, 2) pixel keypoints in ``layout`` (default the H36M 17-joint order).
 
         ``image_size`` is (width, height) in pixels. ``aggregation`` is average, median,
@@ -237,10 +239,12 @@ class SnapPose3D:
         hidden); a hidden joint's coordinates are ignored and may be NaN, and a derived
         joint is hidden when one of its sources is. ``images``: for a model with the image
         branch, the RGB uint8 image each row of keypoints was found in, (H, W, 3) for all rows
-        or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it. The same
-        seed gives the same hypotheses on the same machine.
+        or one per row (a list or an (N, H, W, 3) array); pose-only models ignore it.
+        ``test_flip``: half the hypotheses come from the mirror image of the 2D (and crops),
+        mirrored back (:mod:`snappose3d.models.flip_test`; a one-hypothesis model averages the
+        two). The same seed gives the same hypotheses on the same machine.
         """
-        opts = self.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+        opts = self.check_options(hypotheses, steps, seed, aggregation, intrinsics, test_flip)
         hypotheses, steps, seed, f, c = opts.hypotheses, opts.steps, opts.seed, opts.f, opts.c
         batch_size = checks.count("batch_size", batch_size)
         if not isinstance(layout, str) or layout not in LAYOUTS:
@@ -265,9 +269,15 @@ class SnapPose3D:
             return LiftResult.nan(0, hypotheses)
         # Hidden coordinates are never read; "rays" without intrinsics assume a field of view.
         x, rot = lifter_inputs(k2d, (w, h), self.input_norm, vis, f, c)  # rot: the lifter's frame -> the camera's
-        crops = self._crops(images, k2d, vis, w, h) if self.uses_image else {}
-        hyps = self.lifter.sample_numpy(x, hypotheses, steps, seed, batch_size,
-                                        visible=None if vis.all() else vis, **crops)
+        if self.uses_image:
+            self._check_images(images, len(k2d), w, h)
+
+        def sample(xs: np.ndarray, count: int, s: int, v: np.ndarray, mirrored: bool) -> np.ndarray:
+            crops = self._crops(images, k2d, vis, mirrored) if self.uses_image else {}
+            return self.lifter.sample_numpy(xs, count, steps, s, batch_size, visible=None if v.all() else v, **crops)
+
+        hyps = sample_with_flip(sample, x, hypotheses, seed, vis) if opts.test_flip else \
+            sample(x, hypotheses, seed, vis, False)
         hyps = rotate_rows(hyps, rot)
         pose = agg.aggregate(hyps, aggregation, seed=seed, uv=k2d, f=f, c=c, visible=vis)
         fr, cr = (f, c) if f is not None else assumed_intrinsics(np.array([w, h]))
@@ -326,10 +336,13 @@ class SnapPose3D:
 
     @staticmethod
     def check_options(hypotheses: int, steps: int, seed: int, aggregation: str,
-                      intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None) -> Sampling:
+                      intrinsics: tuple[tuple[float, float], tuple[float, float]] | None = None,
+                      test_flip: bool = True) -> Sampling:
         """The sampling and aggregation options :meth:`lift` takes, checked; InputError names
         the option at fault."""
         hypotheses, steps = checks.count("hypotheses", hypotheses), checks.count("steps", steps)
+        if not isinstance(test_flip, (bool, np.bool_)):
+            raise InputError(f"test_flip must be True or False, got {test_flip!r}")
         seed = checks.count("seed", seed, 0)
         if not isinstance(aggregation, str) or aggregation not in agg.AGGREGATIONS or \
                 aggregation in ("best_pose", "best_joint"):
@@ -337,40 +350,43 @@ class SnapPose3D:
         if aggregation == "reprojection" and intrinsics is None:
             raise InputError("aggregation='reprojection' needs intrinsics=((fx, fy), (cx, cy))")
         if intrinsics is None:
-            return Sampling(hypotheses, steps, seed, aggregation)
+            return Sampling(hypotheses, steps, seed, aggregation, test_flip=bool(test_flip))
         f, c = checks.camera(intrinsics)
-        return Sampling(hypotheses, steps, seed, aggregation, f, c)
+        return Sampling(hypotheses, steps, seed, aggregation, f, c, bool(test_flip))
 
     @property
     def uses_image(self) -> bool:
         cfg = getattr(self.lifter, "config", None)
         return cfg is not None and cfg.model.uses_image
 
-    def _crops(self, images, k2d: np.ndarray, vis: np.ndarray, width: float, height: float) -> dict[str, np.ndarray]:
-        """The image branch's inputs: each row's crop around its 2D pose, and its joints in the crop."""
-        from ..data.crops import branch_inputs
-
+    def _check_images(self, images, rows: int, width: float, height: float) -> None:
+        """InputError unless ``images`` is one RGB uint8 image of (width, height), or one a row."""
         if images is None:
             raise InputError(f"this model (context {self.lifter.config.model.context!r}) also needs the image: "
                              "lift(..., images=RGB array)")
         one = isinstance(images, np.ndarray) and images.ndim == 3
         if not one and not (isinstance(images, (list, tuple)) or (isinstance(images, np.ndarray) and images.ndim == 4)):
             raise InputError("images must be one RGB uint8 (H, W, 3) image, or a list or (N, H, W, 3) array of them")
-        if not one and len(images) != len(k2d):
-            raise InputError(f"images: one (H, W, 3) image or one per row of keypoints ({len(k2d)}), got {len(images)}")
-        size = self.lifter.config.model.image_size
-        crops, joints = [], []
-        for i in range(len(k2d)):
+        if not one and len(images) != rows:
+            raise InputError(f"images: one (H, W, 3) image or one per row of keypoints ({rows}), got {len(images)}")
+        for i in range(1 if one else rows):
             img = np.asarray(images if one else images[i])
             if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
                 raise InputError(f"images must be RGB uint8 (H, W, 3), got {img.dtype} {img.shape}")
             if (img.shape[1], img.shape[0]) != (width, height):
                 raise InputError(f"image {i} is {img.shape[1]} x {img.shape[0]} px but image_size is "
                                  f"{width:g} x {height:g}: the 2D and the crop would disagree")
-            crop, joint = branch_inputs(img, k2d[i], size, vis[i])
-            crops.append(crop)
-            joints.append(joint)
-        return {"images": np.stack(crops), "crop_joints": np.stack(joints)}
+
+    def _crops(self, images, k2d: np.ndarray, vis: np.ndarray, mirrored: bool) -> dict[str, np.ndarray]:
+        """The image branch's inputs (``images`` checked by :meth:`_check_images`): each row's
+        crop around its 2D pose and its joints in the crop, mirrored with ``mirrored``."""
+        from ..data.crops import branch_inputs
+
+        one = isinstance(images, np.ndarray) and images.ndim == 3
+        size = self.lifter.config.model.image_size
+        pairs = [branch_inputs(np.asarray(images if one else images[i]), k2d[i], size, vis[i], mirror=mirrored)
+                 for i in range(len(k2d))]
+        return {"images": np.stack([p[0] for p in pairs]), "crop_joints": np.stack([p[1] for p in pairs])}
 
     @staticmethod
     def _as_keypoints(keypoints_2d: np.ndarray, layout: str) -> np.ndarray:

@@ -301,8 +301,9 @@ class LiftKeypoints:
     def __init__(self, image_size: tuple[float, float] | None = None, *, intrinsics: Intrinsics | None = None,
                  layout: str = "h36m",
                  checkpoint: str | Path | None = None, hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS,
-                 aggregation: str = "median", seed: int = 0, threads: int = 1, hypotheses_out: bool = False):
-        self.sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+                 aggregation: str = "median", seed: int = 0, threads: int = 1, hypotheses_out: bool = False,
+                 test_flip: bool = True):
+        self.sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics, test_flip)
         self.image_size, self.layout, self.hypotheses_out = image_size, layout, hypotheses_out
         self.model = SnapPose3D.load(checkpoint, threads=threads)
 
@@ -318,7 +319,7 @@ class LiftKeypoints:
             _, res, refused = next(self.model.lift_chunks(
                 k2d[rows], size, chunk_size=len(rows), visible=None if scores is None else scores[rows], seed=s.seed,
                 skip_refused=True, hypotheses=s.hypotheses, steps=s.steps, aggregation=s.aggregation,
-                layout=self.layout, intrinsics=camera))
+                layout=self.layout, intrinsics=camera, test_flip=s.test_flip))
             for name in ("pose_3d", "hypotheses", "joint_std", "confidence", "visible", "root_camera", "root_camera_std"):
                 getattr(out, name)[rows] = getattr(res, name)
             for i, why in refused.items():

@@ -113,7 +113,8 @@ def lift_people(model: SnapPose3D, people: list[Person], image_size: tuple[int, 
     image), is recorded with ``pose_3d`` null and a note. Any other error stops the run."""
     intrinsics = sampling.intrinsics
     lift = functools.partial(model.lift, image_size=image_size, hypotheses=sampling.hypotheses, steps=sampling.steps,
-                             aggregation=sampling.aggregation, seed=sampling.seed, intrinsics=intrinsics)
+                             aggregation=sampling.aggregation, seed=sampling.seed, intrinsics=intrinsics,
+                             test_flip=sampling.test_flip)
     if intrinsics is not None:  # the camera's fault, not a person's: the run stops here
         checks.focal_for_image(intrinsics[0], image_size)
         checks.principal_point_in_image(intrinsics[1], image_size)
@@ -169,7 +170,8 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
             batch_frames: int = DEFAULT_BATCH_FRAMES, pictures: bool = True, progress: bool = True,
             min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
             smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True,
-            export_frame: str = "world", export_min_frames: int = DEFAULT_EXPORT_MIN_FRAMES) -> Summary:
+            export_frame: str = "world", export_min_frames: int = DEFAULT_EXPORT_MIN_FRAMES,
+            test_flip: bool = True) -> Summary:
     """Detect, lift and write every frame of ``media`` into ``out``. ``batch_frames`` video
     frames are lifted together (throughput; the hypotheses then depend on the batching, so
     the same seed and batch size give the same output). A frame without a person is
@@ -186,7 +188,7 @@ def predict(media: Media, out: str | Path, model: SnapPose3D, detector: Detector
     opts = options(hypotheses=hypotheses, steps=steps, seed=seed, aggregation=aggregation, batch_frames=batch_frames,
                    pictures=pictures, progress=progress, min_visibility=min_visibility, intrinsics=intrinsics,
                    smooth=smooth, export=export, viewer=viewer, export_frame=export_frame,
-                   export_min_frames=export_min_frames)
+                   export_min_frames=export_min_frames, test_flip=test_flip)
     check_media(opts, media)
     out = Path(out)
     with FolderLock(out):  # one run at a time into a folder: a second fails here, before writing
@@ -216,10 +218,11 @@ def options(*, hypotheses: int = DEFAULT_HYPOTHESES, steps: int = DEFAULT_STEPS,
             aggregation: str = "median", batch_frames: int = DEFAULT_BATCH_FRAMES, pictures: bool = True,
             progress: bool = True, min_visibility: float = VISIBLE_THRESHOLD, intrinsics: Intrinsics | None = None,
             smooth: str | None = None, export: tuple[str, ...] = (), viewer: bool = True,
-            export_frame: str = "world", export_min_frames: int = DEFAULT_EXPORT_MIN_FRAMES) -> Options:
+            export_frame: str = "world", export_min_frames: int = DEFAULT_EXPORT_MIN_FRAMES,
+            test_flip: bool = True) -> Options:
     """:func:`predict`'s options, checked once (lift_people takes an InputError from lift as
     the person's fault, so the options must be right before it)."""
-    sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics)
+    sampling = SnapPose3D.check_options(hypotheses, steps, seed, aggregation, intrinsics, test_flip)
     if smooth is not None and smooth not in SMOOTHING:
         raise InputError(f"smooth must be one of {', '.join(SMOOTHING)}, got {smooth!r}")
     unknown = sorted(set(export) - set(EXPORTS))
@@ -256,7 +259,8 @@ def options_header(opts: Options, source: str | Path, kind: str, input_norm: str
     """A document's fields before its frames, for ``source`` of ``kind`` ("video" or "image")."""
     s, intrinsics = opts.sampling, opts.sampling.intrinsics
     return {"format": FORMAT, "source": str(source), "kind": kind, "fps": fps, "joint_names": list(JOINT_NAMES),
-            "units": UNITS, "hypotheses": s.hypotheses, "steps": s.steps, "seed": s.seed, "aggregation": s.aggregation,
+            "units": UNITS, "hypotheses": s.hypotheses, "steps": s.steps, "seed": s.seed, "test_flip": s.test_flip,
+            "aggregation": s.aggregation,
             "visibility_threshold": opts.min_visibility, "input_norm": input_norm, "smoothing": opts.smooth,
             "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
                                                                 map(float, [*intrinsics[0], *intrinsics[1]]))),
