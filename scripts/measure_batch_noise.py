@@ -36,7 +36,8 @@ def lift_in_batches(model: SnapPose3D, clips: dict[str, np.ndarray], batch: int)
             rows = rows[(~clips["visible"][i][rows]).sum(1) <= model.max_hidden_joints]
             if len(rows):
                 pose[i, rows] = model.lift(clips["k2d"][i][rows], tuple(clips["wh"][i]), hypotheses=ms.HYPOTHESES,
-                                           steps=ms.STEPS, visible=clips["visible"][i][rows], seed=0).pose_3d
+                                           steps=ms.STEPS, visible=clips["visible"][i][rows], seed=0,
+                                     test_flip=False).pose_3d
     return pose
 
 

@@ -170,7 +170,7 @@ def pose2sim_lean(path: Path) -> dict:
         sel = np.flatnonzero(rows.group == name)
         cam = ref["cameras"][name]
         r = model.lift(rows.keypoints_2d[sel].astype(np.float64), (float(cam.width), float(cam.height)),
-                       visible=rows.visible[sel], intrinsics=(cam.f, cam.c))
+                       visible=rows.visible[sel], intrinsics=(cam.f, cam.c), test_flip=False)
         lifted = cam.camera_to_world(r.pose_3d + r.root_camera[:, None])
         truth = cam.camera_to_world(rows.pose_3d[sel].astype(np.float64) + rows.extra["root_camera"][sel][:, None])
         up = np.array([0.0, 0.0, 1.0])

@@ -56,8 +56,8 @@ def human36m(model: SnapPose3D, data: Path, stride: int) -> dict:
         sel = (rows.extra["subject"] == key[0]) & (rows.extra["camera"] == key[1])
         cam = mocap.camera(*key)
         k2d, wh = rows.keypoints_2d[sel].astype(float), tuple(float(v) for v in rows.image_size[sel][0])
-        ours[sel] = model.lift(k2d, wh, intrinsics=(cam.f, cam.c)).root_camera
-        assumed[sel] = model.lift(k2d, wh).root_camera
+        ours[sel] = model.lift(k2d, wh, intrinsics=(cam.f, cam.c), test_flip=False).root_camera
+        assumed[sel] = model.lift(k2d, wh, test_flip=False).root_camera
         base[sel] = fixed_height(k2d, cam.f, cam.c, height)
     truth = rows.extra["root_camera"].astype(float)
     return {"frames": int(len(truth)), "stride": stride, "training_head_to_ankles_m": height,
@@ -78,7 +78,7 @@ def pose2sim(model: SnapPose3D, path: Path, height: float) -> dict:
     est = np.full((len(rows), 3), np.nan)
     for i in range(len(est)):  # each row has its own view's intrinsics
         res = model.lift(rows.keypoints_2d[i:i + 1].astype(float), tuple(float(v) for v in rows.image_size[i]),
-                         visible=rows.visible[i:i + 1], intrinsics=(rows.f[i], rows.c[i]))
+                         visible=rows.visible[i:i + 1], intrinsics=(rows.f[i], rows.c[i]), test_flip=False)
         est[i] = res.root_camera[0]
     base = fixed_height(rows.keypoints_2d.astype(float), rows.f, rows.c, height)
     pairs = {}

@@ -117,7 +117,7 @@ def lift_clips(model, clips: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     for i in range(c):
         ok = (~clips["visible"][i]).sum(1) <= model.max_hidden_joints
         r = model.lift(clips["k2d"][i][ok], tuple(clips["wh"][i]), hypotheses=HYPOTHESES, steps=STEPS,
-                       visible=clips["visible"][i][ok], seed=i,
+                       visible=clips["visible"][i][ok], seed=i, test_flip=False,
                        intrinsics=(tuple(clips["f"][i]), tuple(clips["c"][i])))
         out["pose"][i, ok], out["spread"][i, ok] = r.pose_3d, r.joint_std
         out["root_lift"][i, ok], out["root_std"][i, ok] = r.root_camera, r.root_camera_std

@@ -71,7 +71,7 @@ def lift_clips(model: SnapPose3D, clips: dict[str, np.ndarray]) -> tuple[np.ndar
     for i in range(c):
         ok = (~clips["visible"][i]).sum(1) <= model.max_hidden_joints
         r = model.lift(clips["k2d"][i][ok], tuple(clips["wh"][i]), hypotheses=HYPOTHESES, steps=STEPS,
-                       visible=clips["visible"][i][ok], seed=i)
+                       visible=clips["visible"][i][ok], seed=i, test_flip=False)
         pose[i, ok], spread[i, ok] = r.pose_3d, r.joint_std
     return pose, spread
 
