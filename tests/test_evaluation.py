@@ -171,6 +171,12 @@ def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
     for fig in ("confidence.png", "qualitative.png", "ddim_steps.png", "sweep_hypotheses.png", "sweep_steps.png"):
         assert (out / fig).is_file(), fig
     assert "| M |" in (out / "results.md").read_text()
+    assert doc["test_flip"] is False and "--no-test-flip" in prov["command"]
+    flipped = CliRunner().invoke(main, ["evaluate", "--checkpoint", str(ckpt), "--dataset", "npz", "--data",
+                                        str(tmp_path / "mine.npz"), "--out", str(tmp_path / "ev_flip"), "-H", "3",
+                                        "-K", "2", "--test-flip"])
+    assert flipped.exit_code == 0, flipped.output
+    assert json.loads((tmp_path / "ev_flip" / "results.json").read_text())["test_flip"] is True
 
 
 def test_evaluate_refuses_3d_in_another_unit_and_more_hidden_joints_than_the_model_takes(tmp_path):

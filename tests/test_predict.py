@@ -515,3 +515,13 @@ def test_only_a_refused_input_is_a_persons_note_any_other_error_stops_the_run(er
     records = lift_people(Refusing(), people, (640, 480), sampling)
     assert [r["pose_3d"] is None for r in records] == [False, True, False]
     assert records[1]["note"] == "not lifted: input fault at x = 200"
+
+
+def test_the_json_header_says_whether_the_test_flip_was_on():
+    from snappose3d.inference.predict import options, options_header
+
+    for flip in (True, False):
+        header = options_header(options(test_flip=flip), "x.jpg", "image", "crop")
+        assert header["test_flip"] is flip
+    with pytest.raises(ValueError, match="test_flip"):
+        options(test_flip=1)
