@@ -28,6 +28,7 @@ The constants were chosen on Human3.6M training subjects (S1, S5-S8) only
 from __future__ import annotations
 
 import warnings
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -36,7 +37,7 @@ from numpy.typing import ArrayLike
 from .checks import InputError
 from .floor import ANKLES, UP_TO, Floor, foot_speed, windowed_step
 from .skeleton import NUM_JOINTS, ROOT
-from .smoothing import MIN_SPREAD, root_spread, smooth
+from .smoothing import DEFAULT_ONLINE_PROCESS_NOISE, MIN_SPREAD, OnlineSmoother, root_spread, smooth
 
 # An ankle on the ground stands at the floor (the plane the ankles stand on, floor.Floor); heel
 # strike to toe off lifts it by a few centimetres, a swinging foot's by 10 to 20.
@@ -72,6 +73,9 @@ PLANTED_VELOCITY_REL = 0.33
 # speed allowed higher. Chosen on the training subjects by scripts/measure_skating.py's online grid.
 ONLINE_IMAGE_PROCESS_NOISE = 0.01
 ONLINE_MAX_PLANTED_SPEED = 0.4
+# The person's 2D size for that speed: the median over this many seconds so far (a long stream's
+# whole past would cost a growing median each frame; offline, the track's whole median).
+ONLINE_SIZE_WINDOW_S = 10.0
 
 
 def _track(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
@@ -307,7 +311,7 @@ class OnlinePlanted:
 
     The pose and a plain root are filtered as :class:`smoothing.OnlineSmoother` does; the
     ankles' image speed is the velocity of a causal filter of their 2D (in units of the
-    track's median 2D size so far, noise IMAGE_JITTER, process noise
+    track's median 2D size over the last ONLINE_SIZE_WINDOW_S, noise IMAGE_JITTER, process noise
     ``image_process_noise``); an ankle is planted where :func:`foot_contacts`'s tests hold
     on the plain track (scaled by the person's ``scale`` on the ``floor``; speed at most
     ``max_speed``), counted once the run has lasted ``min_run_s`` (the causal form of
@@ -322,8 +326,6 @@ class OnlinePlanted:
                  max_height: float = CONTACT_HEIGHT_M, sigmas: float = CONTACT_SIGMAS,
                  min_run_s: float = MIN_CONTACT_S, velocity_std: float = PLANTED_VELOCITY_STD,
                  velocity_rel: float = PLANTED_VELOCITY_REL):
-        from .smoothing import DEFAULT_ONLINE_PROCESS_NOISE, OnlineSmoother
-
         self.fps = _fps(fps)
         q = DEFAULT_ONLINE_PROCESS_NOISE if process_noise is None else _number("process_noise", process_noise, False)
         self.pose_f, self.plain_f, self.held_f = (OnlineSmoother(self.fps, q) for _ in range(3))
@@ -331,7 +333,7 @@ class OnlinePlanted:
         self.max_speed, self.max_height, self.sigmas = max_speed, max_height, sigmas
         self.velocity_std, self.velocity_rel = velocity_std, velocity_rel
         self.min_run = max(1, int(round(min_run_s * self.fps)))
-        self.sizes: list[float] = []
+        self.sizes: deque[float] = deque(maxlen=max(1, int(round(ONLINE_SIZE_WINDOW_S * self.fps))))
         self.run = np.zeros(len(ANKLES), int)
         self.previous: tuple[np.ndarray, np.ndarray] | None = None  # (pose, contacts) of the frame before
 
