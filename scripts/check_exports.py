@@ -165,7 +165,8 @@ def _column_y(table, name: str) -> list[float]:
 def docs(video: Path, out: Path, blender_python: str) -> dict:
     """Predict ``video`` with BVH and TRC exports into ``out``, check both, render the frame."""
     run = [sys.executable, "-m", "snappose3d.cli", "predict", str(video), "--out", str(out), "--smooth",
-           "--export", "bvh,trc", "--no-pictures", "--no-viewer", "--no-test-flip"]  # as documented
+           "--export", "bvh,trc", "--no-pictures", "--no-viewer",
+           "--no-test-flip"]  # its documented figures are without the test flip
     subprocess.run(run, check=True, cwd=ROOT)
     bvh, trc = sorted(out.glob(f"{video.stem}_track*.bvh")), sorted(out.glob(f"{video.stem}_track*.trc"))
     doc = json.loads((out / f"{video.stem}.json").read_text())

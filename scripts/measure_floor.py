@@ -102,7 +102,7 @@ class Lifter:
 
             self.model = SnapPose3D.load(threads=LIFT_THREADS)
         t0 = time.time()
-        r = self.model.lift(uv, size, test_flip=False, **options)  # as measured before the flip was default
+        r = self.model.lift(uv, size, test_flip=False, **options)  # its documented figures are without the test flip
         out = {"pose": r.pose_3d, "root": r.root_camera, "root_std": r.root_camera_std,
                "hypotheses": r.hypotheses.astype(np.float32)}
         if path is not None:

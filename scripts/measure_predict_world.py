@@ -33,7 +33,7 @@ MATCH_FRACTION = 0.2  # a predicted person is the reference person whose 2D lies
 
 def predict_view(video: Path, out: Path, intrinsics: tuple[np.ndarray, np.ndarray] | None) -> dict:
     cmd = ["snappose3d", "predict", str(video), "--out", str(out), "--no-pictures", "--no-viewer",
-           "--no-test-flip"]  # as measured before the flip was the default
+           "--no-test-flip"]  # its documented figures are without the test flip
     if intrinsics is not None:
         cmd += ["--intrinsics", ",".join(f"{v:.4f}" for v in (*intrinsics[0], *intrinsics[1]))]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -7,8 +7,8 @@ training uses (:func:`snappose3d.skeleton.flip_joints` on the lifter's inputs an
 negated in the lifter's own frame, left and right joints swapped), so it holds for every input
 normalisation. With one hypothesis (a deterministic twin) the two poses are averaged.
 
-Measured with ``scripts/generalization_table.py --test-flip`` (docs/results.md, "Test-time
-flip").
+Measured with ``scripts/generalization_table.py --test-flip`` (docs/results.md, the
+generalization section's test-flip table).
 """
 from __future__ import annotations
 
