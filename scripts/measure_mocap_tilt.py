@@ -124,9 +124,9 @@ def real_frames(data: Path, skel: ExpmapSkeleton) -> list[dict]:
         if turn is not None:
             variants["sequence upright"] = turn[None] @ heading
         span = range(max(0, near - MATCH_SEARCH), min(len(frames), near + MATCH_SEARCH + 1))
-        match = min(span, key=lambda f: tilt_between(room_pose(skel, frames[f:f + 1], heading[f:f + 1])[0], real)[1])
-        row = {"frame": f"{subject} {name} cam {cid}", "mocap_frame": match,
-               "match_mm": tilt_between(room_pose(skel, frames[match:match + 1], heading[match:match + 1])[0], real)[1],
+        placed = {f: tilt_between(room_pose(skel, frames[f:f + 1], heading[f:f + 1])[0], real) for f in span}
+        match = min(span, key=lambda f: placed[f][1])
+        row = {"frame": f"{subject} {name} cam {cid}", "mocap_frame": match, "match_mm": placed[match][1],
                "real_up_deg": float(np.degrees(np.arccos(body_up(real[None])[0, 2])))}
         for label, rot in variants.items():
             row[label] = tilt_between(room_pose(skel, frames[match:match + 1], rot[match:match + 1])[0], real)[0]

@@ -304,16 +304,12 @@ def tune(clips: list[Clip]) -> list[dict]:
     half-width)."""
     rows = []
     plain = {"plain": [c.scores(c.plain_root, None) for c in clips]}
-    groups = {g: [i for i, c in enumerate(clips) if (c.action in WALKING) == (g == "walking")]
-              for g in ("walking", "other")}
     for max_speed in SPEED_GRID:
         for sigmas in SIGMAS_GRID:
             det = [c.detect("image", max_speed, sigmas) for c in clips]
             per = plain | {"planted": [c.scores(c.planted_root(d), d) for c, d in zip(clips, det)]}
-            change = {g: pool([per["planted"][i] for i in idx])["mpjpe_camera"] -
-                      pool([per["plain"][i] for i in idx])["mpjpe_camera"] for g, idx in groups.items()}
             rows.append({"max_speed": max_speed, "sigmas": sigmas} | pool(per["planted"])
-                        | {"mpjpe_camera_change_by_group": change,
+                        | {"mpjpe_camera_change_by_group": camera_change_by_motion(clips, per["planted"], per["plain"]),
                            "mpjpe_camera_change_ci95": paired(per, "planted", "plain", "mpjpe_camera")})
     return rows
 
@@ -323,18 +319,23 @@ def tune_online(clips: list[Clip]) -> tuple[list[dict], dict[str, float]]:
     (image filter process noise, max speed), scored as :func:`tune`'s rows against the plain
     causal filters; and the plain filters' pooled scores."""
     plain = [c.scores(*c.online(False)) for c in clips]
-    groups = {g: [i for i, c in enumerate(clips) if (c.action in WALKING) == (g == "walking")]
-              for g in ("walking", "other")}
     rows = []
     for image_q in ONLINE_IMAGE_Q_GRID:
         for max_speed in ONLINE_SPEED_GRID:
-            per = {"plain": plain, "held": [c.scores(*c.online(True, image_process_noise=image_q, max_speed=max_speed))
-                                            for c in clips]}
-            change = {g: pool([per["held"][i] for i in idx])["mpjpe_camera"] -
-                      pool([per["plain"][i] for i in idx])["mpjpe_camera"] for g, idx in groups.items()}
+            held = [c.scores(*c.online(True, image_process_noise=image_q, max_speed=max_speed)) for c in clips]
             rows.append({"image_process_noise": image_q, "max_speed": max_speed, "sigmas": ct.CONTACT_SIGMAS}
-                        | pool(per["held"]) | {"mpjpe_camera_change_by_group": change})
+                        | pool(held) | {"mpjpe_camera_change_by_group": camera_change_by_motion(clips, held, plain)})
     return rows, pool(plain)
+
+
+def camera_change_by_motion(clips: list[Clip], held: list[dict], plain: list[dict]) -> dict[str, float]:
+    """The camera-frame MPJPE of ``held`` minus that of ``plain`` (per-clip scores of ``clips``),
+    pooled over the walking-type clips and over the others."""
+    out = {}
+    for group in ("walking", "other"):
+        idx = [i for i, c in enumerate(clips) if (c.action in WALKING) == (group == "walking")]
+        out[group] = pool([held[i] for i in idx])["mpjpe_camera"] - pool([plain[i] for i in idx])["mpjpe_camera"]
+    return out
 
 
 def choose(rows: list[dict], plain: dict[str, float]) -> dict:

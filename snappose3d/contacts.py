@@ -188,11 +188,19 @@ def foot_contacts(pose_camera: ArrayLike, joint_std: ArrayLike, floor: Floor, fp
     p = _track("pose_camera", pose_camera, (frames, NUM_JOINTS, 3))
     s = _track("joint_std", joint_std, (frames, NUM_JOINTS))
     v = contact_speed(p, floor, fps) if speed is None else _track("speed", speed, (frames, len(ANKLES)))
-    height = floor.above(p[:, list(ANKLES)])
+    near_and_slow = _near_and_slow(floor.above(p[:, list(ANKLES)]), s[:, list(ANKLES)], v, sigmas, max_height,
+                                   max_speed)
+    return drop_short_runs(near_and_slow, max(1, int(round(min_run_s * fps))))
+
+
+def _near_and_slow(height: np.ndarray, std: np.ndarray, speed: np.ndarray, sigmas: float, max_height: float,
+                   max_speed: float) -> np.ndarray:
+    """:func:`foot_contacts`'s tests before runs: each ankle's ``height`` above the floor less
+    ``sigmas`` of its ``std`` at most ``max_height``, its ``speed`` at most ``max_speed``; NaN fails."""
     with np.errstate(invalid="ignore"):
-        near = np.nan_to_num(height - sigmas * s[:, list(ANKLES)], nan=np.inf) <= max_height
-        slow = np.nan_to_num(v, nan=np.inf) <= max_speed
-    return drop_short_runs(near & slow, max(1, int(round(min_run_s * fps))))
+        near = np.nan_to_num(height - sigmas * std, nan=np.inf) <= max_height
+        slow = np.nan_to_num(speed, nan=np.inf) <= max_speed
+    return near & slow
 
 
 def planted_root_velocity(pose: ArrayLike, contacts: ArrayLike, fps: float,
@@ -380,11 +388,9 @@ class OnlinePlanted:
         elif floor is None:
             planted = np.zeros(len(ANKLES), bool)
         else:
-            height = floor.above(scale * (pose_s + plain)[list(ANKLES)])
-            with np.errstate(invalid="ignore"):
-                near = np.nan_to_num(height - self.sigmas * s[list(ANKLES)], nan=np.inf) <= self.max_height
-                slow = np.nan_to_num(speed, nan=np.inf) <= self.max_speed
-            self.run = np.where(near & slow, self.run + 1, 0)
+            now = _near_and_slow(floor.above(scale * (pose_s + plain)[list(ANKLES)]), s[list(ANKLES)], speed,
+                                 self.sigmas, self.max_height, self.max_speed)
+            self.run = np.where(now, self.run + 1, 0)
             planted = self.run >= self.min_run
         vel = vel_std = None
         if self.previous is not None and planted.any():

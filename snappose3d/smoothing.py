@@ -138,22 +138,36 @@ class OnlineSmoother:
         pose (J, 3)."""
         x, s = _check(np.asarray(pose, dtype=np.float64)[None], np.asarray(spread, dtype=np.float64)[None],
                       1.0 / self.dt, self.q, self.min_spread)
-        if (velocity is None) != (velocity_std is None):
-            raise ValueError("velocity and velocity_std come together")
-        if velocity is not None:
-            v, vs = _check(np.asarray(velocity, dtype=np.float64)[None],
-                           np.asarray(velocity_std, dtype=np.float64)[None], 1.0 / self.dt, self.q, self.min_spread)
-            if v.shape != x.shape or (vs == 0).any():
-                raise ValueError(f"velocity must have the pose's shape {x.shape[1:]} and velocity_std no zeros")
-            velocity, velocity_std = v[0], vs[0]
+        v, vs = _check_velocity(None if velocity is None else np.asarray(velocity, dtype=np.float64)[None],
+                                None if velocity_std is None else np.asarray(velocity_std, dtype=np.float64)[None],
+                                x.shape, 1.0 / self.dt, self.q, self.min_spread)
         if self.joints is None:
             self.reset(x.shape[1])
         elif x.shape[1] != self.joints:
             raise ValueError(f"pose has {x.shape[1]} joints, but this smoother tracks {self.joints}")
         else:
             self.predict()  # the first frame is the prior's own time: nothing to predict
-        self.correct(x[0], s[0], velocity, velocity_std)
+        self.correct(x[0], s[0], None if v is None else v[0], None if vs is None else vs[0])
         return np.where(self.seen[:, None], self.pos, np.nan)
+
+
+def _check_velocity(velocity, velocity_std, shape: tuple[int, ...], fps: float, process_noise: float,
+                    min_spread: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Velocity pseudo-measurements checked against positions of ``shape`` (F, J, 3): float64
+    (F, J, 3) and (F, J), or (None, None) when neither is given."""
+    if velocity is None and velocity_std is None:
+        return None, None
+    if velocity is None or velocity_std is None:
+        raise ValueError("velocity and velocity_std come together")
+    try:
+        v, vs = _check(velocity, velocity_std, fps, process_noise, min_spread)
+    except ValueError as exc:
+        raise ValueError(f"velocity pseudo-measurements: {exc}") from exc
+    if v.shape != shape:
+        raise ValueError(f"velocity must have the positions' shape {shape}, got {v.shape}")
+    if (vs == 0).any():
+        raise ValueError("velocity_std holds zeros: a velocity is never known exactly (NaN: no measurement)")
+    return v, vs
 
 
 def measured(positions: np.ndarray, spread: np.ndarray) -> np.ndarray:
@@ -184,18 +198,7 @@ def smooth(positions: ArrayLike, spread: ArrayLike, fps: float, process_noise: f
     if process_noise is None:
         process_noise = DEFAULT_ONLINE_PROCESS_NOISE if online else DEFAULT_PROCESS_NOISE
     x, s = _check(positions, spread, fps, process_noise, min_spread)
-    v = vs = None
-    if velocity is not None or velocity_std is not None:
-        if velocity is None or velocity_std is None:
-            raise ValueError("velocity and velocity_std come together")
-        try:
-            v, vs = _check(velocity, velocity_std, fps, process_noise, min_spread)
-        except ValueError as exc:
-            raise ValueError(f"velocity pseudo-measurements: {exc}") from exc
-        if v.shape != x.shape:
-            raise ValueError(f"velocity must have the positions' shape {x.shape}, got {v.shape}")
-        if (vs == 0).any():
-            raise ValueError("velocity_std holds zeros: a velocity is never known exactly (NaN: no measurement)")
+    v, vs = _check_velocity(velocity, velocity_std, x.shape, fps, process_noise, min_spread)
     f = OnlineSmoother(fps, process_noise, min_spread)
     f.reset(x.shape[1])
     n = len(x)

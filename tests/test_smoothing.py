@@ -209,7 +209,7 @@ def test_online_velocity_measurements_are_the_batch_filters():
     s = OnlineSmoother(FPS)
     with pytest.raises(ValueError, match="together"):
         s.update(z[0], sd[0], vel[0])
-    with pytest.raises(ValueError, match="no zeros"):
+    with pytest.raises(ValueError, match="holds zeros"):
         s.update(z[0], sd[0], np.zeros((17, 3)), np.zeros(17))
 
 
