@@ -4,7 +4,8 @@ Sets: (a) the Bandai held-out clips through unseen virtual cameras with detector
 (b) the 8 real Human3.6M and MPI-INF-3DHP frames (every frame), (m) the same frames with
 MediaPipe's 2D (those it finds; MediaPipe's world landmarks beside), (c) the Pose2Sim videos
 (MediaPipe 2D per view against the triangulated landmarks; MediaPipe's world landmarks
-beside), (d) Human3.6M S9/S11 (every 100th frame, 4 cameras); and MPJPE against Gaussian
+beside), (l) the same scored on the limb joints alone (``pose2sim.LIMB_JOINTS``: the
+reference's hips are MediaPipe's), (d) Human3.6M S9/S11 (every 100th frame, 4 cameras); and MPJPE against Gaussian
 2D noise (px) on Human3.6M S9/S11. Writes ``OUT/table.md`` and ``OUT/table.json``.
 
 Usage: python scripts/generalization_table.py --out docs/results/generalization \
@@ -20,6 +21,7 @@ import numpy as np
 import torch
 
 from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap
+from snappose3d.data.readers.pose2sim import scored_on
 from snappose3d.evaluation.runner import evaluate, load_rows
 from snappose3d.evaluation.sweeps import lift_rows
 from snappose3d.aggregation import median
@@ -29,7 +31,10 @@ from snappose3d.models.checkpoint import load_lifter
 
 SETS = {"a": ("npz", "runs/sets/bandai_heldout.npz", 1), "b": ("npz", "runs/sets/real_frames.npz", 1),
         "m": ("npz", "runs/sets/real_frames_mediapipe.npz", 1),
-        "c": ("pose2sim", "runs/pose2sim/reference.npz", 1), "d": ("h36m", "../shared/data/h36m", 100)}
+        "c": ("pose2sim", "runs/pose2sim/reference.npz", 1), "l": ("pose2sim", "runs/pose2sim/reference.npz", 1),
+        "d": ("h36m", "../shared/data/h36m", 100)}
+LIMB_TARGET = ("MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), the 10 limb "
+               "joints (knees, ankles, shoulders, elbows, wrists): its hips are MediaPipe's")
 NOISE_PX = (0.0, 5.0, 10.0, 20.0, 40.0)
 
 
@@ -73,7 +78,7 @@ def main() -> None:
     ap.add_argument("--noise-model", action="append", default=[], help="name=checkpoint: extra rows of the noise sweep")
     ap.add_argument("-H", "--hypotheses", type=int, default=20)
     ap.add_argument("-K", "--steps", type=int, default=2)
-    ap.add_argument("--sets", default="abmcd")
+    ap.add_argument("--sets", default="abmcld")
     ap.add_argument("--h36m-stride", type=int, default=SETS["d"][2])
     ap.add_argument("--no-noise-sweep", dest="noise_sweep", action="store_false")
     ap.add_argument("--test-flip", action="store_true",
@@ -94,6 +99,8 @@ def main() -> None:
         dataset, path, stride = SETS[key]
         stride = opts.h36m_stride if key == "d" else stride
         rows, report, _ = load_rows(dataset, path, stride)
+        if key == "l":
+            rows, report = scored_on(rows), {**report, "target": LIMB_TARGET}
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
             res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin,
@@ -115,9 +122,10 @@ def main() -> None:
 
 
 SET_NAMES = {"a": "(a) Bandai held-out, virtual cameras, detector-like 2D", "b": "(b) real frames, true 2D",
-             "m": "(b') real frames, MediaPipe 2D", "c": "(c) Pose2Sim, MediaPipe 2D", "d": "(d) Human3.6M S9/S11"}
+             "m": "(b') real frames, MediaPipe 2D", "c": "(c) Pose2Sim, MediaPipe 2D",
+             "l": "(c) Pose2Sim, limb joints", "d": "(d) Human3.6M S9/S11"}
 # What the first table averages over (each group frame-weighted inside, then the plain mean).
-GROUPS = {"a": "contents", "b": "frames", "m": "frames", "c": "views", "d": "actions"}
+GROUPS = {"a": "contents", "b": "frames", "m": "frames", "c": "views", "l": "views", "d": "actions"}
 
 
 def markdown(table: dict, names: list[str]) -> str:
@@ -140,6 +148,12 @@ def markdown(table: dict, names: list[str]) -> str:
         lines.append("| MediaPipe world landmarks | " + " | ".join(
             f"{cell(k, first, 'p_mpjpe_baseline_3d')} / {cell(k, first, 'mpjpe_baseline_3d')}"
             if "p_mpjpe_baseline_3d" in table["sets"][k].get(first, {}) else "-" for k in keys) + " |")
+
+        def below(k):  # the first model's median against MediaPipe's 3D: how much lower its P-MPJPE is
+            r = table["sets"][k].get(first, {})
+            return f"{100 * (1 - r['p_mpjpe_M'] / r['p_mpjpe_baseline_3d']):.1f} %" if "p_mpjpe_baseline_3d" in r else "-"
+        lines.append(f"| {first} M: P-MPJPE below MediaPipe's | " + " | ".join(below(k) for k in keys) + " |")
+
     def confidence(k, name):
         r = table["sets"][k].get(name, {})
         return f"{r['spearman']:.2f}; {r['mpjpe_at_90']:.1f} / {r['mpjpe_at_100']:.1f}" if r else "-"
@@ -148,8 +162,9 @@ def markdown(table: dict, names: list[str]) -> str:
     means = "; ".join(f"{k}: mean over {GROUPS[k]}" for k in keys)
     flip = ", half of them from the mirrored 2D (test flip; the twin: the mean of its two poses)" \
         if table.get("test_flip") else ""
+    every = f"; (d) every {d['stride']}th frame of the 4 cameras" if d else ""
     out = [f"**P-MPJPE / MPJPE (mm)**, median of H = {table['hypotheses']} hypotheses at K = {table['steps']}{flip} "
-           f"({means}; (d) every {d.get('stride', '-')}th frame of the 4 cameras)\n",
+           f"({means}{every})\n",
            head + "\n".join(lines), "",
            "**Confidence**: Spearman (confidence, MPJPE); MPJPE (mean over frames) of the 90 % most confident "
            "frames / of all frames\n",

@@ -1,7 +1,8 @@
-"""Where `predict` puts people, end to end: the Pose2Sim multi-person views (issue #25, item 2).
+"""Where `predict` puts people, and how well it poses them, end to end: the Pose2Sim
+multi-person views.
 
     python scripts/measure_predict_world.py --videos ../shared/samples/pose2sim_multiperson/videos \\
-        --reference runs/pose2sim/reference.npz --out docs/results/floor/predict_pose2sim
+        --reference runs/pose2sim/reference.npz --out docs/results/floor/predict_pose2sim [--test-flip]
 
 Each view's video goes through ``snappose3d predict`` (the shipped model and detector, the
 defaults, ``--no-pictures --no-viewer``) with the view's calibrated intrinsics and again
@@ -11,7 +12,11 @@ reference's MediaPipe 2D in that view, a mean distance under MATCH_FRACTION of t
 2D height). For every frame where both people are matched: the error of the distance
 between their roots (pelvis) against the triangulated one, from the bone-length roots
 (``root_camera``) and from the roots placed with the floor (``root_floor``), and the error of
-each root's depth (% of the true depth).
+each root's depth (% of the true depth). And for every person-frame matched where MediaPipe's
+world landmarks of that view exist too: the P-MPJPE of ``pose_3d`` and of MediaPipe's world
+landmarks against the triangulated pose on the limb joints (``pose2sim.LIMB_JOINTS``; the
+reference's hips are MediaPipe's), the mean over each view's person-frames, then over the views.
+Without ``--test-flip`` predict runs with ``--no-test-flip``, as the documented distances were made.
 """
 from __future__ import annotations
 
@@ -25,15 +30,17 @@ from pathlib import Path
 import numpy as np
 
 from snappose3d import provenance
-from snappose3d.data.readers.pose2sim import load_reference
+from snappose3d.data.readers.pose2sim import LIMB_JOINTS, load_reference
+from snappose3d.metrics import p_mpjpe
 from snappose3d.skeleton import ROOT, convert
 
 MATCH_FRACTION = 0.2  # a predicted person is the reference person whose 2D lies this close (of their height)
 
 
-def predict_view(video: Path, out: Path, intrinsics: tuple[np.ndarray, np.ndarray] | None) -> dict:
-    cmd = ["snappose3d", "predict", str(video), "--out", str(out), "--no-pictures", "--no-viewer",
-           "--no-test-flip"]  # its documented figures are without the test flip
+def predict_view(video: Path, out: Path, intrinsics: tuple[np.ndarray, np.ndarray] | None, test_flip: bool) -> dict:
+    cmd = ["snappose3d", "predict", str(video), "--out", str(out), "--no-pictures", "--no-viewer"]
+    if not test_flip:
+        cmd.append("--no-test-flip")
     if intrinsics is not None:
         cmd += ["--intrinsics", ",".join(f"{v:.4f}" for v in (*intrinsics[0], *intrinsics[1]))]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -60,8 +67,12 @@ def match(people: list[dict], ref_2d: np.ndarray) -> dict[int, dict]:
 
 def measure(doc: dict, ref: dict, view: int) -> dict:
     ref_2d = convert(ref["mp_2d"][:, :, view], "mediapipe")  # (F, P, 17, 2)
-    truth = convert(ref["camera_3d"][:, :, view], "mediapipe")[:, :, ROOT]  # (F, P, 3)
+    truth_pose = convert(ref["camera_3d"][:, :, view], "mediapipe")  # (F, P, 17, 3)
+    truth = truth_pose[:, :, ROOT]  # (F, P, 3)
+    mediapipe = convert(ref["mp_world"][:, :, view], "mediapipe")
+    limbs = list(LIMB_JOINTS)
     dist = {"truth": [], "bones": [], "floor": []}
+    pose = {"ours": [], "mediapipe": []}  # P-MPJPE mm on the limb joints, the same person-frames
     depth = {"bones": [], "floor": []}
     for frame in doc["frames"]:
         f = frame["index"]
@@ -71,6 +82,10 @@ def measure(doc: dict, ref: dict, view: int) -> dict:
         for q, p in found.items():
             if not np.isfinite(truth[f, q]).all():
                 continue
+            gt, mp = truth_pose[f, q, limbs] * 1000, mediapipe[f, q, limbs] * 1000
+            if np.isfinite(gt).all() and np.isfinite(mp).all():
+                pose["ours"].append(float(p_mpjpe(np.array(p["pose_3d"])[limbs] * 1000, gt)))
+                pose["mediapipe"].append(float(p_mpjpe(mp, gt)))
             z = truth[f, q, 2]
             depth["bones"].append(abs(p["root_camera"][2] - z) / z)
             if p.get("root_floor"):
@@ -82,7 +97,7 @@ def measure(doc: dict, ref: dict, view: int) -> dict:
             if a.get("root_floor") and b.get("root_floor"):
                 dist["floor"].append(np.linalg.norm(np.subtract(a["root_floor"]["root_camera"],
                                                                 b["root_floor"]["root_camera"])))
-    return {"dist": dist, "depth": depth, "world": doc["world"] is not None}
+    return {"dist": dist, "depth": depth, "pose": pose, "world": doc["world"] is not None}
 
 
 def summarise(parts: list[dict]) -> dict:
@@ -97,13 +112,17 @@ def summarise(parts: list[dict]) -> dict:
         d = np.concatenate([p["depth"][key] for p in parts]) if any(p["depth"][key] for p in parts) else np.array([])
         out[f"depth_{key}_pct_mean"] = float(d.mean() * 100) if len(d) else None
         out[f"depth_{key}_rows"] = int(len(d))
+    views = [p["pose"] for p in parts if p["pose"]["ours"]]
+    out["pose_rows"] = int(sum(len(v["ours"]) for v in views))
+    for key in ("ours", "mediapipe"):
+        out[f"p_mpjpe_limbs_{key}"] = float(np.mean([np.mean(v[key]) for v in views])) if views else None
     out["per_view"] = [{k: float(np.median(np.abs(np.asarray(p["dist"][k]) - p["dist"]["truth"]) / p["dist"]["truth"]) * 100)
                         if len(p["dist"][k]) == len(p["dist"]["truth"]) and len(p["dist"]["truth"]) else None
                         for k in ("bones", "floor")} for p in parts]
     return out
 
 
-def _pct(r: dict, key: str) -> str:
+def _fmt(r: dict, key: str) -> str:  # one decimal, or '-' where not measured
     return f"{r[key]:.1f}" if r.get(key) is not None else "-"
 
 
@@ -112,6 +131,7 @@ def main() -> None:
     ap.add_argument("--videos", type=Path, required=True, help="the Pose2Sim views' videos (cam01.mp4 ...)")
     ap.add_argument("--reference", type=Path, required=True, help="reference.npz of scripts/pose2sim_reference.py")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--test-flip", action="store_true", help="predict's default test flip (without: --no-test-flip)")
     opts = ap.parse_args()
     ref = load_reference(opts.reference)
     names = list(ref["cameras"])
@@ -122,7 +142,7 @@ def main() -> None:
             for v, name in enumerate(names):
                 cam = ref["cameras"][name]
                 doc = predict_view(opts.videos / f"{name}.mp4", Path(tmp) / label.replace(" ", "_") / name,
-                                   (cam.f, cam.c) if calibrated else None)
+                                   (cam.f, cam.c) if calibrated else None, opts.test_flip)
                 parts.append(measure(doc, ref, v))
                 print(f"  {label} {name}: {len(parts[-1]['dist']['truth'])} pairs", flush=True)
             res[label] = summarise(parts)
@@ -139,10 +159,22 @@ def main() -> None:
         r = res[label]
         per = ", ".join(f"{v['bones']:.1f} -> {v['floor']:.1f}" if v["bones"] is not None and v["floor"] is not None
                         else "-" for v in r["per_view"])
-        lines.append(f"| {label} | {r['pairs']} | {r['views_with_world']} | {_pct(r, 'distance_bones_pct_median')} / "
-                     f"{_pct(r, 'distance_bones_pct_mean')} | {_pct(r, 'distance_floor_pct_median')} / "
-                     f"{_pct(r, 'distance_floor_pct_mean')} | {_pct(r, 'depth_bones_pct_mean')} | "
-                     f"{_pct(r, 'depth_floor_pct_mean')} | {per} |")
+        lines.append(f"| {label} | {r['pairs']} | {r['views_with_world']} | {_fmt(r, 'distance_bones_pct_median')} / "
+                     f"{_fmt(r, 'distance_bones_pct_mean')} | {_fmt(r, 'distance_floor_pct_median')} / "
+                     f"{_fmt(r, 'distance_floor_pct_mean')} | {_fmt(r, 'depth_bones_pct_mean')} | "
+                     f"{_fmt(r, 'depth_floor_pct_mean')} | {per} |")
+    flip = "with" if opts.test_flip else "without"
+    lines += ["", f"The poses ({flip} the test flip): P-MPJPE (mm) on the 10 limb joints against the triangulated "
+              "pose, `pose_3d` and MediaPipe's world landmarks of the same person-frames (mean over each view's, "
+              "then over the views).", "",
+              "| intrinsics | person-frames | predict | MediaPipe world landmarks | predict below MediaPipe |",
+              "|---|---:|---:|---:|---:|"]
+    for label in ("calibrated intrinsics", "assumed field of view"):
+        r = res[label]
+        ours, mp = r["p_mpjpe_limbs_ours"], r["p_mpjpe_limbs_mediapipe"]
+        below = f"{100 * (1 - ours / mp):.1f} %" if ours is not None else "-"
+        lines.append(f"| {label} | {r['pose_rows']} | {_fmt(r, 'p_mpjpe_limbs_ours')} | "
+                     f"{_fmt(r, 'p_mpjpe_limbs_mediapipe')} | {below} |")
     opts.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

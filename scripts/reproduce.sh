@@ -49,6 +49,12 @@ if [ "${GEN:-0}" = 1 ]; then
     --noise-model person_clean2d=runs/compare2/person_clean2d/last.safetensors
   python scripts/generalization_table.py --out docs/results/generalization_test_flip \
     --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors --no-noise-sweep --test-flip
+  # (c) on the limb joints alone (the reference's hips are MediaPipe's), with and without the flip
+  python scripts/generalization_table.py --out docs/results/generalization_limbs --sets cl --no-noise-sweep \
+    --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors \
+    --model cpu_visibility=$W/snappose3d_cpu_visibility.safetensors,$W/snappose3d_cpu_twin.safetensors
+  python scripts/generalization_table.py --out docs/results/generalization_limbs_test_flip --sets cl --no-noise-sweep \
+    --test-flip --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors
   snappose3d evaluate --dataset npz --data runs/sets/bandai_heldout.npz --out docs/results/generalization/bandai_sweeps \
     -K 2 --sweeps --sweep-frames 200
 fi

@@ -125,3 +125,27 @@ def test_reference_reprojects_onto_mediapipe(reference_file):
     # reprojection_errors agrees with the stored errors.
     e0 = reprojection_errors(cl, ref["world_3d"][0, 0], ref["mp_2d"][0, 0])
     np.testing.assert_allclose(e0[np.isfinite(e0)], ref["reproj_err"][0, 0][np.isfinite(e0)], atol=1e-6)
+
+
+def test_scored_on_limbs_leaves_the_hips_out():
+    """A pose right on the limbs and wrong at the hips, pelvis and nose scores 0 on the limb
+    joints and more on the 14 shared; the rows given are not changed."""
+    from snappose3d.data.readers.pose2sim import LIMB_JOINTS, SHARED_JOINTS, scored_on
+    from snappose3d.data.rows import Rows
+    from snappose3d.metrics import p_mpjpe
+
+    rng = np.random.default_rng(3)
+    truth = rng.normal(0, 0.3, (5, 17, 3))
+    unshared = [j for j in range(17) if j not in SHARED_JOINTS]
+    truth[:, unshared] = np.nan  # what reference_rows leaves NaN
+    guess = truth.copy()
+    guess[:, [0, 1, 4, 9]] += [0.0, 0.1, 0.0]  # hips, pelvis and nose 10 cm off, as MediaPipe's hips sit
+    rows = Rows(np.zeros((5, 17, 2)), truth.copy(), np.full((5, 2), 100.0), np.array(["v"] * 5), np.arange(5),
+                extra={"baseline_3d": guess.copy()})
+    limbs = scored_on(rows)
+    assert set(np.flatnonzero(np.isfinite(limbs.pose_3d[0, :, 0]))) == set(LIMB_JOINTS)
+    assert set(np.flatnonzero(np.isfinite(limbs.extra["baseline_3d"][0, :, 0]))) == set(LIMB_JOINTS)
+    np.testing.assert_allclose(p_mpjpe(limbs.extra["baseline_3d"], limbs.pose_3d), 0.0, atol=1e-9)
+    assert (p_mpjpe(guess, truth) > 0.02).all()  # four of 14 joints 10 cm off: well above 0 there
+    np.testing.assert_array_equal(rows.pose_3d, truth)  # the input untouched
+    np.testing.assert_array_equal(rows.extra["baseline_3d"], guess)

@@ -230,6 +230,11 @@ def load_reference(path: str | Path) -> dict:
 # The 14 joints both skeletons define alike (H36M order): the twelve limb joints, the
 # pelvis (mid-hips in both) and neck_nose (MediaPipe's nose). Spine, thorax and head are not.
 SHARED_JOINTS: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 6, 9, 11, 12, 13, 14, 15, 16)
+# The limb joints without the hips: the triangulated hips (and the pelvis between them) are
+# MediaPipe's own landmarks, which sit elsewhere on the body than the mocap's hip joints a
+# lifter learns, so a score over them favours MediaPipe's 3D. Knees, ankles, shoulders,
+# elbows and wrists mark the same places in both skeletons.
+LIMB_JOINTS: tuple[int, ...] = (2, 3, 5, 6, 11, 12, 13, 14, 15, 16)
 MIN_SCORE = 0.5  # MediaPipe landmarks scoring below this are hidden from the lifter
 MAX_HIDDEN = 6
 
@@ -272,3 +277,14 @@ def reference_rows(path: str | Path) -> Rows:
                 extra={"baseline_3d": base[keep], "seq": np.asarray(names)[view],
                        "person": np.broadcast_to(np.arange(p)[None, :, None], (f, p, v))[keep],
                        "root_camera": p3d[..., 0, :][keep]})
+
+
+def scored_on(rows: Rows, joints: tuple[int, ...] = LIMB_JOINTS) -> Rows:
+    """``reference_rows`` scored on ``joints`` alone: ``pose_3d`` and ``extra["baseline_3d"]``
+    NaN elsewhere (a new Rows; the metrics leave NaN joints out, the Procrustes fit too)."""
+    drop = np.ones(rows.pose_3d.shape[1], bool)
+    drop[list(joints)] = False
+    p3d, base = rows.pose_3d.copy(), rows.extra["baseline_3d"].copy()
+    p3d[:, drop] = np.nan
+    base[:, drop] = np.nan
+    return rows.replace(pose_3d=p3d, extra={**rows.extra, "baseline_3d": base})
