@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from snappose3d.data.synthesis.coverage import (FLEXION_DEG, LIMBS, CoverageModel, axis_angle, canonical, heading,
-                                      rarity_weights, recombine, turn_limbs)
+                                      hip_flexion, rarity_weights, recombine, swing_legs, turn_limbs)
 from snappose3d.data.synthesis.stream import PoseStream, SynthesisConfig
 from snappose3d.skeleton import BONES, PARENTS
 
@@ -101,6 +101,42 @@ def test_tilt_turns_the_body_off_vertical_by_the_drawn_angle():
     off = np.degrees(np.arccos(up[:, 2] / np.linalg.norm(up, axis=-1)))
     assert off.min() >= 40.0 - 1e-6 and off.max() <= 60.0 + 1e-6
     np.testing.assert_allclose(bone_lengths(out), bone_lengths(p), atol=1e-9)
+
+
+def test_legs_swung_to_90_degrees_point_forward_level_with_the_hips():
+    # standing(): the trunk up +z, the right hip at +x, so forward (up x right) is +y; a thigh
+    # at 90 degrees of flexion points along +y with its knee at the hip's height.
+    p = standing(3)
+    keep = p.copy()
+    out = swing_legs(p, np.array([90.0, 90.0, 90.0]))
+    np.testing.assert_allclose(out[:, 2], [[0.1, 0.45, 0.0]] * 3, atol=1e-12)
+    np.testing.assert_allclose(out[:, 6], [[-0.1, 0.9, 0.0]] * 3, atol=1e-12)
+    np.testing.assert_array_equal(out[:, [0, 1, 4] + list(range(7, 17))], p[:, [0, 1, 4] + list(range(7, 17))])
+    np.testing.assert_array_equal(p, keep)
+    np.testing.assert_allclose(hip_flexion(out)[0], 90.0, atol=1e-9)
+
+
+def test_swung_legs_reach_the_drawn_mean_flexion_and_keep_their_bones_and_knees():
+    rng = np.random.default_rng(8)
+    p = random_poses(rng, 300)
+    before, right = hip_flexion(p)
+    out = CoverageModel(legs=1.0, legs_deg=(-10.0, 60.0)).apply(rng, p, p)
+    after, right_after = hip_flexion(out)
+    mean = hip_flexion(out, mean=True)[0]
+    assert mean.min() >= -10.0 - 1e-9 and mean.max() <= 60.0 + 1e-9
+    # One turn for both legs about the trunk's left-right axis, which stays: the thighs'
+    # difference in flexion stays (modulo a turn), and so do the bones and the knees' bend.
+    np.testing.assert_allclose(right_after, right, atol=1e-12)
+    gap = (after[:, 0] - after[:, 1]) - (before[:, 0] - before[:, 1])
+    np.testing.assert_allclose((gap + 180.0) % 360.0 - 180.0, 0.0, atol=1e-6)
+    np.testing.assert_allclose(bone_lengths(out), bone_lengths(p), atol=1e-9)
+    for ball, hinge, end in LIMBS[:2]:
+        np.testing.assert_allclose(flexion(out, ball, hinge, end), flexion(p, ball, hinge, end), atol=1e-6)
+
+
+def test_a_legs_range_past_the_hip_is_refused():
+    with pytest.raises(ValueError, match="hip's range"):
+        CoverageModel(legs=0.2, legs_deg=(0.0, 150.0))
 
 
 def test_zero_shares_change_nothing_and_the_input_is_not_modified():

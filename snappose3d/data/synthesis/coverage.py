@@ -10,6 +10,10 @@ walking. :class:`CoverageModel` changes a share of the stream's root-relative wo
   legs with a reaching torso);
 - ``tilt``: the whole body turned off vertical about a random horizontal axis through the
   pelvis (leaning, lying, hands on the floor);
+- ``legs``: both legs swung together at the hips, about the trunk's left-right axis, so that
+  the flexion of the thighs' mean direction (0 along the trunk, down; positive forward) becomes a value drawn
+  from ``legs_deg``, within the hip's range (a long sit, a pike, a deep squat with the knees
+  bent: a standing frame's legs at 90 degrees, where ``limbs`` turns them by 30 at most);
 - ``limbs``: each limb turned at its ball joint (hip, shoulder) by up to ``limb_deg`` about
   a random axis, and its knee or elbow bent or straightened by up to ``hinge_deg`` in the
   plane it bends in, kept within ``FLEXION_DEG`` (never past straight, never folded flat);
@@ -32,6 +36,8 @@ UPPER = tuple(range(7, NUM_JOINTS))  # spine and above: the joints recombination
 # Each limb as (ball joint, hinge joint, end joint).
 LIMBS: tuple[tuple[int, int, int], ...] = ((1, 2, 3), (4, 5, 6), (11, 12, 13), (14, 15, 16))
 FLEXION_DEG = (0.0, 150.0)  # the knee's and elbow's range, 0 = straight
+HIP_FLEXION_DEG = (-20.0, 120.0)  # the hip's flexion range (extension negative): legs_deg's bounds
+THORAX = 8
 STRAIGHT_DEG = 10.0
 RARITY_SAMPLE = 20000  # reference frames a frame's neighbours are counted among
 RARITY_RADIUS_M = 0.1  # RMS joint distance within which a reference frame is a neighbour
@@ -45,28 +51,41 @@ class CoverageModel:
     recombine: float = 0.0
     tilt: float = 0.0
     tilt_deg: tuple[float, float] = (15.0, 90.0)  # uniform
+    legs: float = 0.0
+    legs_deg: tuple[float, float] = (-10.0, 110.0)  # uniform: the thighs' mean direction's flexion after the swing
     limbs: float = 0.0
     limb_deg: float = 30.0
     hinge_deg: float = 35.0
     rare: float = 0.0  # drawing weight of a pool frame: (1 + its neighbours) ** -rare (rarity_weights)
 
     def __post_init__(self) -> None:
-        for name in ("recombine", "tilt", "limbs"):
+        for name in ("recombine", "tilt", "legs", "limbs"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"synthesis.coverage.{name} is a share in [0, 1], got {getattr(self, name)}")
         if not 0.0 <= self.tilt_deg[0] <= self.tilt_deg[1] <= 180.0:
             raise ValueError(f"synthesis.coverage.tilt_deg must be 0 <= low <= high <= 180, got {self.tilt_deg}")
+        if not HIP_FLEXION_DEG[0] <= self.legs_deg[0] <= self.legs_deg[1] <= HIP_FLEXION_DEG[1]:
+            raise ValueError(f"synthesis.coverage.legs_deg must lie within the hip's range {HIP_FLEXION_DEG} "
+                             f"(low <= high), got {self.legs_deg}")
         if self.limb_deg < 0 or self.hinge_deg < 0 or self.rare < 0:
             raise ValueError("synthesis.coverage.limb_deg, hinge_deg and rare must be >= 0")
 
+    @property
+    def changes_poses(self) -> bool:
+        """Whether :meth:`apply` changes any pose (rarity weights aside)."""
+        return self.recombine > 0 or self.legs > 0 or self.limbs > 0 or self.tilt > 0
+
     def apply(self, rng: np.random.Generator, world: np.ndarray, partners: np.ndarray) -> np.ndarray:
         """(n, 17, 3) poses and (n, 17, 3) partner poses (the upper bodies recombination takes)
-        -> (n, 17, 3) changed poses, in the order recombine, limbs, tilt."""
+        -> (n, 17, 3) changed poses, in the order recombine, legs, limbs, tilt."""
         out = np.array(world, dtype=np.float64)  # a copy: the rows below are changed in place
         n = len(out)
         if self.recombine > 0:
             rows = rng.random(n) < self.recombine
             out[rows] = recombine(out[rows], partners[rows])
+        if self.legs > 0:
+            rows = rng.random(n) < self.legs
+            out[rows] = swing_legs(out[rows], rng.uniform(*self.legs_deg, int(rows.sum())))
         if self.limbs > 0:
             rows = rng.random(n) < self.limbs
             out[rows] = turn_limbs(rng, out[rows], self.limb_deg, self.hinge_deg)
@@ -97,6 +116,40 @@ def recombine(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     for j in UPPER:  # parents come before children: rebuild the upper body's bones on the kept pelvis
         p = PARENTS[j]
         out[:, j] = out[:, p] + turned[:, j] - turned[:, p]
+    return out
+
+
+def hip_flexion(pose: np.ndarray, mean: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 17, 3) poses -> each thigh's flexion (n, 2) degrees (right, left: 0 along the trunk
+    pointing down, positive forward, in the trunk's sagittal plane) or, with ``mean``, the
+    flexion of the two thighs' mean direction (n,); and the trunk's unit left-to-right axis
+    (n, 3) about which it is measured."""
+    up = pose[:, THORAX] - pose[:, 0]
+    up /= np.linalg.norm(up, axis=-1, keepdims=True)
+    right = pose[:, RIGHT[0]] - pose[:, LEFT[0]]
+    right -= (right * up).sum(-1, keepdims=True) * up
+    right /= np.linalg.norm(right, axis=-1, keepdims=True)
+    forward = np.cross(up, right)
+    thighs = pose[:, [RIGHT[1], LEFT[1]]] - pose[:, [RIGHT[0], LEFT[0]]]  # (n, 2, 3)
+    thighs /= np.linalg.norm(thighs, axis=-1, keepdims=True)
+    if mean:  # one direction: no wrap-around between two angles near +-180
+        thighs = thighs.sum(1, keepdims=True)
+    flexion = np.degrees(np.arctan2((thighs * forward[:, None]).sum(-1), -(thighs * up[:, None]).sum(-1)))
+    return (flexion[:, 0] if mean else flexion), right
+
+
+def swing_legs(pose: np.ndarray, target_deg: np.ndarray) -> np.ndarray:
+    """(n, 17, 3) poses, (n,) degrees -> (n, 17, 3): both legs turned at their hips about the
+    trunk's left-right axis by one angle, so that the flexion of the thighs' mean direction
+    (:func:`hip_flexion`) becomes ``target_deg``; the knees keep their bend, the hips and the
+    upper body stay."""
+    out = np.asarray(pose, np.float64).copy()
+    flexion, right = hip_flexion(out, mean=True)
+    # Turning about +right moves a thigh that points down towards the front (flexion).
+    turn = axis_angle(right, np.radians(target_deg - flexion))
+    for hip, knee, ankle in (RIGHT[:3], LEFT[:3]):
+        for j in (knee, ankle):
+            out[:, j] = out[:, hip] + np.einsum("nij,nj->ni", turn, out[:, j] - out[:, hip])
     return out
 
 

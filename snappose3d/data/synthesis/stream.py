@@ -121,7 +121,7 @@ class PoseStream:
         share of them changed by the coverage model."""
         world = self.frames(rng, n)
         coverage = self.config.coverage
-        if coverage.recombine > 0 or coverage.limbs > 0 or coverage.tilt > 0:
+        if coverage.changes_poses:
             world = coverage.apply(rng, world, self.frames(rng, n) if coverage.recombine > 0 else world)
         return world
 
