@@ -45,8 +45,6 @@ def read_log(path: Path, samples_per_epoch: int) -> tuple[list[dict], float]:
 # The held-out sets, in generalization_table.py's keys and order.
 SET_NAMES = {"a": "(a) Bandai held-out", "b": "(b) real frames", "m": "(b') real, MediaPipe 2D",
              "c": "(c) Pose2Sim", "l": "(c) Pose2Sim, limb joints", "d": "(d) H36M S9/S11"}
-
-
 SPEED_TICKS = (10, 20, 50, 100, 200, 500)  # poses/s on the log axis
 
 
@@ -90,13 +88,13 @@ def main() -> None:
         runs[name] = {"dim": config.model.dim, "epochs": config.train.epochs, "rows": rows,
                       "samples_per_epoch": config.train.samples_per_epoch, "train_speed": train_speed, "log": log,
                       "speed": speed_row(speed, name, config.model.dim)}
-    points: dict[tuple[str, int], dict] = {}  # one checkpoint's sets may come from several tables
+    by_checkpoint: dict[tuple[str, int], dict] = {}  # one checkpoint's sets may come from several tables
     for spec in args.sets:
         pt = read_sets(spec, runs)
-        have = points.setdefault((pt["run"], pt["epoch"]), {**pt, "scores": {}, "tables": []})
+        have = by_checkpoint.setdefault((pt["run"], pt["epoch"]), {**pt, "scores": {}, "tables": []})
         have["scores"].update(pt["scores"])
         have["tables"].append(pt["table"])
-    points = list(points.values())
+    points = list(by_checkpoint.values())
     epochs = sorted({r["epoch"] for run in runs.values() for r in run["rows"]})
     lines = ["# Scaling: width and budget against training samples and speed", "",
              f"`{provenance.record()['command']}`", "",
