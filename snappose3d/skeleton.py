@@ -19,6 +19,7 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 NUM_JOINTS = len(JOINT_NAMES)
 ROOT = 0
+THORAX = JOINT_NAMES.index("thorax")  # the trunk's top: pelvis -> thorax is the body's up axis
 PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 9, 8, 11, 12, 8, 14, 15)
 BONES: tuple[tuple[int, int], ...] = tuple((p, j) for j, p in enumerate(PARENTS) if p >= 0)
 LEFT: tuple[int, ...] = (4, 5, 6, 11, 12, 13)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import rotation_between
-from ..skeleton import BONES, LEFT, NUM_JOINTS, PARENTS, RIGHT
+from ..skeleton import BONES, LEFT, NUM_JOINTS, PARENTS, RIGHT, ROOT, THORAX
 
 # The ten symmetric segments, each a list of (parent, child) bones of ``skeleton.BONES``.
 SEGMENTS: dict[str, tuple[tuple[int, int], ...]] = {
@@ -149,7 +149,7 @@ def torso_frames(pose: np.ndarray) -> np.ndarray:
     every dataset, so that directions in it compare across joint definitions."""
     right = pose[..., RIGHT[0], :] - pose[..., LEFT[0], :]
     right = right / np.linalg.norm(right, axis=-1, keepdims=True)
-    up = pose[..., 8, :] - pose[..., 0, :]
+    up = pose[..., THORAX, :] - pose[..., ROOT, :]
     up = up - (up * right).sum(-1, keepdims=True) * right
     up = up / np.linalg.norm(up, axis=-1, keepdims=True)
     return np.stack([right, np.cross(up, right), up], axis=-1)

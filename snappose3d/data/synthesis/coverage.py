@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...skeleton import LEFT, NUM_JOINTS, PARENTS, RIGHT
+from ...skeleton import LEFT, NUM_JOINTS, PARENTS, RIGHT, ROOT, THORAX
 from ..readers.bvh import axis_rotation
 
 UPPER = tuple(range(7, NUM_JOINTS))  # spine and above: the joints recombination takes from the partner
@@ -37,7 +37,6 @@ UPPER = tuple(range(7, NUM_JOINTS))  # spine and above: the joints recombination
 LIMBS: tuple[tuple[int, int, int], ...] = ((1, 2, 3), (4, 5, 6), (11, 12, 13), (14, 15, 16))
 FLEXION_DEG = (0.0, 150.0)  # the knee's and elbow's range, 0 = straight
 HIP_FLEXION_DEG = (-20.0, 120.0)  # the hip's flexion range (extension negative): legs_deg's bounds
-THORAX = 8
 STRAIGHT_DEG = 10.0
 RARITY_SAMPLE = 20000  # reference frames a frame's neighbours are counted among
 RARITY_RADIUS_M = 0.1  # RMS joint distance within which a reference frame is a neighbour
@@ -124,7 +123,7 @@ def hip_flexion(pose: np.ndarray, mean: bool = False) -> tuple[np.ndarray, np.nd
     pointing down, positive forward, in the trunk's sagittal plane) or, with ``mean``, the
     flexion of the two thighs' mean direction (n,); and the trunk's unit left-to-right axis
     (n, 3) about which it is measured."""
-    up = pose[:, THORAX] - pose[:, 0]
+    up = pose[:, THORAX] - pose[:, ROOT]
     up /= np.linalg.norm(up, axis=-1, keepdims=True)
     right = pose[:, RIGHT[0]] - pose[:, LEFT[0]]
     right -= (right * up).sum(-1, keepdims=True) * up

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...skeleton import FLIP_PERM, LEFT, NUM_JOINTS, RIGHT
+from ...skeleton import FLIP_PERM, LEFT, NUM_JOINTS, RIGHT, ROOT, THORAX
 
 # Fitted by scripts/measure_detector_noise.py (docs/results/detector_noise/measured.json).
 # (down, out) mean offsets per joint, fraction of s, H36M order: MediaPipe against the true
@@ -89,7 +89,7 @@ class DetectorNoise:
 def body_frame(k2d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(n, 17, 2) px -> person size s (n,), unit *down* (n, 2) and unit body-right (n, 2) axes."""
     size = (k2d.max(1) - k2d.min(1)).max(-1)
-    down = k2d[:, 0] - k2d[:, 8]  # thorax -> pelvis
+    down = k2d[:, ROOT] - k2d[:, THORAX]  # thorax -> pelvis
     down = down / np.maximum(np.linalg.norm(down, axis=-1, keepdims=True), 1e-9)
     perp = np.stack([-down[:, 1], down[:, 0]], -1)
     hips = k2d[:, RIGHT[0]] - k2d[:, LEFT[0]]  # l_hip -> r_hip, the body's right
