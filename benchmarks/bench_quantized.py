@@ -1,0 +1,93 @@
+"""What 8-bit weights would buy: the shipped ONNX step against its dynamically quantised copy,
+speed and error measured in one run.
+
+    python benchmarks/bench_quantized.py --data ../shared/data/h36m [--threads 2] [--repeats 3]
+
+The copy is ONNX Runtime's dynamic quantisation of every MatMul (``quantize_dynamic``,
+unsigned 8-bit weights: signed ones saturate on AVX2 CPUs without VNNI), written to a
+temporary folder. Speed: ``SnapPose3D.lift`` of 256 poses of a 1088 x 1920 image at H = 20,
+K = 2 with the test flip (the defaults), each model timed ``--repeats`` times, alternating,
+its best kept. Error: the training's 1,000 validation frames of Human3.6M S8
+(``trainer.split_validation``, true 2D), the median of H = 20 at K = 2 of each model against
+the truth (MPJPE, P-MPJPE mm) and against each other. Prints both and their ratios.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from snappose3d import SnapPose3D
+from snappose3d.aggregation import median
+from snappose3d.inference.api import DEFAULT_ONNX, DEFAULT_WEIGHTS
+from snappose3d.inference.onnx import OnnxLifter
+from snappose3d.metrics import mpjpe, p_mpjpe
+
+SIZE = (1088, 1920)
+BATCH, H, K, VAL_FRAMES = 256, 20, 2, 1000
+
+
+def quantise(src: Path, out: Path) -> Path:
+    import logging
+
+    import onnx
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    logging.getLogger().setLevel(logging.ERROR)  # its advice to pre-process: measured without, as it ships
+    quantize_dynamic(str(src), str(out), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul"])
+    model = onnx.load(str(out))  # keep the config metadata the lifter reads
+    have = {p.key for p in model.metadata_props}
+    for p in onnx.load(str(src)).metadata_props:
+        if p.key not in have:
+            model.metadata_props.add(key=p.key, value=p.value)
+    onnx.save(model, str(out))
+    return out
+
+
+def validation(data: str) -> tuple[np.ndarray, np.ndarray]:
+    from snappose3d.models.checkpoint import load_lifter
+    from snappose3d.training.trainer import lifter_arrays, split_validation, training_rows
+
+    config = load_lifter(DEFAULT_WEIGHTS).config
+    rows, _ = training_rows(config, data)
+    _, val = split_validation(rows, VAL_FRAMES, 0)
+    pose_2d, pose_3d = lifter_arrays(rows[val], config.model.input_norm)
+    return pose_2d, (pose_3d - pose_3d[:, :1]) * 1000
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", required=True, help="the Human3.6M mocap folder (for the error)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=3)
+    opts = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {"fp32": DEFAULT_ONNX, "uint8 weights": quantise(DEFAULT_ONNX, Path(tmp) / "int8.onnx")}
+        models = {k: SnapPose3D.load(p, threads=opts.threads) for k, p in paths.items()}
+        rng = np.random.default_rng(0)
+        k2d = np.stack([rng.uniform(300, 700, (BATCH, 17)), rng.uniform(700, 1200, (BATCH, 17))], -1)
+        best = dict.fromkeys(models, np.inf)
+        for m in models.values():  # warm-up
+            m.lift(k2d[:8], SIZE)
+        for _ in range(opts.repeats):
+            for name, m in models.items():
+                t0 = time.perf_counter()
+                m.lift(k2d, SIZE)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        pose_2d, gt = validation(opts.data)
+        medians = {name: median(OnnxLifter(p, opts.threads).sample_numpy(pose_2d, H, K, batch_size=BATCH) * 1000)
+                   for name, p in paths.items()}
+    print(f"lift, H = {H}, K = {K}, test flip, {opts.threads} ONNX Runtime threads, best of {opts.repeats}; "
+          f"error on {len(gt)} S8 validation frames (median, mm)")
+    print(f"  {'':15s} {'poses/s':>8s} {'MPJPE':>7s} {'P-MPJPE':>8s} {'MPJPE to fp32':>14s}")
+    for name in models:
+        print(f"  {name:15s} {BATCH / best[name]:8.1f} {mpjpe(medians[name], gt).mean():7.2f} "
+              f"{p_mpjpe(medians[name], gt).mean():8.2f} {mpjpe(medians[name], medians['fp32']).mean():14.2f}")
+    print(f"  speed ratio {best['fp32'] / best['uint8 weights']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
