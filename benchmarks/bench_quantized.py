@@ -1,15 +1,15 @@
-"""What 8-bit weights would buy: the shipped ONNX step against its dynamically quantised copy,
+"""What 8-bit weights would buy: the shipped ONNX step against its dynamically quantised copies,
 speed and error measured in one run.
 
     python benchmarks/bench_quantized.py --data ../shared/data/h36m [--threads 2] [--repeats 3]
 
-The copy is ONNX Runtime's dynamic quantisation of every MatMul (``quantize_dynamic``,
-unsigned 8-bit weights: signed ones saturate on AVX2 CPUs without VNNI), written to a
-temporary folder. Speed: ``SnapPose3D.lift`` of 256 poses of a 1088 x 1920 image at H = 20,
-K = 2 with the test flip (the defaults), each model timed ``--repeats`` times, alternating,
-its best kept. Error: the training's 1,000 validation frames of Human3.6M S8
-(``trainer.split_validation``, true 2D), the median of H = 20 at K = 2 of each model against
-the truth (MPJPE, P-MPJPE mm) and against each other. Prints both and their ratios.
+The copies are ONNX Runtime's dynamic quantisation of every MatMul (``quantize_dynamic``),
+with unsigned and with signed 8-bit weights, written to a temporary folder. Speed:
+``SnapPose3D.lift`` of 256 poses of a 1088 x 1920 image at H = 20, K = 2 with the test flip
+(the defaults), each model timed ``--repeats`` times, alternating, its best kept. Error: the
+training's 1,000 validation frames of Human3.6M S8 (``trainer.split_validation``, true 2D),
+the median of H = 20 at K = 2 of each model against the truth (MPJPE, P-MPJPE mm) and against
+fp32's. Prints both and the speed ratios.
 """
 from __future__ import annotations
 
@@ -30,14 +30,14 @@ SIZE = (1088, 1920)
 BATCH, H, K, VAL_FRAMES = 256, 20, 2, 1000
 
 
-def quantise(src: Path, out: Path) -> Path:
+def quantise(src: Path, out: Path, weights) -> Path:
     import logging
 
     import onnx
     from onnxruntime.quantization import QuantType, quantize_dynamic
 
     logging.getLogger().setLevel(logging.ERROR)  # its advice to pre-process: measured without, as it ships
-    quantize_dynamic(str(src), str(out), weight_type=QuantType.QUInt8, op_types_to_quantize=["MatMul"])
+    quantize_dynamic(str(src), str(out), weight_type=getattr(QuantType, weights), op_types_to_quantize=["MatMul"])
     model = onnx.load(str(out))  # keep the config metadata the lifter reads
     have = {p.key for p in model.metadata_props}
     for p in onnx.load(str(src)).metadata_props:
@@ -65,7 +65,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     opts = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {"fp32": DEFAULT_ONNX, "uint8 weights": quantise(DEFAULT_ONNX, Path(tmp) / "int8.onnx")}
+        paths = {"fp32": DEFAULT_ONNX, "uint8 weights": quantise(DEFAULT_ONNX, Path(tmp) / "uint8.onnx", "QUInt8"),
+                 "int8 weights": quantise(DEFAULT_ONNX, Path(tmp) / "int8.onnx", "QInt8")}
         models = {k: SnapPose3D.load(p, threads=opts.threads) for k, p in paths.items()}
         rng = np.random.default_rng(0)
         k2d = np.stack([rng.uniform(300, 700, (BATCH, 17)), rng.uniform(700, 1200, (BATCH, 17))], -1)
@@ -86,7 +87,7 @@ def main() -> None:
     for name in models:
         print(f"  {name:15s} {BATCH / best[name]:8.1f} {mpjpe(medians[name], gt).mean():7.2f} "
               f"{p_mpjpe(medians[name], gt).mean():8.2f} {mpjpe(medians[name], medians['fp32']).mean():14.2f}")
-    print(f"  speed ratio {best['fp32'] / best['uint8 weights']:.2f}")
+    print("  speed against fp32: " + ", ".join(f"{name} x{best['fp32'] / best[name]:.2f}" for name in models if name != "fp32"))
 
 
 if __name__ == "__main__":
