@@ -21,7 +21,6 @@ import numpy as np
 import torch
 
 from snappose3d.data.readers.h36m import TEST_SUBJECTS, H36MMocap
-from snappose3d.data.readers.pose2sim import scored_on
 from snappose3d.evaluation.runner import evaluate, load_rows
 from snappose3d.evaluation.sweeps import lift_rows
 from snappose3d.aggregation import median
@@ -31,10 +30,8 @@ from snappose3d.models.checkpoint import load_lifter
 
 SETS = {"a": ("npz", "runs/sets/bandai_heldout.npz", 1), "b": ("npz", "runs/sets/real_frames.npz", 1),
         "m": ("npz", "runs/sets/real_frames_mediapipe.npz", 1),
-        "c": ("pose2sim", "runs/pose2sim/reference.npz", 1), "l": ("pose2sim", "runs/pose2sim/reference.npz", 1),
+        "c": ("pose2sim", "runs/pose2sim/reference.npz", 1), "l": ("pose2sim_limbs", "runs/pose2sim/reference.npz", 1),
         "d": ("h36m", "../shared/data/h36m", 100)}
-LIMB_TARGET = ("MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), the 10 limb "
-               "joints (knees, ankles, shoulders, elbows, wrists): its hips are MediaPipe's")
 NOISE_PX = (0.0, 5.0, 10.0, 20.0, 40.0)
 
 
@@ -99,8 +96,6 @@ def main() -> None:
         dataset, path, stride = SETS[key]
         stride = opts.h36m_stride if key == "d" else stride
         rows, report, _ = load_rows(dataset, path, stride)
-        if key == "l":
-            rows, report = scored_on(rows), {**report, "target": LIMB_TARGET}
         table["sets"][key] = {"dataset": dataset, "data": path, "stride": stride, "report": report}
         for name, (lifter, twin) in pairs.items():
             res = evaluate(lifter, rows, dataset, hypotheses=opts.hypotheses, steps=opts.steps, seed=0, twin=twin,

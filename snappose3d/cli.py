@@ -147,13 +147,14 @@ def train(config_name: str, data: Path, data_format: str, keypoints: Path | None
               help="Diffusion checkpoint (default: the shipped model).")
 @click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Deterministic twin checkpoint, scored as a row (default: the shipped twin, with the shipped model).")
-@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images", "pose2sim"]), default="h36m",
-              show_default=True)
+@click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images", "pose2sim", "pose2sim_limbs"]),
+              default="h36m", show_default=True)
 @click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
               help="h36m/h36ma: the Human3.6M folder (h36m with --data-format videopose3d: data_3d_h36m.npz); "
                    "3dhp: the folder with TS1..TS6 or a data_*_3dhp.npz; npz: the file; "
                    "images: an image dataset in the H36M-Toolbox layout; pose2sim: the reference npz of "
-                   "scripts/pose2sim_reference.py.")
+                   "scripts/pose2sim_reference.py (pose2sim_limbs: the same scored on the limb joints alone, "
+                   "its hips being MediaPipe's).")
 @_data_format_options
 @click.option("--split", default="test", show_default=True, help="images: the annot/h36m_<split>.pkl to score.")
 @click.option("--layout", type=click.Choice(["h36m", "3dhp"]), default="h36m", show_default=True,

@@ -149,3 +149,16 @@ def test_scored_on_limbs_leaves_the_hips_out():
     assert (p_mpjpe(guess, truth) > 0.02).all()  # four of 14 joints 10 cm off: well above 0 there
     np.testing.assert_array_equal(rows.pose_3d, truth)  # the input untouched
     np.testing.assert_array_equal(rows.extra["baseline_3d"], guess)
+
+
+def test_the_limbs_dataset_is_the_reference_scored_on_the_limb_joints(reference_file):
+    from snappose3d.data.readers.pose2sim import LIMB_JOINTS
+    from snappose3d.evaluation.runner import load_rows
+
+    shared, _, _ = load_rows("pose2sim", reference_file)
+    limbs, report, _ = load_rows("pose2sim_limbs", reference_file)
+    np.testing.assert_array_equal(limbs.keypoints_2d, shared.keypoints_2d)  # the same rows, lifted alike
+    scored = np.isfinite(limbs.pose_3d).all(-1)
+    assert scored[:, list(LIMB_JOINTS)].any(0).all() and not scored[:, [0, 1, 4, 9]].any()
+    np.testing.assert_array_equal(limbs.pose_3d[:, list(LIMB_JOINTS)], shared.pose_3d[:, list(LIMB_JOINTS)])
+    assert "limb joints" in report["target"]

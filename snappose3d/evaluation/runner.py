@@ -29,15 +29,16 @@ from ..skeleton import impute_from_ancestors
 from .core import confidence_curve, sample_all, score
 from .sweeps import sweep_hidden, sweep_hypotheses, sweep_steps
 
-DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images", "pose2sim")
+DATASETS = ("h36m", "h36ma", "3dhp", "npz", "images", "pose2sim", "pose2sim_limbs")
 METRICS = {"h36m": ("mpjpe", "p_mpjpe"), "h36ma": ("mpjpe", "p_mpjpe"), "images": ("mpjpe", "p_mpjpe"),
            "3dhp": ("pck", "auc", "mpjpe", "p_mpjpe"), "npz": ("mpjpe", "p_mpjpe", "pck", "auc"),
-           "pose2sim": ("p_mpjpe", "mpjpe")}
+           "pose2sim": ("p_mpjpe", "mpjpe"), "pose2sim_limbs": ("p_mpjpe", "mpjpe")}
 # The overall mean each dataset's literature reports (metrics.per_group): Human3.6M tables
 # average the 15 actions; H36MA (Wehrbein et al., Holmquist and Wandt) and MPI-INF-3DHP
 # average over frames, as does a dataset of one's own. Both means are always written.
 HEADLINE_MEAN = {"h36m": MEAN_OVER_GROUPS, "images": MEAN_OVER_GROUPS, "h36ma": MEAN_OVER_FRAMES,
-                 "3dhp": MEAN_OVER_FRAMES, "npz": MEAN_OVER_FRAMES, "pose2sim": MEAN_OVER_FRAMES}
+                 "3dhp": MEAN_OVER_FRAMES, "npz": MEAN_OVER_FRAMES, "pose2sim": MEAN_OVER_FRAMES,
+                 "pose2sim_limbs": MEAN_OVER_FRAMES}
 TITLES = {"mpjpe": "MPJPE (mm), Protocol 1", "p_mpjpe": "P-MPJPE (mm), Protocol 2",
           "pck": "PCK at 150 mm (%)", "auc": "AUC 0-150 mm (%)"}
 ROW_NAMES = {"average": "A", "median": "M", "random": "R", "best_pose": "B", "best_joint": "B-joint",
@@ -98,12 +99,16 @@ def load_rows(dataset: str, data: str | Path, stride: int = 1, cache_dir=None, s
                   "stride": stride, "input_2d": "ground truth 2D (annot2 / data_2d)",
                   "target": "data_3d of the npz" if data.suffix == ".npz" else "univ_annot3"}
         rows = rows[valid][::stride]
-    elif dataset == "pose2sim":
-        from ..data.readers.pose2sim import reference_rows
+    elif dataset in ("pose2sim", "pose2sim_limbs"):
+        from ..data.readers.pose2sim import reference_rows, scored_on
         rows = reference_rows(data)[::stride]
+        target = "14 joints both skeletons define alike (spine, thorax and head left out)"
+        if dataset == "pose2sim_limbs":  # the reference's hips are MediaPipe's: scored without them
+            rows = scored_on(rows)
+            target = "the 10 limb joints (knees, ankles, shoulders, elbows, wrists): its hips are MediaPipe's"
         report = {"stride": stride, "input_2d": "MediaPipe Pose (full) in each of the 4 views",
                   "target": "MediaPipe's own landmarks triangulated from the 4 calibrated views (pseudo ground truth), "
-                            "14 joints both skeletons define alike (spine, thorax and head left out)"}
+                            + target}
     elif dataset == "npz":
         from ..data.readers.generic import load_generic_npz
         rows = load_generic_npz(data)[::stride]
