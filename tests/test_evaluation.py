@@ -270,3 +270,12 @@ def test_evaluate_with_the_test_flip_scores_the_flipped_hypotheses():
     assert plain["test_flip"] is False and plain["scores"]["mpjpe"]["median"] != res["scores"]["mpjpe"]["median"]
     with pytest.raises(ValueError, match="test-flip"):
         evaluate(lifter, rows, "npz", hypotheses=4, steps=1, sweeps=True, test_flip=True)
+
+
+def test_evaluate_offers_every_dataset_the_runner_loads():
+    # The command line lists its datasets without importing the runner (torch); the two lists agree.
+    from snappose3d.evaluation.runner import DATASETS, HEADLINE_MEAN, METRICS
+
+    choices = next(p for p in main.commands["evaluate"].params if p.name == "dataset").type.choices
+    assert list(choices) == list(DATASETS)
+    assert set(METRICS) == set(HEADLINE_MEAN) == set(DATASETS)
