@@ -7,7 +7,7 @@ The copies are ONNX Runtime's dynamic quantisation of every MatMul (``quantize_d
 with unsigned and with signed 8-bit weights, written to a temporary folder. Speed:
 ``SnapPose3D.lift`` of 256 poses of a 1088 x 1920 image at H = 20, K = 2 with the test flip
 (the defaults), each model timed ``--repeats`` times, alternating, its best kept. Error: the
-training's 1,000 validation frames of Human3.6M S8 (``trainer.split_validation``, true 2D),
+training's 1,000 validation frames of Human3.6M S8 (``trainer.validation_arrays``, true 2D),
 the median of H = 20 at K = 2 of each model against the truth (MPJPE, P-MPJPE mm) and against
 fp32's. Prints both and the speed ratios.
 """
@@ -27,16 +27,17 @@ from snappose3d.inference.onnx import OnnxLifter
 from snappose3d.metrics import mpjpe, p_mpjpe
 
 SIZE = (1088, 1920)
-BATCH, H, K, VAL_FRAMES = 256, 20, 2, 1000
+BATCH, H, K = 256, 20, 2
 
 
-def quantise(src: Path, out: Path, weights) -> Path:
+def quantise(src: Path, out: Path, weights: str) -> Path:
+    """``src`` with every MatMul's weights in 8 bits (``weights``: QuantType's QUInt8 or QInt8), at ``out``."""
     import logging
 
     import onnx
     from onnxruntime.quantization import QuantType, quantize_dynamic
 
-    logging.getLogger().setLevel(logging.ERROR)  # its advice to pre-process: measured without, as it ships
+    logging.getLogger().setLevel(logging.ERROR)  # quiet its advice to pre-process the model first
     quantize_dynamic(str(src), str(out), weight_type=getattr(QuantType, weights), op_types_to_quantize=["MatMul"])
     model = onnx.load(str(out))  # keep the config metadata the lifter reads
     have = {p.key for p in model.metadata_props}
@@ -48,13 +49,11 @@ def quantise(src: Path, out: Path, weights) -> Path:
 
 
 def validation(data: str) -> tuple[np.ndarray, np.ndarray]:
+    """The shipped model's validation frames: normalised 2D and root-relative 3D (mm)."""
     from snappose3d.models.checkpoint import load_lifter
-    from snappose3d.training.trainer import lifter_arrays, split_validation, training_rows
+    from snappose3d.training.trainer import validation_arrays
 
-    config = load_lifter(DEFAULT_WEIGHTS).config
-    rows, _ = training_rows(config, data)
-    _, val = split_validation(rows, VAL_FRAMES, 0)
-    pose_2d, pose_3d = lifter_arrays(rows[val], config.model.input_norm)
+    pose_2d, pose_3d = validation_arrays(load_lifter(DEFAULT_WEIGHTS).config, data)
     return pose_2d, (pose_3d - pose_3d[:, :1]) * 1000
 
 

@@ -4,7 +4,7 @@
         --model snappose3d/weights/snappose3d_general.safetensors \
         --twin snappose3d/weights/snappose3d_general_twin.safetensors [--scales 1,0.8,0.6,0.4,0.2,0]
 
-On the training's own validation frames (``trainer.split_validation``: 1,000 frames of the
+On the training's own validation frames (``trainer.validation_arrays``: 1,000 frames of the
 held-out Human3.6M S8 sequences, true 2D, the lifter's frame), H = 20 hypotheses at K = 2
 from one seed's noise times each scale (0: every hypothesis from the zero pose). Prints the
 MPJPE and P-MPJPE (mm) of the median and the mean of the hypotheses at each scale, and the
@@ -20,9 +20,9 @@ import torch
 from snappose3d.aggregation import median
 from snappose3d.metrics import mpjpe, p_mpjpe
 from snappose3d.models.checkpoint import load_lifter
-from snappose3d.training.trainer import lifter_arrays, split_validation, training_rows
+from snappose3d.training.trainer import validation_arrays
 
-HYPOTHESES, STEPS, VAL_FRAMES, BATCH = 20, 2, 1000, 100
+HYPOTHESES, STEPS, BATCH = 20, 2, 100
 
 
 def main() -> None:
@@ -34,9 +34,7 @@ def main() -> None:
     opts = ap.parse_args()
     torch.set_num_threads(1)
     lifter, twin = load_lifter(opts.model).eval(), load_lifter(opts.twin).eval()
-    rows, _ = training_rows(lifter.config, opts.data)
-    _, val = split_validation(rows, VAL_FRAMES, 0)
-    pose_2d, pose_3d = lifter_arrays(rows[val], lifter.config.model.input_norm)
+    pose_2d, pose_3d = validation_arrays(lifter.config, opts.data)
     gt = (pose_3d - pose_3d[:, :1]) * 1000
     noise = np.random.default_rng(0).standard_normal((len(pose_2d), HYPOTHESES, 17, 3), dtype=np.float32)
     pose = twin.sample(torch.from_numpy(pose_2d), 1, 1).numpy()[:, 0] * 1000

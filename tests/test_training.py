@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
@@ -257,7 +258,7 @@ def test_h36m_toolbox_files_validate_on_s8_second_subactions_of_the_train_split(
     # S8 subaction-2 records, as it does for the mocap, and never reads the test subjects.
     import pickle
 
-    from snappose3d.training.trainer import split_validation, training_rows
+    from snappose3d.training.trainer import lifter_arrays, split_validation, training_rows, validation_arrays
 
     rows = synthetic_rows(8)
     by_hand = [("S1", 1), ("S1", 2), ("S8", 1), ("S8", 2), ("S8", 2), ("S5", 2), ("S8", 1), ("S8", 2)]
@@ -272,6 +273,10 @@ def test_h36m_toolbox_files_validate_on_s8_second_subactions_of_the_train_split(
     assert frames == [] and got.extra["validation"].tolist() == [False, False, False, True, True, False, False, True]
     train, val = split_validation(got, 10, seed=0)
     assert val.tolist() == [3, 4, 7] and train.tolist() == [0, 1, 2, 5, 6]
+    # validation_arrays gives the arrays of those held-out records, the ones the run validates on.
+    held = lifter_arrays(got[np.array([3, 4, 7])], cfg.model.input_norm)
+    for a, b in zip(validation_arrays(cfg, tmp_path), held):
+        np.testing.assert_array_equal(a, b)
     for r in records:
         r.pop("subject")
     (tmp_path / "annot" / "h36m_train.pkl").write_bytes(pickle.dumps(records))

@@ -165,6 +165,15 @@ def split_validation(rows: Rows, val_frames: int, seed: int) -> tuple[np.ndarray
     return np.flatnonzero(~held), val_idx
 
 
+def validation_arrays(config: Config, data: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The frames a run of ``config`` on the Human3.6M folder ``data`` validates on
+    (:func:`split_validation` of :func:`training_rows`), as :func:`lifter_arrays` gives them:
+    (N, 17, 2) normalised 2D and (N, 17, 3) metres in the lifter's frame."""
+    rows, _ = training_rows(config, data)
+    _, val = split_validation(rows, config.train.val_frames, config.train.seed)
+    return lifter_arrays(rows[val], config.model.input_norm)
+
+
 def flip_batch(pose_2d: np.ndarray, pose_3d: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mirror the rows where ``mask`` holds: image x -> -x with left/right swapped, in 2D and 3D
     (new arrays; the inputs are not modified)."""
