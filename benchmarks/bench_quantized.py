@@ -23,7 +23,6 @@ import numpy as np
 from snappose3d import SnapPose3D
 from snappose3d.aggregation import median
 from snappose3d.inference.api import DEFAULT_ONNX, DEFAULT_WEIGHTS
-from snappose3d.inference.onnx import OnnxLifter
 from snappose3d.metrics import mpjpe, p_mpjpe
 
 SIZE = (1088, 1920)
@@ -54,7 +53,7 @@ def validation(data: str) -> tuple[np.ndarray, np.ndarray]:
     from snappose3d.training.trainer import validation_arrays
 
     pose_2d, pose_3d = validation_arrays(load_lifter(DEFAULT_WEIGHTS).config, data)
-    return pose_2d, (pose_3d - pose_3d[:, :1]) * 1000
+    return pose_2d, pose_3d * 1000
 
 
 def main() -> None:
@@ -78,8 +77,9 @@ def main() -> None:
                 m.lift(k2d, SIZE)
                 best[name] = min(best[name], time.perf_counter() - t0)
         pose_2d, gt = validation(opts.data)
-        medians = {name: median(OnnxLifter(p, opts.threads).sample_numpy(pose_2d, H, K, batch_size=BATCH) * 1000)
-                   for name, p in paths.items()}
+        # The lifters timed above, on the validation frames (the lift's own inputs, no image to normalise).
+        medians = {name: median(m.lifter.sample_numpy(pose_2d, H, K, batch_size=BATCH) * 1000)
+                   for name, m in models.items()}
     print(f"lift, H = {H}, K = {K}, test flip, {opts.threads} ONNX Runtime threads, best of {opts.repeats}; "
           f"error on {len(gt)} S8 validation frames (median, mm)")
     print(f"  {'':15s} {'poses/s':>8s} {'MPJPE':>7s} {'P-MPJPE':>8s} {'MPJPE to fp32':>14s}")

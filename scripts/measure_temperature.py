@@ -35,7 +35,7 @@ def main() -> None:
     torch.set_num_threads(1)
     lifter, twin = load_lifter(opts.model).eval(), load_lifter(opts.twin).eval()
     pose_2d, pose_3d = validation_arrays(lifter.config, opts.data)
-    gt = (pose_3d - pose_3d[:, :1]) * 1000
+    gt = pose_3d * 1000
     noise = np.random.default_rng(0).standard_normal((len(pose_2d), HYPOTHESES, 17, 3), dtype=np.float32)
     pose = twin.sample(torch.from_numpy(pose_2d), 1, 1).numpy()[:, 0] * 1000
     print(f"{len(pose_2d)} validation frames; MPJPE / P-MPJPE mm")

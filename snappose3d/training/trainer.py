@@ -168,7 +168,7 @@ def split_validation(rows: Rows, val_frames: int, seed: int) -> tuple[np.ndarray
 def validation_arrays(config: Config, data: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """The frames a run of ``config`` on ``data`` (as :func:`training_rows` reads it) validates
     on (:func:`split_validation`), as :func:`lifter_arrays` gives them:
-    (N, 17, 2) normalised 2D and (N, 17, 3) metres in the lifter's frame."""
+    (N, 17, 2) normalised 2D and (N, 17, 3) root-relative metres in the lifter's frame."""
     rows, _ = training_rows(config, data)
     _, val = split_validation(rows, config.train.val_frames, config.train.seed)
     return lifter_arrays(rows[val], config.model.input_norm)
