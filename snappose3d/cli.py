@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from .inference import (DEFAULT_BATCH_FRAMES, DEFAULT_EXPORT_MIN_FRAMES, DEFAULT_HYPOTHESES, DEFAULT_MAX_PEOPLE,
-                        DEFAULT_STEPS)
+                        DEFAULT_MODEL, DEFAULT_STEPS, SHIPPED_MODELS)
 from .skeleton import NUM_JOINTS, VISIBLE_THRESHOLD
 
 
@@ -26,6 +26,13 @@ def _sampling_options(command):
     ]):
         command = option(command)
     return command
+
+
+def _model_option(command):
+    """--model: a shipped model by name, for the commands that run one (a --checkpoint overrides it)."""
+    return click.option("--model", type=click.Choice(SHIPPED_MODELS), default=DEFAULT_MODEL, show_default=True,
+                        help="The shipped model (the README says which to choose); --checkpoint runs a file "
+                             "instead.")(command)
 
 
 def _command_line() -> list[str]:
@@ -143,10 +150,12 @@ def train(config_name: str, data: Path, data_format: str, keypoints: Path | None
 
 
 @main.command()
+@_model_option
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Diffusion checkpoint (default: the shipped model).")
+              help="Diffusion checkpoint (default: the shipped --model).")
 @click.option("--twin", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Deterministic twin checkpoint, scored as a row (default: the shipped twin, with the shipped model).")
+              help="Deterministic twin checkpoint, scored as a row (default: the shipped model's twin, with a "
+                   "shipped model).")
 @click.option("--dataset", type=click.Choice(["h36m", "h36ma", "3dhp", "npz", "images", "pose2sim", "pose2sim_limbs"]),
               default="h36m", show_default=True)
 @click.option("--data", type=click.Path(exists=True, path_type=Path), required=True,
@@ -177,7 +186,7 @@ def train(config_name: str, data: Path, data_format: str, keypoints: Path | None
 @click.option("--test-flip/--no-test-flip", default=False, show_default=True,
               help="Half the hypotheses from the mirrored 2D, mirrored back (predict's default; the paper's "
                    "protocol has none).")
-def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, data_format: str,
+def evaluate(model: str, checkpoint: Path | None, twin: Path | None, dataset: str, data: Path, data_format: str,
              keypoints: Path | None, cameras: Path | None, split: str, layout: str, out: Path, hypotheses: int,
              steps: int, stride: int, seed: int, sweeps: bool, sweep_frames: int, hidden_joints: str,
              hidden_baseline: Path | None, cache_dir: Path | None, device: str, test_flip: bool) -> None:
@@ -185,7 +194,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     from . import provenance
     from .evaluation.runner import check_hidden, evaluate as run, load_rows, markdown, write
     from .files import FolderLock
-    from .inference.api import DEFAULT_TWIN_WEIGHTS, DEFAULT_WEIGHTS
+    from .inference.api import shipped_weights
     from .models.checkpoint import load_lifter
     from .models.device import resolve_device
 
@@ -200,9 +209,10 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
     try:
         dev = resolve_device(device)
         with FolderLock(out):  # one run at a time into --out, taken before the minutes of sampling
-            if twin is None and checkpoint is None and DEFAULT_TWIN_WEIGHTS.is_file():
-                twin = DEFAULT_TWIN_WEIGHTS
-            lifter = load_lifter(checkpoint or DEFAULT_WEIGHTS).to(dev)
+            if twin is None and checkpoint is None and shipped_weights(model, twin=True).is_file():
+                twin = shipped_weights(model, twin=True)
+            checkpoint = checkpoint or shipped_weights(model)
+            lifter = load_lifter(checkpoint).to(dev)
             twin_lifter = load_lifter(twin).to(dev) if twin is not None else None
             baseline = load_lifter(hidden_baseline).to(dev) if hidden_baseline is not None else None
             check_hidden(lifter.config, hidden)  # before minutes of reading data
@@ -212,7 +222,7 @@ def evaluate(checkpoint: Path | None, twin: Path | None, dataset: str, data: Pat
                       sweeps=sweeps, sweep_frames=sweep_frames, out=out, hidden=hidden, hidden_baseline=baseline,
                       frames=frames, test_flip=test_flip)
             models = {role: (path, lf.config.to_dict()) for role, path, lf in
-                      (("model", checkpoint or DEFAULT_WEIGHTS, lifter), ("twin", twin, twin_lifter),
+                      (("model", checkpoint, lifter), ("twin", twin, twin_lifter),
                        ("hidden_baseline", hidden_baseline, baseline)) if path is not None}
             files = [data] + [p for p in (keypoints, cameras) if p is not None]
             write(res, report, out, provenance.record(models=models, data=files, argv=_command_line()))
@@ -256,10 +266,11 @@ def render_synthetic(data: Path, out: Path, split: str, subjects: str, stride: i
 @main.command()
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("snappose3d_demo"),
               show_default=True, help="Folder for demo.json and demo.png.")
+@_model_option
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Checkpoint to use (default: the shipped model).")
+              help="Checkpoint to use (default: the shipped --model).")
 @_sampling_options
-def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: int, test_flip: bool) -> None:
+def demo(out: Path, model: str, checkpoint: Path | None, hypotheses: int, steps: int, seed: int, test_flip: bool) -> None:
     """Lift the bundled sample (2D of four Human3.6M test frames) and write a JSON and a PNG."""
     import json
 
@@ -273,10 +284,10 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
     sample = np.load(Path(__file__).resolve().parent / "assets" / "demo_h36m.npz")
     try:
         with FolderLock(out):
-            model = SnapPose3D.load(checkpoint)
+            lifter = SnapPose3D.load(checkpoint or model)
             k2d, sizes, labels = sample["keypoints_2d"], sample["image_size"], [str(s) for s in sample["label"]]
             cams = sample["intrinsics"]  # (4, 4) fx, fy, cx, cy of the real cameras: a crop model uses them
-            results = [model.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses=hypotheses, steps=steps, seed=seed,
+            results = [lifter.lift(k2d[i:i + 1], tuple(sizes[i]), hypotheses=hypotheses, steps=steps, seed=seed,
                                   intrinsics=(cams[i, :2], cams[i, 2:]), test_flip=test_flip)
                        for i in range(len(k2d))]
             pose = np.concatenate([r.pose_3d for r in results])
@@ -303,15 +314,16 @@ def demo(out: Path, checkpoint: Path | None, hypotheses: int, steps: int, seed: 
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for pose_3d.npy, joint_std.npy, confidence.npy, root_camera.npy and lift.json.")
 @click.option("--layout", default="h36m", show_default=True, help="The keypoints' joint order.")
+@_model_option
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Lifter checkpoint (default: the shipped model).")
+              help="Lifter checkpoint (default: the shipped --model).")
 @_sampling_options
 @click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
 @click.option("--chunk", type=click.IntRange(min=1), default=4096, show_default=True,
               help="Rows lifted at a time: memory is bounded by a chunk.")
 @click.option("--hypotheses-out/--no-hypotheses-out", default=False, show_default=True,
               help="Also write hypotheses.npy (N, H, 17, 3): H times the size of pose_3d.")
-def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, checkpoint: Path | None, hypotheses: int,
+def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, model: str, checkpoint: Path | None, hypotheses: int,
                  steps: int, seed: int, test_flip: bool, aggregation: str, chunk: int, hypotheses_out: bool) -> None:
     """Lift a large keypoint array (KEYPOINTS: .npy of (N, K, 2 or 3) px, the third value a
     score, read from disk a chunk at a time; or .npz with 'keypoints' and optional 'scores')."""
@@ -322,7 +334,7 @@ def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, check
     except ValueError as exc:
         raise click.BadParameter(f"W,H in px, got {image_size!r}", param_hint="--image-size") from exc
     try:
-        summary = lift_file(keypoints, (w, h), out, checkpoint=checkpoint, layout=layout, hypotheses=hypotheses,
+        summary = lift_file(keypoints, (w, h), out, checkpoint=checkpoint or model, layout=layout, hypotheses=hypotheses,
                             steps=steps, seed=seed, test_flip=test_flip, aggregation=aggregation, chunk_size=chunk,
                             write_hypotheses=hypotheses_out)
     except (OSError, ValueError) as exc:
@@ -335,16 +347,17 @@ def lift_command(keypoints: Path, image_size: str, out: Path, layout: str, check
 @main.command()
 @click.option("--onnx", "onnx_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Where to write the ONNX model (one denoising step; see the README).")
+@_model_option
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Diffusion checkpoint to export (default: the shipped model).")
-def export(onnx_path: Path, checkpoint: Path | None) -> None:
+              help="Diffusion checkpoint to export (default: the shipped --model).")
+def export(onnx_path: Path, model: str, checkpoint: Path | None) -> None:
     """Export a diffusion lifter to ONNX; `SnapPose3D.load(PATH)` and `predict --checkpoint PATH` run it."""
-    from .inference.api import DEFAULT_WEIGHTS
+    from .inference.api import shipped_weights
     from .models.export import export_onnx
     from .models.checkpoint import load_lifter
 
     try:
-        path = export_onnx(load_lifter(checkpoint or DEFAULT_WEIGHTS), onnx_path)
+        path = export_onnx(load_lifter(checkpoint or shipped_weights(model)), onnx_path)
     except (OSError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
     click.echo(f"wrote {path}")
@@ -363,8 +376,9 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--keypoints", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="2D keypoints to use instead of the detector: COCO-style .json or .npz (see the README).")
 @click.option("--layout", default=None, help="Keypoint order of --keypoints (default: coco for 17, mediapipe for 33).")
+@_model_option
 @click.option("--checkpoint", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Lifter checkpoint (default: the shipped model).")
+              help="Lifter checkpoint (default: the shipped --model).")
 @_sampling_options
 @click.option("--aggregation", type=click.Choice(["median", "average", "random"]), default="median", show_default=True)
 @click.option("--max-people", type=click.IntRange(min=1), default=DEFAULT_MAX_PEOPLE, show_default=True,
@@ -390,7 +404,7 @@ def export(onnx_path: Path, checkpoint: Path | None) -> None:
 @click.option("--export-min-frames", type=click.IntRange(min=1), default=DEFAULT_EXPORT_MIN_FRAMES, show_default=True,
               help="Videos: a person covering fewer frames is not exported (said in a warning and the JSON).")
 def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str | None, keypoints: Path | None,
-            layout: str | None,
+            layout: str | None, model: str,
             checkpoint: Path | None, hypotheses: int, steps: int, seed: int, test_flip: bool, aggregation: str,
             max_people: int,
             batch_frames: int, min_visibility: float, pictures: bool, viewer: bool, intrinsics: str | None,
@@ -411,7 +425,7 @@ def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str |
     if _many(sources, out):
         if keypoints is not None:
             raise click.UsageError("--keypoints is one input's keypoints: give one SOURCE with it, and local paths")
-        _predict_many(sources, out, workers, ray_address, checkpoint, max_people, calibrated,
+        _predict_many(sources, out, workers, ray_address, checkpoint or model, max_people, calibrated,
                       dict(hypotheses=hypotheses, steps=steps, seed=seed, test_flip=test_flip, aggregation=aggregation,
                            batch_frames=batch_frames, pictures=pictures, min_visibility=min_visibility,
                            intrinsics=camera, smooth=smooth, export=formats, viewer=viewer,
@@ -425,10 +439,10 @@ def predict(sources: tuple[str, ...], out: str, workers: int, ray_address: str |
         except InputError as exc:
             raise click.BadParameter(str(exc), param_hint="--intrinsics") from exc
         with FolderLock(out):  # taken first, so that a second run into --out fails at once
-            model = SnapPose3D.load(checkpoint)
+            lifter = SnapPose3D.load(checkpoint or model)
             detector = KeypointFile(keypoints, layout) if keypoints else BlazePoseDetector(max_people)
             try:
-                summary = run(media, out, model, detector, hypotheses=hypotheses, steps=steps, seed=seed,
+                summary = run(media, out, lifter, detector, hypotheses=hypotheses, steps=steps, seed=seed,
                               test_flip=test_flip, aggregation=aggregation, batch_frames=batch_frames, pictures=pictures,
                               min_visibility=min_visibility, intrinsics=camera, smooth=smooth, export=formats,
                               viewer=viewer, export_frame=export_frame, export_min_frames=export_min_frames)
@@ -465,7 +479,7 @@ def _many(sources: tuple[str, ...], out: str) -> bool:
     return path.suffix.lower() in LIST_SUFFIXES or (not path.exists() and glob.has_magic(sources[0]))
 
 
-def _predict_many(sources: tuple[str, ...], out: str, workers: int, ray_address: str | None, checkpoint: Path | None,
+def _predict_many(sources: tuple[str, ...], out: str, workers: int, ray_address: str | None, checkpoint: str | Path,
                   max_people: int, calibrated: tuple[float, float] | None, settings: dict) -> None:
     import functools
 
@@ -478,16 +492,16 @@ def _predict_many(sources: tuple[str, ...], out: str, workers: int, ray_address:
         folder = location(out)
         inputs = batch.expand(sources)
         opts = options(**settings)
-        input_norm = SnapPose3D.load(checkpoint).input_norm  # the same model the workers load, read once here
+        identity = SnapPose3D.load(checkpoint).identity  # the same model the workers load, read once here
         make = functools.partial(batch.default_runtime, checkpoint, max_people)
         if ray_address is not None:
             try:
                 import ray  # noqa: F401
             except ImportError as exc:
                 raise click.UsageError("--ray needs Ray: pip install 'snappose3d[cluster]'") from exc
-            summary = batch.run_ray(inputs, folder, opts, make, input_norm, ray_address, calibrated=calibrated)
+            summary = batch.run_ray(inputs, folder, opts, make, identity, ray_address, calibrated=calibrated)
         else:
-            summary = batch.run(inputs, folder, opts, make, input_norm, workers, calibrated=calibrated)
+            summary = batch.run(inputs, folder, opts, make, identity, workers, calibrated=calibrated)
     except (OSError, ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from exc
     click.echo(f"{len(inputs)} input(s): {len(summary.done)} done ({summary.frames} frame(s), {summary.people} people), "

@@ -168,6 +168,22 @@ def test_shipped_model_lifts_the_bundled_sample(sample):
     assert err < 100.0  # a trained model: an untrained one is off by hundreds of mm
 
 
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="no shipped model in this checkout")
+def test_a_shipped_model_loads_by_its_name(sample, tmp_path):
+    from snappose3d.inference.api import DEFAULT_ONNX, shipped_weights
+
+    assert shipped_weights("general") == DEFAULT_WEIGHTS and shipped_weights("general", twin=True).is_file()
+    kp, size = sample["keypoints_2d"][:2], tuple(sample["image_size"][0])
+    by_name = SnapPose3D.load("general").lift(kp, size, hypotheses=4, steps=2, seed=3).pose_3d
+    by_path = SnapPose3D.load(DEFAULT_ONNX if DEFAULT_ONNX.is_file() else DEFAULT_WEIGHTS).lift(
+        kp, size, hypotheses=4, steps=2, seed=3).pose_3d
+    np.testing.assert_array_equal(by_name, by_path)
+    with pytest.raises(InputError, match="the shipped models are general"):
+        SnapPose3D.load("genral")
+    res = CliRunner().invoke(main, ["demo", "--out", str(tmp_path / "o"), "--model", "genral"])
+    assert res.exit_code != 0 and "genral" in res.output
+
+
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
 

@@ -521,7 +521,7 @@ def test_the_json_header_says_whether_the_test_flip_was_on():
     from snappose3d.inference.predict import options, options_header
 
     for flip in (True, False):
-        header = options_header(options(test_flip=flip), "x.jpg", "image", "crop")
+        header = options_header(options(test_flip=flip), "x.jpg", "image", {"model": "general", "input_norm": "crop"})
         assert header["test_flip"] is flip
     with pytest.raises(ValueError, match="test_flip"):
         options(test_flip=1)

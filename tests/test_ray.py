@@ -36,7 +36,7 @@ def test_a_worker_killed_mid_video_is_retried_and_nothing_is_lost(cluster, input
     opts = options(hypotheses=2, steps=1, viewer=False)
     videos = [inputs / "walk.mp4", inputs / "run.mp4", inputs / "broken.mp4"]
     summary = batch.run_ray(videos, out, opts, functools.partial(killing_runtime, str(marker)),
-                            SnapPose3D.load().input_norm, progress=False)
+                            SnapPose3D.load().identity, progress=False)
     assert marker.is_file()  # a worker did die in walk.mp4's frame 2
     assert summary.done == videos[:2] and [p for p, _ in summary.failed] == [videos[2]]
     assert "cannot read this file" in summary.failed[0][1]
@@ -48,7 +48,7 @@ def test_a_worker_killed_mid_video_is_retried_and_nothing_is_lost(cluster, input
         "run.json", "run.mp4", "walk.json", "walk.mp4"]  # the killed attempt's .partial and temporaries gone
     # A rerun on the cluster skips both and retries the broken one alone.
     again = batch.run_ray(videos, out, opts, functools.partial(killing_runtime, str(marker)),
-                          SnapPose3D.load().input_norm, progress=False)
+                          SnapPose3D.load().identity, progress=False)
     assert again.skipped == videos[:2] and again.done == [] and len(again.failed) == 1
 
 

@@ -125,14 +125,16 @@ def test_only_a_finished_job_is_uploaded_whole_the_json_last(memory, monkeypatch
 def test_a_rerun_reads_what_is_complete_from_the_remote_folder(memory):
     source, out = Url(f"{memory}/in/walk.mp4"), Url(f"{memory}/out")
     opts = options(hypotheses=2, steps=1, viewer=False)
-    norm = SnapPose3D.load().input_norm
-    doc = {**options_header(opts, source, "video", norm), "frames": [], "warnings": []}
+    identity = SnapPose3D.load().identity
+    doc = {**options_header(opts, source, "video", identity), "frames": [], "warnings": []}
     _put(f"{memory}/out/walk.json", json.dumps(doc).encode())
-    assert not batch.complete(source, out, opts, norm, batch._names(out))  # its MP4 is missing
+    assert not batch.complete(source, out, opts, identity, batch._names(out))  # its MP4 is missing
     _put(f"{memory}/out/walk.mp4")
-    assert batch.complete(source, out, opts, norm, batch._names(out))
-    assert not batch.complete(source, out, options(hypotheses=3, steps=1, viewer=False), norm, batch._names(out))
-    assert not batch.complete(Url(f"{memory}/elsewhere/walk.mp4"), out, opts, norm, batch._names(out))  # its source
+    assert batch.complete(source, out, opts, identity, batch._names(out))
+    assert not batch.complete(source, out, options(hypotheses=3, steps=1, viewer=False), identity, batch._names(out))
+    assert not batch.complete(Url(f"{memory}/elsewhere/walk.mp4"), out, opts, identity, batch._names(out))  # its source
+    other = {**identity, "model": identity["model"] + "_d32"}  # made by another model: done again
+    assert not batch.complete(source, out, opts, other, batch._names(out))
 
 
 def test_a_prediction_round_trip_through_memory_urls(memory, inputs, tmp_path, monkeypatch):  # noqa: F811
@@ -152,7 +154,7 @@ def test_a_prediction_round_trip_through_memory_urls(memory, inputs, tmp_path, m
     assert doc["source"] == str(source) and local_doc["source"] == str(inputs / "photo.jpg")
     assert doc["frames"] == local_doc["frames"] and doc["frames"][0]["people"][0]["pose_3d"] is not None
     assert out.fs.cat_file((out / "photo.png").path) == (local / "photo.png").read_bytes()
-    assert batch.complete(source, out, opts, model.input_norm, batch._names(out))
+    assert batch.complete(source, out, opts, model.identity, batch._names(out))
     missing = source.parent / "missing.jpg"
     with pytest.raises(MediaError, match=f"^input not found: {re.escape(str(missing))}$"):
         batch._one(missing, out, opts, None)

@@ -124,6 +124,7 @@ def test_no_floor_without_feet_says_why():
 # ---- predict's end: a video's floor, the world frame in the JSON and the motion files
 
 FPS, N = 30.0, 20
+IDENTITY = {"model": "general_coverage_mpjpe", "input_norm": "crop"}  # a predict document's model fields
 PITCH, HEIGHT = 20.0, 1.5
 
 
@@ -145,7 +146,7 @@ def test_a_track_seen_in_frames_5_to_9_of_20_gives_a_5_frame_bvh_on_the_floor(tm
     where = {0: (STANDING + [0.5, 4.0, 0.0], range(5, 10)), 1: (STANDING @ _rz(60).T + [-1.0, 6.0, 0.0], range(0, 3))}
     opts = options(hypotheses=2, export=("bvh", "trc", "csv"), pictures=False, viewer=False, progress=False,
                    export_min_frames=4)
-    header = options_header(opts, "clip.mp4", "video", "crop", FPS)
+    header = options_header(opts, "clip.mp4", "video", IDENTITY, FPS)
     outputs = _Outputs(tmp_path, "clip", header, opts, FPS, Beside(4))
     image = np.zeros((8, 8, 3), np.uint8)
     for i in range(N):
@@ -204,16 +205,16 @@ def test_a_rerun_needs_the_motion_files_the_json_planned_and_no_others(tmp_path)
     person = {"track": 0, "pose_3d": [[0.0] * 3] * 17}
 
     def landed(exported: dict, **changes) -> set[str]:
-        doc = dict(options_header(opts, source, "video", "crop", FPS), frames=[{"index": 0, "people": [person]}],
+        doc = dict(options_header(opts, source, "video", IDENTITY, FPS), frames=[{"index": 0, "people": [person]}],
                    truncated=False, warnings=[], world=None, exported=exported, **changes)
         (tmp_path / "clip.json").write_text(json.dumps(doc))
         return {p.name for p in tmp_path.iterdir()}
     none = {"frame": "camera", "min_frames": 10, "tracks": [], "skipped": [{"track": 0, "first_frame": 0, "frames": 3}]}
-    assert complete(source, tmp_path, opts, "crop", landed(none))
+    assert complete(source, tmp_path, opts, IDENTITY, landed(none))
     one = dict(none, tracks=[{"track": 0, "first_frame": 0, "frames": 12}], skipped=[])
-    assert not complete(source, tmp_path, opts, "crop", landed(one))
+    assert not complete(source, tmp_path, opts, IDENTITY, landed(one))
     (tmp_path / "clip_track0.bvh").write_text("x")
     (tmp_path / "clip_track0.csv").write_text("x")
-    assert complete(source, tmp_path, opts, "crop", landed(one))
-    other = dict(options_header(opts, source, "video", "crop", FPS)["export"], frame="camera")
-    assert not complete(source, tmp_path, opts, "crop", landed(one, export=other))
+    assert complete(source, tmp_path, opts, IDENTITY, landed(one))
+    other = dict(options_header(opts, source, "video", IDENTITY, FPS)["export"], frame="camera")
+    assert not complete(source, tmp_path, opts, IDENTITY, landed(one, export=other))

@@ -8,6 +8,10 @@ README's sweep), the spread of the hypotheses tracks the error better at small K
 K = 2 is ten times faster. ``snappose3d evaluate`` keeps the paper's K = 20 as its default.
 """
 DEFAULT_HYPOTHESES = 20
+# The shipped models by name (``SnapPose3D.load(name)``, the CLI's ``--model``), each
+# weights/snappose3d_<name>.safetensors with its ONNX export and its deterministic twin beside it.
+SHIPPED_MODELS = ("general",)
+DEFAULT_MODEL = "general"
 DEFAULT_STEPS = 2
 FALLBACK_FPS = 25.0  # the frame rate of a video whose container does not say (its mp4, viewer, motion files)
 # People looked at in a frame by default: more than a street scene or a team holds; a crowd

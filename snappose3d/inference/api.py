@@ -16,16 +16,26 @@ from ..checks import InputError
 from ..camera import assumed_intrinsics, lifter_inputs, root_position, rotate_rows
 from ..models.flip_test import sample_with_flip
 from ..models.config import Config
-from . import DEFAULT_HYPOTHESES, DEFAULT_STEPS
+from . import DEFAULT_HYPOTHESES, DEFAULT_MODEL, DEFAULT_STEPS, SHIPPED_MODELS
 from ..skeleton import JOINT_NAMES, LAYOUTS, NUM_JOINTS, VISIBLE_THRESHOLD, convert, convert_scores
 from ..world import WORLD_FRAME_TEXT, WorldFrame, WorldPoses, estimate_floor, world_poses
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
-DEFAULT_WEIGHTS = WEIGHTS_DIR / "snappose3d_general.safetensors"
+
+
+def shipped_weights(name: str = DEFAULT_MODEL, twin: bool = False) -> Path:
+    """The checkpoint of the shipped model ``name`` (one of :data:`SHIPPED_MODELS`), or of its
+    deterministic twin. Its ONNX export is the same path with the suffix ``.onnx``."""
+    if name not in SHIPPED_MODELS:
+        raise InputError(f"no shipped model {name!r}; the shipped models are {', '.join(SHIPPED_MODELS)}")
+    return WEIGHTS_DIR / f"snappose3d_{name}{'_twin' if twin else ''}.safetensors"
+
+
+DEFAULT_WEIGHTS = shipped_weights()
 # The same model exported by `snappose3d export` (tests check that the two agree): ONNX
 # Runtime runs it faster on a CPU, so it is what SnapPose3D.load() uses by default.
 DEFAULT_ONNX = DEFAULT_WEIGHTS.with_suffix(".onnx")
-DEFAULT_TWIN_WEIGHTS = WEIGHTS_DIR / "snappose3d_general_twin.safetensors"
+DEFAULT_TWIN_WEIGHTS = shipped_weights(twin=True)
 # Rows lifted at a time by lift_chunks: at H = 20 a chunk's hypotheses are 4096 x 20 x 17 x 3
 # float64, about 33 MB.
 CHUNK_ROWS = 4096
@@ -190,13 +200,16 @@ class SnapPose3D:
     def load(cls, path: str | Path | None = None, threads: int = 0, device: str = "cpu") -> "SnapPose3D":
         """A checkpoint written by ``snappose3d train`` (run by torch on ``device``: cpu, auto,
         cuda or cuda:N; bf16 autocast on a GPU that has it), an ONNX export (``.onnx``, run by
-        ONNX Runtime on the CPU with ``threads`` threads, 0 = its default), or, with no path,
-        the shipped model through ONNX Runtime (through torch where the .onnx is absent or
-        ``device`` names a GPU). The default device is the CPU, so that results stay the CPU's
-        unless asked; ``auto`` takes a GPU for a torch checkpoint, the CPU for ONNX."""
+        ONNX Runtime on the CPU with ``threads`` threads, 0 = its default), or a shipped model
+        by its name (:data:`SHIPPED_MODELS`; none: ``general``), run through ONNX Runtime
+        (through torch where ``device`` names a GPU). The default device is the CPU, so that
+        results stay the CPU's unless asked; ``auto`` takes a GPU for a torch checkpoint, the
+        CPU for ONNX."""
         on_cpu = str(device).strip().lower() in ("cpu", "auto")
-        if path is None:
-            path = DEFAULT_ONNX if DEFAULT_ONNX.is_file() and on_cpu else DEFAULT_WEIGHTS
+        if path is None or (isinstance(path, str) and not Path(path).suffix and not Path(path).exists()):
+            weights = shipped_weights(path or DEFAULT_MODEL)  # a name: an unknown one is an error that lists them
+            onnx_path = weights.with_suffix(".onnx")
+            path = onnx_path if onnx_path.is_file() and on_cpu else weights
         if Path(path).suffix.lower() == ".onnx":
             from .onnx import OnnxLifter
 
@@ -333,6 +346,12 @@ class SnapPose3D:
     def input_norm(self) -> str:
         """How this model's 2D input is normalised (``camera.INPUT_NORMS``)."""
         return self.lifter.config.model.input_norm
+
+    @property
+    def identity(self) -> dict[str, str]:
+        """What an output records of the model that made it: its config's name (``large``'s is
+        not ``general``'s) and its input normalisation."""
+        return {"model": self.lifter.config.name, "input_norm": self.input_norm}
 
     @staticmethod
     def check_options(hypotheses: int, steps: int, seed: int, aggregation: str,

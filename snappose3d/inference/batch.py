@@ -41,7 +41,7 @@ VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpe
 LIST_SUFFIXES = (".txt", ".lst")  # a list file: one input path a line (# comments)
 # The header fields that make two runs' outputs the same (the options), compared on a rerun.
 SAME_RUN_FIELDS = ("format", "source", "hypotheses", "steps", "seed", "aggregation", "visibility_threshold",
-                   "input_norm", "smoothing", "intrinsics", "assumed_fov_deg")
+                   "model", "input_norm", "smoothing", "intrinsics", "assumed_fov_deg")
 Input = Path | Url  # a local file or folder, or one at an fsspec URL (:mod:`.urls`)
 
 
@@ -111,7 +111,7 @@ def _is_media(path: Input) -> bool:
     return path.suffix.lower() in VIDEO_SUFFIXES + IMAGE_SUFFIXES
 
 
-def complete(path: Input, out: Path | Url, opts: Options, input_norm: str, present: Collection[str]) -> bool:
+def complete(path: Input, out: Path | Url, opts: Options, identity: dict[str, str], present: Collection[str]) -> bool:
     """Whether ``path``'s outputs in ``out`` (whose file names are ``present``, listed once for
     the batch) are complete and made with ``opts``: its JSON (finished: it has its end's
     ``warnings``) with the same SAME_RUN_FIELDS, and each picture, viewer and motion file the
@@ -126,7 +126,7 @@ def complete(path: Input, out: Path | Url, opts: Options, input_norm: str, prese
     except (OSError, ValueError, KeyError, TypeError):
         return False
     kind = "video" if path.suffix.lower() not in IMAGE_SUFFIXES else "image"
-    want = options_header(opts, path, kind, input_norm)
+    want = options_header(opts, path, kind, identity)
     if "warnings" not in doc or any(doc.get(k) != want[k] for k in SAME_RUN_FIELDS):
         return False
     needed = [f"{stem}.html"] if opts.viewer else []
@@ -148,7 +148,7 @@ def _names(out: Path | Url) -> set[str]:
         return set()
 
 
-def default_runtime(checkpoint: Path | None, max_people: int, threads: int) -> tuple:
+def default_runtime(checkpoint: str | Path | None, max_people: int, threads: int) -> tuple:
     """The CLI's model and detector for a worker with ``threads`` threads (picklable with
     functools.partial, as a spawned worker needs)."""
     from .api import SnapPose3D
@@ -181,7 +181,7 @@ def _one(source: Input, out: Path | Url, opts: Options, calibrated: tuple[float,
     return summary.frames, summary.people
 
 
-def run(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int], tuple], input_norm: str,
+def run(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int], tuple], identity: dict[str, str],
         workers: int = 0, progress: bool = True, calibrated: tuple[float, float] | None = None) -> BatchSummary:
     """Predict every input not complete already (:func:`complete`) in ``workers`` processes
     (0: one a core), each making its model and detector once with ``make(threads)``; the
@@ -192,7 +192,7 @@ def run(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int
     cores = os.cpu_count() or 1
     workers = workers or cores
     threads = max(1, cores // workers)
-    with _batch(inputs, out, opts, input_norm) as (summary, todo, opts):
+    with _batch(inputs, out, opts, identity) as (summary, todo, opts):
         bar = tqdm(total=len(todo), desc="inputs", unit="input", disable=not progress)
         # spawn: a forked child would share the parent's ONNX Runtime and LiteRT thread pools.
         with ProcessPoolExecutor(max_workers=min(workers, max(1, len(todo))), initializer=_init_worker,
@@ -207,7 +207,7 @@ def run(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int
 
 @contextlib.contextmanager
 def _batch(inputs: list[Input], out: Path | Url, opts: Options,
-           input_norm: str) -> Iterator[tuple[BatchSummary, list[Input], Options]]:
+           identity: dict[str, str]) -> Iterator[tuple[BatchSummary, list[Input], Options]]:
     """A batch's frame, for the local pool and Ray alike: a local ``out``'s lock held (a URL
     folder has none: one batch at a time into it); (the summary with the inputs complete
     already skipped, the inputs to do, the options for the workers: one progress bar for the
@@ -219,7 +219,7 @@ def _batch(inputs: list[Input], out: Path | Url, opts: Options,
         present = _names(out)
         todo = []
         for path in inputs:
-            (summary.skipped if complete(path, out, opts, input_norm, present) else todo).append(path)
+            (summary.skipped if complete(path, out, opts, identity, present) else todo).append(path)
         yield summary, todo, opts
         folder.remove_stale_temporaries()
     order = {p: i for i, p in enumerate(inputs)}
@@ -246,7 +246,7 @@ def _ray_one(path: Input, out: Path | Url, opts: Options, calibrated, make: Call
     return _one(path, out, opts, calibrated)
 
 
-def run_ray(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int], tuple], input_norm: str,
+def run_ray(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[[int], tuple], identity: dict[str, str],
             address: str = "auto", progress: bool = True, calibrated: tuple[float, float] | None = None,
             threads: int = 1, max_retries: int = 2) -> BatchSummary:
     """:func:`run` on a Ray cluster: each input not complete already is a task of ``threads``
@@ -261,7 +261,7 @@ def run_ray(inputs: list[Input], out: Path | Url, opts: Options, make: Callable[
     if not ray.is_initialized():
         ray.init(address=address, log_to_driver=False)
     task = ray.remote(num_cpus=threads, max_retries=max_retries)(_ray_one)
-    with _batch(inputs, out, opts, input_norm) as (summary, todo, opts):
+    with _batch(inputs, out, opts, identity) as (summary, todo, opts):
         refs = {task.remote(path, out, opts, calibrated, make, threads): path for path in todo}
         with tqdm(total=len(todo), desc="inputs", unit="input", disable=not progress) as bar:
             pending = list(refs)

@@ -46,7 +46,7 @@ def read_keypoints(path: Path) -> tuple[np.ndarray, np.ndarray | None, str | Non
     return kp[..., :2], scores, layout
 
 
-def lift_file(path: Path, image_size: tuple[float, float], out: Path, *, checkpoint: Path | None = None,
+def lift_file(path: Path, image_size: tuple[float, float], out: Path, *, checkpoint: str | Path | None = None,
               layout: str = "h36m", chunk_size: int = 4096, write_hypotheses: bool = False, progress: bool = True,
               **options) -> dict:
     """Lift every row of the keypoint file ``path`` into ``out`` (see the module); ``options``

@@ -251,17 +251,19 @@ class Options:
 
     def header(self, media: Media, model: SnapPose3D) -> dict:
         """The document's fields before its frames."""
-        return options_header(self, media.source, "video" if media.kind == "video" else "image", model.input_norm,
+        return options_header(self, media.source, "video" if media.kind == "video" else "image", model.identity,
                               media.fps)
 
 
-def options_header(opts: Options, source: str | Path, kind: str, input_norm: str, fps: float | None = None) -> dict:
-    """A document's fields before its frames, for ``source`` of ``kind`` ("video" or "image")."""
+def options_header(opts: Options, source: str | Path, kind: str, identity: dict[str, str],
+                   fps: float | None = None) -> dict:
+    """A document's fields before its frames, for ``source`` of ``kind`` ("video" or "image"),
+    made by the model of ``identity`` (:attr:`SnapPose3D.identity`)."""
     s, intrinsics = opts.sampling, opts.sampling.intrinsics
     return {"format": FORMAT, "source": str(source), "kind": kind, "fps": fps, "joint_names": list(JOINT_NAMES),
             "units": UNITS, "hypotheses": s.hypotheses, "steps": s.steps, "seed": s.seed, "test_flip": s.test_flip,
             "aggregation": s.aggregation,
-            "visibility_threshold": opts.min_visibility, "input_norm": input_norm, "smoothing": opts.smooth,
+            "visibility_threshold": opts.min_visibility, **identity, "smoothing": opts.smooth,
             "intrinsics": None if intrinsics is None else dict(zip(("fx", "fy", "cx", "cy"),
                                                                 map(float, [*intrinsics[0], *intrinsics[1]]))),
             # Without intrinsics the roots (and models whose input needs them) assume this field of
