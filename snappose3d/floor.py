@@ -596,6 +596,31 @@ def combine_depths(depth_a: np.ndarray, std_a: np.ndarray, depth_b: np.ndarray, 
         return np.where(total > 0, z, np.nan), np.where(total > 0, 1 / np.sqrt(total), np.nan)
 
 
+def size_from_ankles(floor: Floor, pose_camera: np.ndarray) -> float:
+    """The size factor of one person (their lifted poses (F, 17, 3) m in the camera frame, NaN
+    rows: not seen) who gave ``floor`` no contact (every foot too fast for one: a run, a
+    dance): the factor about the camera that puts the median height of their lower ankle,
+    over their upright frames, on the floor. Where the frames disagree (a person in the air
+    much of the time) and are few, it is shrunk towards 1: the median's log factor with its
+    standard error (the frames' MAD, at least CONTACT_STD_M of the height, each frame taken as
+    independent like :func:`fit_floor`'s contacts) weighed against SIZE_REL_STD, the sizes'
+    prior there. 1 where no frame is upright and below the camera."""
+    p = np.asarray(pose_camera, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1:] != (len(JOINT_NAMES), 3):
+        raise FloorError(f"pose_camera must be (F, {len(JOINT_NAMES)}, 3), got shape {p.shape}")
+    p = p[np.isfinite(p).all(axis=(1, 2))]
+    p = p[body_up(p) @ floor.normal >= np.cos(np.radians(UPRIGHT_DEG))] if len(p) else p
+    along = p[np.arange(len(p)), lower_ankle(p, floor.normal)] @ floor.normal if len(p) else np.zeros(0)
+    along = along[along < 0]  # below the camera: on the floor at factor -height / along
+    if not len(along):
+        return 1.0
+    log_s = np.log(floor.height / -along)
+    m = float(np.median(log_s))
+    spread = max(1.4826 * float(np.median(np.abs(log_s - m))), CONTACT_STD_M / floor.height)
+    error = 1.2533 * spread / np.sqrt(len(log_s))  # a median's standard error: sqrt(pi / 2) s / sqrt(n)
+    return float(np.exp(m * SIZE_REL_STD ** 2 / (SIZE_REL_STD ** 2 + error ** 2)))
+
+
 @dataclass(frozen=True, eq=False)
 class FloorPlacement:
     """:func:`place_on_floor`'s result for N people: ``root`` (N, 3) m, the combined root;

@@ -20,6 +20,7 @@ people standing on it) or of a video's people over all its frames
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -135,6 +136,11 @@ def estimate_floor(pose_camera: np.ndarray, video: bool, speed: np.ndarray | Non
     if up @ floor.normal <= 0:
         raise FloorError(f"the floor found (normal {np.round(floor.normal, 3).tolist()} in the camera frame) faces "
                          "away from the people's up axes: the camera would stand below it")
+    if video and people is not None:  # a person with no contact in the fit: sized by their ankles
+        labels = np.asarray(people)
+        missing = [t for t in np.unique(labels).tolist() if t not in floor.scales]
+        sizes = {t: fl.size_from_ankles(floor, p[labels == t]) for t in missing}
+        floor = dataclasses.replace(floor, scales={**floor.scales, **sizes})
     return floor
 
 

@@ -124,6 +124,32 @@ def test_a_predicted_video_bvh_in_blender_and_its_trc_in_opensim(tmp_path):
         assert abs(f["lowest_ankle_z"]["median"]) < 0.05, f
 
 
+def test_a_person_too_fast_for_a_contact_still_stands_on_the_floor(tmp_path):
+    # The bundled photo moved 6 px a frame: the woman (about 215 px tall) moves 0.7 heights/s
+    # at 25 fps, over floor.MAX_CONTACT_SPEED, so her feet give the floor no contact; the man
+    # (about 380 px), at 0.39, gives it his. She is sized by her lower ankle's median height
+    # instead (floor.size_from_ankles): at her lifted size her ankles sit 24 to 30 cm under
+    # the floor the man's feet fix.
+    import cv2
+
+    video = tmp_path / "slide.mp4"
+    img = cv2.imread(str(SAMPLE))
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
+    for i in range(6):
+        out.write(np.roll(img, 6 * i, axis=1))
+    out.release()
+    res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / "o"), "--no-pictures",
+                                    "--no-viewer", "-H", "4"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((tmp_path / "o" / "slide.json").read_text())
+    people = [p for f in doc["frames"] for p in f["people"] if p["pose_3d_world"] is not None]
+    assert len(people) == 12 and {p["track"] for p in people} == {0, 1}
+    for p in people:
+        ankles = np.array(p["pose_3d_world"])[[JOINT_NAMES.index("r_ankle"), JOINT_NAMES.index("l_ankle")], 2]
+        assert abs(ankles.min()) < 0.08, (p["track"], ankles)
+        assert p["root_floor"]["sized_by_floor"]
+
+
 def test_a_trc_in_opensim_is_a_marker_table_of_the_right_size_rate_and_units(tmp_path):
     pytest.importorskip("opensim", reason="opensim is not installed (pip install opensim, in the [test] extra: "
                                           "a 72 MB wheel, about 280 MB installed)")

@@ -310,6 +310,40 @@ def test_people_of_misjudged_size_tilt_a_plain_fit_but_not_a_grouped_one():
     with pytest.raises(fl.FloorError, match="one label per row"):
         fl.floor_from_video(placed, people=who[:-1])
 
+def test_a_person_with_no_contact_is_sized_by_the_median_of_their_lower_ankle():
+    # A camera 2 m up, pitched 15 degrees; a person lifted 10 % too near (their points scaled
+    # by 0.9 about the camera), in 40 upright frames at places 4 to 7 m out: in 25 their lower
+    # ankle is on the floor, in 15 both feet are 0.3 m up (a run's flight). The median frame
+    # stands: the factor that puts it on the floor is 1 / 0.9, shrunk by the prior only by
+    # its standard error (the 25 equal frames' MAD is 0: CONTACT_STD_M / 2 m over sqrt(40),
+    # about 0.3 % against 4 %, so by under 1 % of the log factor).
+    rng = np.random.default_rng(5)
+    axes, height = camera_axes(15, 0), 2.0
+    floor = fl.Floor.from_angles(15, 0, height)
+    rows = []
+    for k in range(40):
+        body = STANDING + [rng.uniform(-1, 1), rng.uniform(4, 7), 0.3 if k % 8 in (1, 3, 5) else 0.0]
+        rows.append(to_camera(body, axes, height) * 0.9)
+    factor = fl.size_from_ankles(floor, np.stack(rows))
+    assert 1 / 0.9 > factor > np.exp(0.99 * np.log(1 / 0.9))
+    # Half the frames on the floor, half 0.3 m up: log factors log(1 / 0.9) and
+    # log(2 / (0.9 * 1.7)); their median is the mean of the two, their MAD half the gap, so the
+    # median's standard error is 1.2533 * 1.4826 * MAD / sqrt(40), about 2.4 %, and the log
+    # factor is shrunk by 0.04^2 / (0.04^2 + error^2), to about 0.74 of the median's.
+    half = [to_camera(STANDING + [0, 5, 0.3 * (k % 2)], axes, height) * 0.9 for k in range(40)]
+    on, up = np.log(1 / 0.9), np.log(2 / (0.9 * 1.7))
+    error = 1.2533 * 1.4826 * (up - on) / 2 / np.sqrt(40)
+    expected = (on + up) / 2 * 0.04 ** 2 / (0.04 ** 2 + error ** 2)
+    assert np.log(fl.size_from_ankles(floor, np.stack(half))) == pytest.approx(expected, rel=1e-3)
+    assert 0.7 < expected / ((on + up) / 2) < 0.78
+    # Nobody upright (lying along the floor) or nobody seen: their lifted size.
+    lying = to_camera(STANDING[:, [2, 1, 0]] + [0, 5, 0.1], axes, height)
+    assert fl.size_from_ankles(floor, np.stack([lying] * 5)) == 1.0
+    assert fl.size_from_ankles(floor, np.full((3, 17, 3), np.nan)) == 1.0
+    with pytest.raises(fl.FloorError, match="pose_camera"):
+        fl.size_from_ankles(floor, np.zeros((3, 16, 3)))
+
+
 def test_focal_length_from_the_floor_of_a_pitched_camera():
     # People lifted exactly, by a "crop" lifter given a 30 % too short focal length: their
     # poses are right in its view of each person, turned back into the camera through the

@@ -111,6 +111,27 @@ def test_world_poses_of_people_standing_on_the_floor_of_one_image():
                                            result.root_camera_std).pose, w2.pose)
 
 
+def test_a_video_track_with_no_contact_is_sized_onto_the_floor():
+    # A camera 1.6 m up, pitched 15 degrees: track 0 stands still at 4 m (its feet contacts),
+    # track 1 is lifted 10 % too near and its feet always too fast for a contact (speed 2
+    # heights/s). The fit sizes track 0 by its contacts; track 1, absent from the fit, gets
+    # the factor that puts its lower ankle on the floor (1 / 0.9, less the prior's pull: its
+    # log by CONTACT_STD_M / 1.6 m * 1.2533 / sqrt(30) = 0.43 % against 4 %, about 1.2 %),
+    # which places its ankles on the floor as track 0's are.
+    axes = camera_axes(15, 0)
+    still = [to_camera(STANDING + [0.5, 4.0, 0.0], axes, 1.6) for _ in range(30)]
+    runner = [to_camera(STANDING + [-1.0 + 0.1 * k, 6.0, 0.0], axes, 1.6) * 0.9 for k in range(30)]
+    pose = np.stack(still + runner)
+    speed = np.concatenate([np.zeros((30, 2)), np.full((30, 2), 2.0)])
+    floor = estimate_floor(pose, True, speed, np.repeat([0, 1], 30))
+    assert floor.scales[0] == pytest.approx(1.0, abs=0.01)
+    assert np.exp(0.98 * np.log(1 / 0.9)) < floor.scales[1] / floor.scales[0] < 1 / 0.9 + 1e-3
+    ankles = pose[30:][:, [J["r_ankle"], J["l_ankle"]]] * floor.scales[1]
+    np.testing.assert_allclose(floor.above(ankles), 0, atol=0.01)
+    without = estimate_floor(pose, True, speed)  # no tracks: no sizes
+    assert without.scales is None
+
+
 def test_no_floor_without_feet_says_why():
     with pytest.raises(fl.FloorError, match="no lifted person"):
         estimate_floor(np.full((2, 17, 3), np.nan), video=False)

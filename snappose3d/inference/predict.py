@@ -48,8 +48,9 @@ UNITS = {"track": "id, the same for the same person across a video's frames",
          "root_floor": "the person placed on the floor where there is a world frame: scale, the factor the "
                        "person (pose_3d and root alike) is scaled by about the camera to stand on it (the track's "
                        "size fitted with the floor to its contacts; it keeps their 2D); root_camera and "
-                       "root_camera_std (m, camera frame), the root so scaled; sized_by_floor, whether the track's "
-                       "own contacts gave the factor (else 1)",
+                       "root_camera_std (m, camera frame), the root so scaled; sized_by_floor, whether the floor "
+                       "gave the factor: in a video the track's contacts, or for a track with none its lower "
+                       "ankle's median height (else 1)",
          **WORLD_UNITS, **WORLD_SMOOTHED_UNITS}
 SMOOTHING = ("offline", "online")
 Intrinsics = tuple[tuple[float, float], tuple[float, float]]  # ((fx, fy), (cx, cy)) px
