@@ -87,19 +87,24 @@ def test_a_world_frame_bvh_in_blender_stands_on_its_floor(tmp_path):
     assert (tmp_path / "frame.png").stat().st_size > 1000
 
 
+def _rolled_photo(video: Path, shift: int) -> Path:
+    """A 6-frame, 25 fps video of the bundled photo moved ``shift`` px a frame to the right."""
+    import cv2
+
+    img = cv2.imread(str(SAMPLE))
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
+    for i in range(6):
+        out.write(np.roll(img, shift * i, axis=1))
+    out.release()
+    return video
+
+
 def test_a_predicted_video_bvh_in_blender_and_its_trc_in_opensim(tmp_path):
     # Six frames of the bundled photo moved 2 px a frame, lifted, placed in the world frame of
     # its floor (found from the two people's feet) and exported. At 25 fps the woman (about
     # 215 px tall) then moves 0.23 heights/s, well under floor.MAX_CONTACT_SPEED (0.5): her feet are
     # candidate contacts (at 4 px a frame, 0.47, a pixel of jitter decides it).
-    import cv2
-
-    video = tmp_path / "walk.mp4"
-    img = cv2.imread(str(SAMPLE))
-    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
-    for i in range(6):
-        out.write(np.roll(img, 2 * i, axis=1))
-    out.release()
+    video = _rolled_photo(tmp_path / "walk.mp4", 2)
     res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / "o"), "--no-pictures",
                                     "--no-viewer", "-H", "4", "--export", "bvh,trc", "--export-min-frames", "6"])
     assert res.exit_code == 0, res.output
@@ -130,14 +135,7 @@ def test_a_person_too_fast_for_a_contact_still_stands_on_the_floor(tmp_path):
     # (about 380 px), at 0.39, gives it his. She is sized by her lower ankle's median height
     # instead (floor.size_from_ankles): at her lifted size her ankles sit 24 to 30 cm under
     # the floor the man's feet fix.
-    import cv2
-
-    video = tmp_path / "slide.mp4"
-    img = cv2.imread(str(SAMPLE))
-    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (img.shape[1], img.shape[0]))
-    for i in range(6):
-        out.write(np.roll(img, 6 * i, axis=1))
-    out.release()
+    video = _rolled_photo(tmp_path / "slide.mp4", 6)
     res = CliRunner().invoke(main, ["predict", str(video), "--out", str(tmp_path / "o"), "--no-pictures",
                                     "--no-viewer", "-H", "4"])
     assert res.exit_code == 0, res.output
