@@ -6,6 +6,7 @@ from click.testing import CliRunner
 
 from snappose3d import SnapPose3D
 from snappose3d.cli import main
+from snappose3d.inference import SHIPPED_MODELS
 from snappose3d.inference.onnx import OnnxLifter
 from snappose3d.models.export import export_onnx
 from snappose3d.models.checkpoint import save_weights
@@ -63,18 +64,21 @@ def test_onnx_errors(tmp_path):
         export_onnx(twin, tmp_path / "twin.onnx")
 
 
-def test_shipped_onnx_is_the_shipped_model():
-    """The default backend (the shipped .onnx) lifts as the shipped safetensors does."""
-    from snappose3d.inference.api import DEFAULT_ONNX, DEFAULT_WEIGHTS
+@pytest.mark.parametrize("name", SHIPPED_MODELS)
+def test_shipped_onnx_is_the_shipped_model(name):
+    """Each shipped model's default backend (its .onnx) lifts as its safetensors does."""
+    from snappose3d.inference.api import shipped_weights
     from snappose3d.models.checkpoint import load_lifter
 
-    if not (DEFAULT_ONNX.is_file() and DEFAULT_WEIGHTS.is_file()):
-        pytest.skip("no shipped model in this checkout")
-    onnx_lifter, torch_lifter = OnnxLifter(DEFAULT_ONNX, threads=1), load_lifter(DEFAULT_WEIGHTS)
+    weights = shipped_weights(name)
+    onnx_path = weights.with_suffix(".onnx")
+    if not (onnx_path.is_file() and weights.is_file()):
+        pytest.skip(f"no shipped model {name!r} in this checkout")
+    onnx_lifter, torch_lifter = OnnxLifter(onnx_path, threads=1), load_lifter(weights)
     assert onnx_lifter.config == torch_lifter.config
     x = np.random.default_rng(2).uniform(-0.4, 0.4, size=(4, 17, 2)).astype(np.float32)
     vis = np.ones((4, 17), bool)
     vis[2, [3, 16]] = False
     np.testing.assert_allclose(onnx_lifter.sample_numpy(x, 6, 5, seed=1, visible=vis),
                                torch_lifter.sample_numpy(x, 6, 5, seed=1, visible=vis), atol=1e-4)
-    assert isinstance(SnapPose3D.load().lifter, OnnxLifter)
+    assert isinstance(SnapPose3D.load(name).lifter, OnnxLifter)
