@@ -160,7 +160,7 @@ def test_generic_npz_cli_scores_with_missing_joints(tmp_path):
         assert set(doc["scores"][metric]["median"]) == {"a", "b", "mean_over_groups", "mean_over_frames"}
     assert doc["headline_mean"] == "mean_over_frames"
     prov = doc["provenance"]
-    assert prov["command"].startswith("snappose3d evaluate --checkpoint ")
+    assert prov["command"].startswith("snappose3d evaluate --model general --checkpoint ")
     assert "--dataset npz" in prov["command"] and "--hypotheses 3 --steps 2" in prov["command"]
     assert "--sweeps --sweep-frames 3" in prov["command"] and "--twin" not in prov["command"]
     assert prov["models"]["model"]["sha256"] == hashlib.sha256(ckpt.read_bytes()).hexdigest()
