@@ -2,10 +2,11 @@
 multi-person views.
 
     python scripts/measure_predict_world.py --videos ../shared/samples/pose2sim_multiperson/videos \\
-        --reference runs/pose2sim/reference.npz --out docs/results/floor/predict_pose2sim [--test-flip]
+        --reference runs/pose2sim/reference.npz --out docs/results/floor/predict_pose2sim [--test-flip] \
+        [--model large]
 
-Each view's video goes through ``snappose3d predict`` (the shipped model and detector, the
-defaults, ``--no-pictures --no-viewer``) with the view's calibrated intrinsics and again
+Each view's video goes through ``snappose3d predict`` (the shipped ``--model``, default
+``general``, and the detector, the defaults, ``--no-pictures --no-viewer``) with the view's calibrated intrinsics and again
 without (the assumed field of view). Each person found in a frame is matched to a person of
 the triangulated reference (``scripts/pose2sim_reference.py``) by their 2D joints (the
 reference's MediaPipe 2D in that view, a mean distance under MATCH_FRACTION of the person's
@@ -31,14 +32,16 @@ import numpy as np
 
 from snappose3d import provenance
 from snappose3d.data.readers.pose2sim import LIMB_JOINTS, load_reference
+from snappose3d.inference import DEFAULT_MODEL, SHIPPED_MODELS
 from snappose3d.metrics import p_mpjpe
 from snappose3d.skeleton import ROOT, convert
 
 MATCH_FRACTION = 0.2  # a predicted person is the reference person whose 2D lies this close (of their height)
 
 
-def predict_view(video: Path, out: Path, intrinsics: tuple[np.ndarray, np.ndarray] | None, test_flip: bool) -> dict:
-    cmd = ["snappose3d", "predict", str(video), "--out", str(out), "--no-pictures", "--no-viewer"]
+def predict_view(video: Path, out: Path, intrinsics: tuple[np.ndarray, np.ndarray] | None, test_flip: bool,
+                 model: str) -> dict:
+    cmd = ["snappose3d", "predict", str(video), "--out", str(out), "--no-pictures", "--no-viewer", "--model", model]
     if not test_flip:
         cmd.append("--no-test-flip")
     if intrinsics is not None:
@@ -132,6 +135,7 @@ def main() -> None:
     ap.add_argument("--reference", type=Path, required=True, help="reference.npz of scripts/pose2sim_reference.py")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--test-flip", action="store_true", help="predict's default test flip (without: --no-test-flip)")
+    ap.add_argument("--model", default=DEFAULT_MODEL, choices=SHIPPED_MODELS, help="the shipped model predict runs")
     opts = ap.parse_args()
     ref = load_reference(opts.reference)
     names = list(ref["cameras"])
@@ -142,7 +146,7 @@ def main() -> None:
             for v, name in enumerate(names):
                 cam = ref["cameras"][name]
                 doc = predict_view(opts.videos / f"{name}.mp4", Path(tmp) / label.replace(" ", "_") / name,
-                                   (cam.f, cam.c) if calibrated else None, opts.test_flip)
+                                   (cam.f, cam.c) if calibrated else None, opts.test_flip, opts.model)
                 parts.append(measure(doc, ref, v))
                 print(f"  {label} {name}: {len(parts[-1]['dist']['truth'])} pairs", flush=True)
             res[label] = summarise(parts)
