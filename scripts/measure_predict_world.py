@@ -33,6 +33,7 @@ import numpy as np
 from snappose3d import provenance
 from snappose3d.data.readers.pose2sim import LIMB_JOINTS, load_reference
 from snappose3d.inference import DEFAULT_MODEL, SHIPPED_MODELS
+from snappose3d.inference.api import shipped_weights
 from snappose3d.metrics import p_mpjpe
 from snappose3d.skeleton import ROOT, convert
 
@@ -139,7 +140,9 @@ def main() -> None:
     opts = ap.parse_args()
     ref = load_reference(opts.reference)
     names = list(ref["cameras"])
-    res = {"provenance": {**provenance.record(data=[opts.videos, opts.reference]), "command": provenance.command_line()}}
+    weights = shipped_weights(opts.model).with_suffix(".onnx")  # what predict runs on the CPU
+    res = {"provenance": {**provenance.record(models={"model": (weights, None)}, data=[opts.videos, opts.reference]),
+                          "command": provenance.command_line()}}
     with tempfile.TemporaryDirectory() as tmp:
         for label, calibrated in (("calibrated intrinsics", True), ("assumed field of view", False)):
             parts = []

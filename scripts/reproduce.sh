@@ -25,8 +25,9 @@ if [ "${TRAIN:-0}" = 1 ]; then
 fi
 # G: generalization (GEN=1): MediaPipe's 2D error (the noise model's fit), the Pose2Sim
 # reference, the held-out sets, the input-normalisation comparison (short runs), the shipped
-# `general` model (config general_coverage_mpjpe) and its twin side by side on one thread each (about
-# 2 h and 1.5 h beside each other), and the generalization table (docs/generalization.md).
+# `general` model (config general_coverage_mpjpe), its twin and `large` (general_coverage_mpjpe_d32)
+# side by side on one thread each (about 2 h, 1.5 h and 5 h beside each other), and the
+# generalization tables (docs/generalization.md).
 if [ "${GEN:-0}" = 1 ]; then
   P2S=${P2S:-../shared/samples/pose2sim_multiperson}
   python scripts/pose2sim_reference.py --videos "$P2S/videos" --calibration "$P2S/calibration/Calib.qca.txt" \
@@ -35,13 +36,17 @@ if [ "${GEN:-0}" = 1 ]; then
   python scripts/make_generalization_sets.py --data "$DATA" --out runs/sets
   snappose3d train --config general_coverage_mpjpe --data "$DATA/h36m" --out runs/general_coverage_mpjpe \
     > runs/general_coverage_mpjpe.log 2>&1 &
+  snappose3d train --config general_coverage_mpjpe_d32 --data "$DATA/h36m" --out runs/general_coverage_mpjpe_d32 \
+    > runs/general_coverage_mpjpe_d32.log 2>&1 &
   snappose3d train --config general_coverage_twin --data "$DATA/h36m" --out runs/general_coverage_twin \
     > runs/general_coverage_twin.log 2>&1
   scripts/compare_input_norms.sh runs/compare2
   wait
   cp runs/general_coverage_mpjpe/last.safetensors $W/snappose3d_general.safetensors
   cp runs/general_coverage_twin/last.safetensors $W/snappose3d_general_twin.safetensors
+  cp runs/general_coverage_mpjpe_d32/last.safetensors $W/snappose3d_large.safetensors
   snappose3d export --onnx $W/snappose3d_general.onnx --checkpoint $W/snappose3d_general.safetensors
+  snappose3d export --onnx $W/snappose3d_large.onnx --checkpoint $W/snappose3d_large.safetensors
   python scripts/generalization_table.py --out docs/results/generalization \
     --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors \
     --model cpu_visibility=$W/snappose3d_cpu_visibility.safetensors,$W/snappose3d_cpu_twin.safetensors \
@@ -55,6 +60,12 @@ if [ "${GEN:-0}" = 1 ]; then
     --model cpu_visibility=$W/snappose3d_cpu_visibility.safetensors,$W/snappose3d_cpu_twin.safetensors
   python scripts/generalization_table.py --out docs/results/generalization_limbs_test_flip --sets cl --no-noise-sweep \
     --test-flip --model general=$W/snappose3d_general.safetensors,$W/snappose3d_general_twin.safetensors
+  # the large model at the defaults (the test flip), and predict end to end with it
+  python scripts/generalization_table.py --out docs/results/generalization_large_test_flip --test-flip --no-noise-sweep \
+    --model large=$W/snappose3d_large.safetensors
+  python scripts/measure_predict_world.py --videos "$P2S/videos" \
+    --reference runs/pose2sim/reference.npz --out docs/results/floor/predict_pose2sim_large_test_flip --test-flip \
+    --model large
   snappose3d evaluate --dataset npz --data runs/sets/bandai_heldout.npz --out docs/results/generalization/bandai_sweeps \
     -K 2 --sweeps --sweep-frames 200
 fi
@@ -86,6 +97,7 @@ if [ "${BENCH:-0}" = 1 ]; then
   python benchmarks/bench_predict.py --parts runtime | tee docs/results/bench_predict.txt
   python benchmarks/bench_predict.py --parts defaults --old-rev c11e87f --frames 60 \
     | tee docs/results/bench_predict_defaults.txt
+  python benchmarks/bench_test_flip.py --models general,large | tee docs/results/bench_models.txt
 fi
 # D: the image-branch ablation on synthetic renders (ABLATION=1): render (about 4 min), train
 # pose only, context only and both side by side on one thread each (the image models about

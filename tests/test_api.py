@@ -11,6 +11,7 @@ from safetensors.torch import load_file, save_file
 from snappose3d.checks import InputError
 from snappose3d import SnapPose3D
 from snappose3d.cli import main
+from snappose3d.inference import SHIPPED_MODELS
 from snappose3d.inference.api import DEFAULT_WEIGHTS
 from snappose3d.models.checkpoint import load_lifter, save_weights
 from snappose3d.models.config import Config, ModelConfig
@@ -160,9 +161,13 @@ def test_cli_bad_checkpoint_is_one_line_error(tmp_path):
     assert "Error:" in res.output and "Traceback" not in res.output
 
 
-@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="no shipped model in this checkout")
-def test_shipped_model_lifts_the_bundled_sample(sample):
-    model = SnapPose3D.load()
+@pytest.mark.parametrize("name", SHIPPED_MODELS)
+def test_shipped_model_lifts_the_bundled_sample(sample, name):
+    from snappose3d.inference.api import shipped_weights
+
+    if not shipped_weights(name).is_file():
+        pytest.skip(f"no shipped model {name!r} in this checkout")
+    model = SnapPose3D.load(name)
     out = model.lift(sample["keypoints_2d"][:1], tuple(sample["image_size"][0]), hypotheses=20, steps=20, seed=0)
     err = np.linalg.norm(out.pose_3d - sample["pose_3d"][:1], axis=-1).mean() * 1000
     assert err < 100.0  # a trained model: an untrained one is off by hundreds of mm

@@ -9,8 +9,10 @@ K = 2 is ten times faster. ``snappose3d evaluate`` keeps the paper's K = 20 as i
 """
 DEFAULT_HYPOTHESES = 20
 # The shipped models by name (``SnapPose3D.load(name)``, the CLI's ``--model``), each
-# weights/snappose3d_<name>.safetensors with its ONNX export and its deterministic twin beside it.
-SHIPPED_MODELS = ("general",)
+# weights/snappose3d_<name>.safetensors with its ONNX export (and, once trained, its
+# deterministic twin) beside it: ``general``, the default, and ``large``, its recipe at d = 32,
+# more accurate and 2 to 2.6 times slower (the README's "Which model").
+SHIPPED_MODELS = ("general", "large")
 DEFAULT_MODEL = "general"
 DEFAULT_STEPS = 2
 FALLBACK_FPS = 25.0  # the frame rate of a video whose container does not say (its mp4, viewer, motion files)
