@@ -1,10 +1,11 @@
 """Install size: the base install in a fresh virtual environment, and the packages of the
 current and previous dependency sets as installed in this environment, measured in one run.
 
-    python benchmarks/bench_install.py [--python python3] [--keep DIR]
+    python benchmarks/bench_install.py [--python python3]
 
 Fresh venv: ``pip install .`` of this checkout (the base install), then the size of the
-whole venv on disk (needs the package index). The previous set (everything in one install:
+whole venv on disk (needs the package index) and of its largest installed folders (the
+shipped weights are in ``snappose3d``'s). The previous set (everything in one install:
 torch's CUDA build, torchvision, timm, diffusers, h5py, mediapipe, onnx and the rest) is
 measured as installed here: every distribution it pulls in (the files each one's RECORD
 lists), which needs the ``[train,test]`` extras installed.
@@ -20,6 +21,7 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+LARGEST = 6  # installed folders listed by size
 PREVIOUS = ["numpy", "torch", "timm", "torchvision", "diffusers", "safetensors", "click", "tqdm", "matplotlib", "h5py",
             "mediapipe", "onnx", "onnxruntime"]
 
@@ -66,6 +68,11 @@ def main() -> None:
         version = subprocess.run([str(venv / "bin" / "python"), "--version"], capture_output=True, text=True).stdout
         base = int(du.stdout.split()[0])
         print(f"current: fresh venv ({version.strip()}), `pip install .` (base): {base} MB on disk")
+        site = next(venv.glob("lib/python*/site-packages"))
+        parts = subprocess.run(["du", "-sm", *map(str, sorted(site.iterdir()))], capture_output=True, text=True,
+                               check=True).stdout.split("\n")
+        sizes = sorted(((int(mb), Path(path).name) for mb, path in (p.split("\t") for p in parts if p)), reverse=True)
+        print("  largest: " + ", ".join(f"{name} {mb} MB" for mb, name in sizes[:LARGEST]))
     prev = closure(PREVIOUS)
     missing = [n for n in PREVIOUS if _name(n) not in prev]
     if missing:
