@@ -472,13 +472,18 @@ def contacts(pose_camera: np.ndarray, up: np.ndarray, speed: np.ndarray | None =
     return pts[keep], rows[keep], joint[keep]
 
 
+def upright(ups: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(N,) which up axes (N, 3) (:func:`body_up`) are finite and within UPRIGHT_DEG of ``normal`` (3,)."""
+    with np.errstate(invalid="ignore"):  # NaN axes compare False
+        return np.isfinite(ups).all(1) & (np.nan_to_num(ups) @ normal >= np.cos(np.radians(UPRIGHT_DEG)))
+
+
 def upright_up(pose: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
     """The mean up axis (3,) of the bodies (N, 17, 3) within UPRIGHT_DEG of ``normal`` (3,)
     (a seated or lying body's ankles-to-thorax axis is no vertical) and how many they are;
     NaN and 0 where none is."""
     ups = body_up(pose)
-    ups = ups[np.isfinite(ups).all(1)]
-    ups = ups[ups @ normal >= np.cos(np.radians(UPRIGHT_DEG))]
+    ups = ups[upright(ups, normal)]
     if not len(ups):
         return np.full(3, np.nan), 0
     up = ups.mean(0)
@@ -609,8 +614,7 @@ def size_from_ankles(floor: Floor, pose_camera: np.ndarray) -> float:
     if p.ndim != 3 or p.shape[1:] != (len(JOINT_NAMES), 3):
         raise FloorError(f"pose_camera must be (F, {len(JOINT_NAMES)}, 3), got shape {p.shape}")
     p = p[np.isfinite(p).all(axis=(1, 2))]
-    p = p[body_up(p) @ floor.normal >= np.cos(np.radians(UPRIGHT_DEG))] if len(p) else p
-    along = p[np.arange(len(p)), lower_ankle(p, floor.normal)] @ floor.normal if len(p) else np.zeros(0)
+    along = contacts(p[upright(body_up(p), floor.normal)], floor.normal)[0] @ floor.normal
     along = along[along < 0]  # below the camera: on the floor at factor -height / along
     if not len(along):
         return 1.0
